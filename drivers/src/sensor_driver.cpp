@@ -1,0 +1,83 @@
+#include "pceslam/drivers/sensor_driver.hpp"
+
+#include <vector>
+
+namespace pceslam::drivers {
+
+SensorDriver::SensorDriver(std::unique_ptr<PacketSource> source, const SensorDriverConfig& config)
+    : source_(std::move(source)),
+      config_(config),
+      datagrams_(config.datagram_queue, config.policy),
+      sweeps_(config.sweep_queue, config.policy),
+      fixes_(config.fix_queue, OverflowPolicy::drop_newest) {
+  assembler_ = std::jthread([this](std::stop_token st) { assemble(st); });
+  grabber_ = std::jthread([this](std::stop_token st) { grab(st); });
+}
+
+SensorDriver::~SensorDriver() { stop(); }
+
+void SensorDriver::stop() {
+  source_->stop();
+  grabber_.request_stop();
+  assembler_.request_stop();
+  if (grabber_.joinable()) grabber_.join();
+  if (assembler_.joinable()) assembler_.join();
+}
+
+void SensorDriver::grab(std::stop_token stop) {
+  std::vector<Datagram> batch(64);
+  while (!stop.stop_requested() && !source_->at_end()) {
+    const std::size_t n = source_->read(batch);
+    for (std::size_t i = 0; i < n; ++i) datagrams_.push(batch[i], stop);
+  }
+  {
+    const std::lock_guard lock(stats_mutex_);
+    source_stats_ = source_->stats();
+  }
+  grab_done_ = true;
+}
+
+void SensorDriver::assemble(std::stop_token stop) {
+  SweepAssembler assembler(
+      config_.assembler, [&](Sweep&& s) { sweeps_.push(s, stop); },
+      [&](const GpsFix& f) { fixes_.push(f); });
+  const auto publish = [&] {
+    const std::lock_guard lock(stats_mutex_);
+    stats_ = assembler.stats();
+    stats_.drops.add(DropReason::queue_full, datagrams_.dropped() + sweeps_.dropped() + fixes_.dropped());
+  };
+  Datagram d;
+  std::uint64_t seen_sweeps = 0;
+  while (!stop.stop_requested()) {
+    if (!datagrams_.pop_wait(d, std::chrono::milliseconds(50), stop)) {
+      if (grab_done_ && datagrams_.size() == 0) break;
+      continue;
+    }
+    switch (d.stream) {
+      case Stream::data: assembler.push_data(d.payload(), d.receive_ns); break;
+      case Stream::position: assembler.push_position(d.payload(), d.receive_ns); break;
+      case Stream::other: assembler.count_drop(DropReason::unknown_port); break;
+    }
+    if (assembler.stats().sweeps != seen_sweeps) {
+      seen_sweeps = assembler.stats().sweeps;
+      publish();
+    }
+  }
+  assembler.finish();
+  publish();
+  finished_ = true;
+}
+
+DriverStats SensorDriver::stats() const {
+  const std::lock_guard lock(stats_mutex_);
+  DriverStats s = stats_;
+  s.drops += source_stats_.drops;
+  return s;
+}
+
+SourceStats SensorDriver::source_stats() const {
+  const std::lock_guard lock(stats_mutex_);
+  return source_stats_;
+}
+
+}  // namespace pceslam::drivers

@@ -1,0 +1,40 @@
+find_package(Catch2 2.13 REQUIRED)
+find_package(OpenSSL REQUIRED)
+include(Catch)
+
+add_library(pceslam_test_main STATIC support/main.cpp support/support.cpp)
+target_include_directories(pceslam_test_main PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+target_link_libraries(pceslam_test_main PUBLIC Catch2::Catch2 OpenSSL::Crypto pceslam::drivers)
+target_compile_definitions(pceslam_test_main PUBLIC
+  PCESLAM_SHARED_DATA="${PCESLAM_SHARED_DATA}"
+  PCESLAM_BINARY_DIR="${CMAKE_BINARY_DIR}")
+pceslam_warnings(pceslam_test_main)
+
+function(pceslam_test name)
+  add_executable(${name} ${ARGN})
+  target_link_libraries(${name} PRIVATE pceslam_test_main nlohmann_json::nlohmann_json)
+  pceslam_warnings(${name})
+  catch_discover_tests(${name} TEST_PREFIX "${name}:" PROPERTIES TIMEOUT 300)
+endfunction()
+
+pceslam_test(test_drivers_unit
+  unit/test_nmea.cpp
+  unit/test_data_packet.cpp
+  unit/test_position_packet.cpp
+  unit/test_time_resolver.cpp
+  unit/test_sweep_assembler.cpp
+  unit/test_pcap_source.cpp
+  unit/test_spsc_queue.cpp
+  unit/test_sweep_files.cpp
+  unit/test_bad_input.cpp)
+pceslam_test(test_drivers_regression
+  regression/test_veloview.cpp
+  regression/test_captures.cpp
+  regression/test_nebula_dual.cpp
+  regression/test_kitti.cpp)
+pceslam_test(test_drivers_integration
+  integration/test_udp_live.cpp
+  integration/test_decode_cli.cpp)
+add_dependencies(test_drivers_integration pceslam-decode)
+
+add_subdirectory(fuzz)

@@ -1,0 +1,84 @@
+// pceslam-decode as a user runs it: text, --json with its fixed keys, --write-pcd, bad input.
+#include <catch2/catch.hpp>
+#include <cstdio>
+#include <filesystem>
+#include <nlohmann/json.hpp>
+
+#include "pceslam/drivers/sweep_source.hpp"
+#include "support/support.hpp"
+
+using pceslam::test::require_pinned;
+using pceslam::test::shared_data;
+namespace fs = std::filesystem;
+
+namespace {
+
+struct Run {
+  int status;
+  std::string out;
+};
+
+Run run(const std::string& args) {
+  const std::string cmd = std::string(PCESLAM_BINARY_DIR) + "/tools/decode/pceslam-decode " + args + " 2>&1";
+  FILE* p = popen(cmd.c_str(), "r");
+  REQUIRE(p != nullptr);
+  std::string out;
+  char buf[4096];
+  std::size_t n = 0;
+  while ((n = fread(buf, 1, sizeof buf, p)) > 0) out.append(buf, n);
+  const int rc = pclose(p);
+  return {WEXITSTATUS(rc), out};
+}
+
+}  // namespace
+
+TEST_CASE("pceslam-decode --json has the documented keys and values", "[integration][cli]") {
+  const auto pcap = shared_data("velodyne-mrpt-testdata/sample_velodyne_vlp16_gps.pcap");
+  require_pinned(pcap, "d5fbb7373aba06181e9085698598c3f05a376dbacc53a68f829feb68a0209a6a");
+  const Run r = run("--json " + pcap.string());
+  REQUIRE(r.status == 0);
+  const auto j = nlohmann::json::parse(r.out);
+  CHECK(j["model"] == "VLP-16");
+  CHECK(j["return_mode"] == "strongest");
+  CHECK(j["rpm"].get<double>() == Approx(600.0).epsilon(0.02));
+  REQUIRE(j["sweeps"].size() == 3);
+  for (const auto& s : j["sweeps"]) {
+    for (const char* k : {"index", "start_time", "points", "packets", "gaps"}) CHECK(s.contains(k));
+  }
+  CHECK(j["data_packets"] == 293);
+  CHECK(j["position_packets"] == 57);
+  CHECK(j["valid_fixes"] == 57);
+  CHECK(j["pps"] == "locked");
+  CHECK(j["drops"]["partial_sweep"] == 2);
+  CHECK(j["drops"]["zero_range"].get<int>() > 0);
+}
+
+TEST_CASE("pceslam-decode text summary and --write-pcd", "[integration][cli]") {
+  const fs::path dir = fs::temp_directory_path() / "pceslam-tests" / "decode-pcd";
+  fs::remove_all(dir);
+  const auto pcap = shared_data("velodyne-veloview-testdata/monterey-first-100-packets.pcap");
+  const Run r = run(pcap.string() + " --write-pcd " + dir.string());
+  REQUIRE(r.status == 0);
+  CHECK(r.out.find("HDL-32E") != std::string::npos);
+  CHECK(r.out.find("valid fixes 299") != std::string::npos);
+  std::size_t files = 0;
+  for (const auto& e : fs::directory_iterator(dir)) files += e.path().extension() == ".pcd";
+  CHECK(files == 17);
+  pceslam::drivers::SweepFileConfig cfg;
+  pceslam::drivers::PcdDirSource src(dir, cfg);
+  pceslam::drivers::Sweep s;
+  REQUIRE(src.next(s));
+  CHECK(s.points.size() > 40000);
+  CHECK(s.points.back().stamp_ns - s.points.front().stamp_ns > 50'000'000);  // time field written
+}
+
+TEST_CASE("pceslam-decode on a missing file, a non-capture and a bad option", "[integration][cli]") {
+  CHECK(run("/nonexistent.pcap").status != 0);
+  const fs::path junk = fs::temp_directory_path() / "pceslam-tests" / "junk.bin";
+  fs::create_directories(junk.parent_path());
+  { std::FILE* f = std::fopen(junk.c_str(), "w"); std::fputs("garbage", f); std::fclose(f); }
+  const Run r = run(junk.string());
+  CHECK(r.status == 1);
+  CHECK(r.out.find("junk.bin") != std::string::npos);
+  CHECK(run(junk.string() + " --model vlp99").status == 2);
+}

@@ -1,0 +1,120 @@
+#include "support/support.hpp"
+
+#include <openssl/evp.h>
+
+#include <catch2/catch.hpp>
+#include <cmath>
+#include <fstream>
+
+#include "pceslam/drivers/packet_writer.hpp"
+#include "pceslam/drivers/pcap_source.hpp"
+
+namespace pceslam::test {
+
+namespace drv = pceslam::drivers;
+
+std::filesystem::path shared_data(const std::string& rel) { return std::filesystem::path(PCESLAM_SHARED_DATA) / rel; }
+
+std::string sha256_file(const std::filesystem::path& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) return "missing";
+  EVP_MD_CTX* ctx = EVP_MD_CTX_new();
+  EVP_DigestInit_ex(ctx, EVP_sha256(), nullptr);
+  std::vector<char> buf(1 << 16);
+  while (in) {
+    in.read(buf.data(), static_cast<std::streamsize>(buf.size()));
+    EVP_DigestUpdate(ctx, buf.data(), static_cast<std::size_t>(in.gcount()));
+  }
+  std::array<unsigned char, EVP_MAX_MD_SIZE> md{};
+  unsigned int len = 0;
+  EVP_DigestFinal_ex(ctx, md.data(), &len);
+  EVP_MD_CTX_free(ctx);
+  static constexpr char kHex[] = "0123456789abcdef";
+  std::string out;
+  for (unsigned int i = 0; i < len; ++i) {
+    out.push_back(kHex[md[i] >> 4U]);
+    out.push_back(kHex[md[i] & 0xFU]);
+  }
+  return out;
+}
+
+void require_pinned(const std::filesystem::path& path, const std::string& sha256) {
+  INFO("capture " << path.string());
+  REQUIRE(std::filesystem::exists(path));
+  REQUIRE(sha256_file(path) == sha256);
+}
+
+std::vector<drv::Datagram> read_capture(const std::filesystem::path& path) {
+  drv::PcapConfig c;
+  c.path = path.string();
+  drv::PcapSource src(c);
+  std::vector<drv::Datagram> all;
+  std::vector<drv::Datagram> batch(64);
+  while (!src.at_end()) {
+    const std::size_t n = src.read(batch);
+    all.insert(all.end(), batch.begin(), batch.begin() + static_cast<std::ptrdiff_t>(n));
+  }
+  return all;
+}
+
+Decoded decode_datagrams(const std::vector<drv::Datagram>& datagrams, const drv::AssemblerConfig& config) {
+  Decoded d;
+  drv::SweepAssembler a(
+      config, [&](drv::Sweep&& s) { d.sweeps.push_back(std::move(s)); },
+      [&](const drv::GpsFix& f) { d.fixes.push_back(f); });
+  for (const auto& g : datagrams) {
+    if (g.stream == drv::Stream::data) {
+      a.push_data(g.payload(), g.receive_ns);
+    } else if (g.stream == drv::Stream::position) {
+      a.push_position(g.payload(), g.receive_ns);
+    } else {
+      a.count_drop(drv::DropReason::unknown_port);
+    }
+  }
+  a.finish();
+  d.stats = a.stats();
+  return d;
+}
+
+Decoded decode_capture(const std::filesystem::path& path, const drv::AssemblerConfig& config) {
+  drv::PcapConfig c;
+  c.path = path.string();
+  drv::PcapSource src(c);
+  std::vector<drv::Datagram> all;
+  std::vector<drv::Datagram> batch(64);
+  while (!src.at_end()) {
+    const std::size_t n = src.read(batch);
+    all.insert(all.end(), batch.begin(), batch.begin() + static_cast<std::ptrdiff_t>(n));
+  }
+  Decoded d = decode_datagrams(all, config);
+  d.source = src.stats();
+  return d;
+}
+
+std::vector<drv::Datagram> synthetic_vlp16(std::size_t packets, double rpm, std::uint32_t first_stamp_us,
+                                           std::uint16_t raw, double start_azimuth_deg) {
+  std::vector<drv::Datagram> out(packets);
+  const double period_us = 1327.104;
+  const double cdeg_per_us = rpm * 36000.0 / 60e6;
+  for (std::size_t k = 0; k < packets; ++k) {
+    drv::DataPacketBuilder b(drv::ReturnMode::strongest, 0x22);
+    const double t0 = static_cast<double>(k) * period_us;
+    for (std::size_t blk = 0; blk < 12; ++blk) {
+      const double az = std::fmod(start_azimuth_deg * 100.0 + (t0 + static_cast<double>(blk) * 110.592) * cdeg_per_us, 36000.0);
+      b.set_azimuth(blk, static_cast<std::uint16_t>(std::lround(az) % 36000));
+      for (std::size_t c = 0; c < 32; ++c) b.set_return(blk, c, raw, 50);
+    }
+    const auto stamp = static_cast<std::uint32_t>(
+        std::fmod(static_cast<double>(first_stamp_us) + std::round(t0), 3600e6));
+    b.set_stamp(stamp);
+    drv::Datagram& d = out[k];
+    std::copy(b.bytes().begin(), b.bytes().end(), d.bytes.begin());
+    d.size = d.wire_size = drv::kDataPacketSize;
+    d.dst_port = 2368;
+    d.stream = drv::Stream::data;
+    d.receive_ns = 1'700'000'000'000'000'000LL + static_cast<std::int64_t>(t0 * 1000.0);
+  }
+  return out;
+}
+
+}  // namespace pceslam::test

@@ -1,0 +1,39 @@
+#pragma once
+// Helpers shared by the tests: the shared data folder, pinned SHA-256, synthetic packet streams.
+#include <cstdint>
+#include <filesystem>
+#include <string>
+#include <vector>
+
+#include "pceslam/drivers/packet_source.hpp"
+#include "pceslam/drivers/sweep.hpp"
+#include "pceslam/drivers/sweep_assembler.hpp"
+
+namespace pceslam::test {
+
+/// ../shared/data/<rel>, as configured at build time.
+std::filesystem::path shared_data(const std::string& rel);
+/// Lower-case hex SHA-256 of a file's bytes.
+std::string sha256_file(const std::filesystem::path& path);
+/// Fails the current test unless `path` exists and hashes to `sha256`.
+void require_pinned(const std::filesystem::path& path, const std::string& sha256);
+
+/// All datagrams of a capture, read as fast as possible.
+std::vector<drivers::Datagram> read_capture(const std::filesystem::path& path);
+
+/// Runs a capture through a single-threaded assembler; returns the sweeps.
+struct Decoded {
+  std::vector<drivers::Sweep> sweeps;
+  std::vector<drivers::GpsFix> fixes;
+  drivers::DriverStats stats;
+  drivers::SourceStats source;
+};
+Decoded decode_capture(const std::filesystem::path& path, const drivers::AssemblerConfig& config);
+Decoded decode_datagrams(const std::vector<drivers::Datagram>& datagrams, const drivers::AssemblerConfig& config);
+
+/// A synthetic VLP-16 stream: `packets` single-return packets at `rpm`, every channel returning
+/// `raw` (2 mm units), stamps from `first_stamp_us`.
+std::vector<drivers::Datagram> synthetic_vlp16(std::size_t packets, double rpm, std::uint32_t first_stamp_us,
+                                               std::uint16_t raw = 5000, double start_azimuth_deg = 10.0);
+
+}  // namespace pceslam::test

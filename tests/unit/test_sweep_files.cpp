@@ -1,0 +1,95 @@
+#include <catch2/catch.hpp>
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+
+#include "pceslam/drivers/sweep_source.hpp"
+
+using namespace pceslam::drivers;
+namespace fs = std::filesystem;
+
+namespace {
+fs::path temp_dir(const std::string& name) {
+  const fs::path d = fs::temp_directory_path() / "pceslam-tests" / name;
+  fs::remove_all(d);
+  fs::create_directories(d);
+  return d;
+}
+}  // namespace
+
+TEST_CASE("KITTI bin: points, ring from elevation, time from azimuth, times.txt", "[files]") {
+  const fs::path seq = temp_dir("kitti");
+  fs::create_directories(seq / "velodyne");
+  // 4 rings (elevations -3, -1, 1, 3 deg) x 360 azimuths, 10 m away.
+  std::vector<float> v;
+  for (int ring = 0; ring < 4; ++ring) {
+    const double e = (-3.0 + 2.0 * ring) * M_PI / 180.0;
+    for (int a = 0; a < 360; ++a) {
+      const double yaw = -a * M_PI / 180.0;  // clockwise from forward
+      v.insert(v.end(), {static_cast<float>(10 * std::cos(e) * std::cos(yaw)),
+                         static_cast<float>(10 * std::cos(e) * std::sin(yaw)), static_cast<float>(10 * std::sin(e)),
+                         0.5F});
+    }
+  }
+  for (const char* name : {"000000.bin", "000001.bin"}) {
+    std::ofstream f(seq / "velodyne" / name, std::ios::binary);
+    f.write(reinterpret_cast<const char*>(v.data()), static_cast<std::streamsize>(v.size() * sizeof(float)));
+  }
+  std::ofstream(seq / "times.txt") << "0.000000e+00\n1.036000e-01\n";
+  SweepFileConfig cfg;
+  cfg.rings = 4;
+  KittiSource src(seq, cfg);
+  REQUIRE(src.size() == 2);
+  Sweep s;
+  REQUIRE(src.next(s));
+  REQUIRE(s.points.size() == 1440);
+  std::array<int, 4> per_ring{};
+  for (const auto& p : s.points) per_ring[p.ring]++;
+  CHECK(per_ring == std::array<int, 4>{360, 360, 360, 360});
+  CHECK(s.points.front().intensity == 128);
+  // Time order = clockwise from forward: the point 90 deg to the right is a quarter turn in.
+  for (const auto& p : s.points) {
+    if (std::abs(static_cast<double>(p.y) + 10 * std::cos(-1 * M_PI / 180)) < 0.01 && std::abs(static_cast<double>(p.x)) < 0.01) {
+      CHECK(static_cast<double>(p.stamp_ns - s.start_ns) == Approx(0.025e9).margin(1e5));
+    }
+  }
+  REQUIRE(src.next(s));
+  CHECK(s.start_ns == 103'600'000);
+  CHECK_FALSE(src.next(s));
+
+  std::ofstream(seq / "velodyne" / "000002.bin", std::ios::binary) << "abc";
+  KittiSource bad(seq, cfg);
+  REQUIRE(bad.next(s));
+  REQUIRE(bad.next(s));
+  CHECK_THROWS_WITH(bad.next(s), Catch::Contains("000002.bin"));
+}
+
+TEST_CASE("PCD round trip keeps x y z, intensity, ring and time", "[files]") {
+  const fs::path d = temp_dir("pcd");
+  Sweep s;
+  s.start_ns = 1'600'000'000'000'000'000LL;
+  for (int i = 0; i < 100; ++i) {
+    Point p;
+    p.x = static_cast<float>(i) * 0.5F;
+    p.y = -1.25F;
+    p.z = 0.125F * static_cast<float>(i % 7);
+    p.intensity = static_cast<std::uint8_t>(i);
+    p.ring = static_cast<std::uint16_t>(i % 16);
+    p.stamp_ns = s.start_ns + i * 1'000'000;
+    s.points.push_back(p);
+  }
+  write_sweep_pcd(d / "a.pcd", s);
+  SweepFileConfig cfg;
+  cfg.first_stamp_ns = s.start_ns;
+  PcdDirSource src(d, cfg);
+  Sweep r;
+  REQUIRE(src.next(r));
+  REQUIRE(r.points.size() == 100);
+  for (std::size_t i = 0; i < 100; ++i) {
+    CHECK(r.points[i].x == s.points[i].x);
+    CHECK(r.points[i].z == s.points[i].z);
+    CHECK(r.points[i].intensity == s.points[i].intensity);
+    CHECK(r.points[i].ring == s.points[i].ring);
+    CHECK(std::abs(r.points[i].stamp_ns - s.points[i].stamp_ns) < 1000);
+  }
+}

@@ -1,0 +1,2 @@
+add_subdirectory(decode)
+add_subdirectory(bench)
