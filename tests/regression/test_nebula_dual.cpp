@@ -21,6 +21,7 @@ struct RefPoint {
   float x, y, z;
   std::uint8_t intensity, return_type;
   std::uint16_t channel;
+  std::uint32_t time_stamp_ns;  ///< nebula: offset from the packet stamp, single-return timing
 };
 
 /// The reference PCD: x y z (F4) intensity return_type (U1) channel (U2) azimuth elevation distance (F4) time_stamp (U4).
@@ -42,6 +43,7 @@ std::vector<RefPoint> read_reference(const std::filesystem::path& p) {
     out[i].intensity = static_cast<std::uint8_t>(q[12]);
     out[i].return_type = static_cast<std::uint8_t>(q[13]);
     std::memcpy(&out[i].channel, q + 14, 2);
+    std::memcpy(&out[i].time_stamp_ns, q + 28, 4);
   }
   return out;
 }
@@ -68,48 +70,57 @@ TEST_CASE("nebula VLP-16 dual: the same points and the same return classificatio
   CHECK(d.stats.data_packets == 603);
   CHECK(d.stats.rpm == Approx(600.0).epsilon(0.02));
 
-  // Find our sweep that holds nebula's cloud: the one with the most points near a reference point.
-  const auto nearest_errors = [&ref](const Sweep& sweep) {
-    std::array<std::vector<const Point*>, 16> by_ring;
-    for (const auto& p : sweep.points) by_ring.at(p.ring).push_back(&p);
-    std::vector<double> err;
-    err.reserve(ref.size());
-    for (const auto& r : ref) {
-      double best = 1e9;
-      for (const Point* p : by_ring.at(r.channel % 16)) {
-        const double dx = static_cast<double>(p->x - r.x), dy = static_cast<double>(p->y - r.y),
-                     dz = static_cast<double>(p->z - r.z);
-        best = std::min(best, dx * dx + dy * dy + dz * dz);
-      }
-      err.push_back(std::sqrt(best));
+  // Nearest point of the same ring in `sweep`, for each reference point.
+  const auto nearest_error = [](const Sweep& sweep, const RefPoint& r) {
+    double best = 1e9;
+    for (const auto& p : sweep.points) {
+      if (p.ring != r.channel) continue;
+      const double dx = static_cast<double>(p.x - r.x), dy = static_cast<double>(p.y - r.y),
+                   dz = static_cast<double>(p.z - r.z);
+      best = std::min(best, dx * dx + dy * dy + dz * dz);
     }
-    std::sort(err.begin(), err.end());
-    return err;
+    return std::sqrt(best);
   };
+  // Our sweep that holds nebula's cloud: the one nearest its first points.
   std::size_t best = 0;
-  std::vector<double> best_err;
+  double best_sum = 1e18;
   for (std::size_t s = 0; s < d.sweeps.size(); ++s) {
-    auto err = nearest_errors(d.sweeps[s]);
-    if (best_err.empty() || err[err.size() / 2] < best_err[best_err.size() / 2]) {
-      best_err = std::move(err);
+    double sum = 0.0;
+    for (std::size_t i = 0; i < ref.size(); i += 97) sum += nearest_error(d.sweeps[s], ref[i]);
+    if (sum < best_sum) {
+      best_sum = sum;
       best = s;
     }
   }
-  const auto pct = [&best_err](double q) { return best_err[static_cast<std::size_t>(q * static_cast<double>(best_err.size() - 1))]; };
-  INFO("best sweep " << best << " of " << d.sweeps.size() << " with " << d.sweeps[best].points.size()
-                     << " points; nearest-point error median " << pct(0.5) << " p90 " << pct(0.9) << " p99 "
-                     << pct(0.99) << " max " << best_err.back());
-  // Nine in ten reference points coincide with ours to well under a millimetre. The rest differ by
-  // up to ~2 cm (an azimuth difference, not yet explained: see the issue note), never by more.
-  CHECK(pct(0.5) < 0.0005);
-  CHECK(pct(0.9) < 0.005);
-  CHECK(pct(0.99) < 0.025);
-  CHECK(best_err.back() < 0.06);
-  CHECK(d.sweeps[best].points.size() == Approx(ref.size()).epsilon(0.01));
+  const Sweep& ours = d.sweeps[best];
+  INFO("sweep " << best << " of " << d.sweeps.size() << " with " << ours.points.size() << " points");
+  CHECK(ours.points.size() == Approx(ref.size()).epsilon(0.01));
+  // Blocks 0-9 of each packet (nebula stamps them below 10 x 110.592 us): the same points to
+  // a millimetre. The last firing pair (blocks 10, 11) nebula leaves at the block azimuth for
+  // every laser, where we reuse the previous pair's azimuth gap (VLP-16 manual 9.5, ROS
+  // velodyne): there the two differ by up to the 0.4 degree gap, so only a bound is checked.
+  std::size_t interior = 0, interior_ok = 0, last_pair = 0;
+  double last_pair_max = 0.0;
+  for (const auto& r : ref) {
+    const double e = nearest_error(ours, r);
+    const double range = std::sqrt(static_cast<double>(r.x * r.x + r.y * r.y + r.z * r.z));
+    if (r.time_stamp_ns < 10 * 110'592) {
+      ++interior;
+      interior_ok += e < 0.001 ? 1U : 0U;
+    } else {
+      ++last_pair;
+      last_pair_max = std::max(last_pair_max, e / range);
+    }
+  }
+  CHECK(interior > 12000);
+  // 98.9% today; the rest are dual-return pairs that nebula splits differently (see the class counts below).
+  CHECK(interior_ok >= interior * 985 / 1000);
+  CHECK(last_pair > 1000);
+  CHECK(last_pair_max < 0.45 * 3.14159265 / 180.0);  // within the azimuth gap of one firing
 
   // nebula's classes: IDENTICAL 6, LAST_STRONGEST 10 + FIRST_WEAK 4, FIRST_STRONGEST 9 + LAST_WEAK 5.
   std::size_t second = 0, strongest_only = 0, last_only = 0;
-  for (const auto& p : d.sweeps[best].points) {
+  for (const auto& p : ours.points) {
     second += p.return_type == static_cast<std::uint8_t>(ReturnFlag::second_strongest);
     strongest_only += p.return_type == static_cast<std::uint8_t>(ReturnFlag::strongest);
     last_only += p.return_type == static_cast<std::uint8_t>(ReturnFlag::last);
