@@ -26,14 +26,21 @@ void SensorDriver::stop() {
 
 void SensorDriver::grab(std::stop_token stop) {
   std::vector<Datagram> batch(64);
+  const auto publish = [this] {
+    const std::lock_guard lock(stats_mutex_);
+    source_stats_ = source_->stats();
+  };
+  auto next_publish = std::chrono::steady_clock::now();
   while (!stop.stop_requested() && !source_->at_end()) {
     const std::size_t n = source_->read(batch);
     for (std::size_t i = 0; i < n; ++i) datagrams_.push(batch[i], stop);
+    // Source drops reach stats() within 100 ms, not only at the end (a live source never ends).
+    if (const auto now = std::chrono::steady_clock::now(); now >= next_publish) {
+      publish();
+      next_publish = now + std::chrono::milliseconds(100);
+    }
   }
-  {
-    const std::lock_guard lock(stats_mutex_);
-    source_stats_ = source_->stats();
-  }
+  publish();
   grab_done_ = true;
 }
 

@@ -83,23 +83,22 @@ void SweepAssembler::push_data(Bytes payload, std::int64_t receive_ns) {
     stats_.drops.add(DropReason::bad_timestamp);
     return;
   }
-  // Duplicates and late arrivals.
-  for (const Pending& q : pending_) {
-    if (q.stamp_ns == t) {
-      ++stats_.duplicates;
-      ++current_.stats.duplicates;
-      stats_.drops.add(DropReason::duplicate);
-      return;
-    }
+  // Duplicates (held in the window, or recently handed on) and late arrivals.
+  const auto drop_duplicate = [this] {
+    ++stats_.duplicates;
+    ++current_.stats.duplicates;
+    stats_.drops.add(DropReason::duplicate);
+  };
+  if (std::any_of(pending_.begin(), pending_.end(), [t](const Pending& q) { return q.stamp_ns == t; })) {
+    drop_duplicate();
+    return;
   }
   if (last_emitted_ns_ && t <= *last_emitted_ns_) {
     const std::size_t n = std::min(recent_count_, recent_.size());
     const bool seen = std::find(recent_.begin(), recent_.begin() + static_cast<std::ptrdiff_t>(n), t) !=
                       recent_.begin() + static_cast<std::ptrdiff_t>(n);
     if (seen) {
-      ++stats_.duplicates;
-      ++current_.stats.duplicates;
-      stats_.drops.add(DropReason::duplicate);
+      drop_duplicate();
     } else {
       ++stats_.late;
       ++current_.stats.late;

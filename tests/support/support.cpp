@@ -44,7 +44,7 @@ void require_pinned(const std::filesystem::path& path, const std::string& sha256
   REQUIRE(sha256_file(path) == sha256);
 }
 
-std::vector<drv::Datagram> read_capture(const std::filesystem::path& path) {
+std::vector<drv::Datagram> read_capture(const std::filesystem::path& path, drv::SourceStats* stats) {
   drv::PcapConfig c;
   c.path = path.string();
   drv::PcapSource src(c);
@@ -54,6 +54,7 @@ std::vector<drv::Datagram> read_capture(const std::filesystem::path& path) {
     const std::size_t n = src.read(batch);
     all.insert(all.end(), batch.begin(), batch.begin() + static_cast<std::ptrdiff_t>(n));
   }
+  if (stats != nullptr) *stats = src.stats();
   return all;
 }
 
@@ -77,17 +78,10 @@ Decoded decode_datagrams(const std::vector<drv::Datagram>& datagrams, const drv:
 }
 
 Decoded decode_capture(const std::filesystem::path& path, const drv::AssemblerConfig& config) {
-  drv::PcapConfig c;
-  c.path = path.string();
-  drv::PcapSource src(c);
-  std::vector<drv::Datagram> all;
-  std::vector<drv::Datagram> batch(64);
-  while (!src.at_end()) {
-    const std::size_t n = src.read(batch);
-    all.insert(all.end(), batch.begin(), batch.begin() + static_cast<std::ptrdiff_t>(n));
-  }
+  drv::SourceStats source;
+  const auto all = read_capture(path, &source);
   Decoded d = decode_datagrams(all, config);
-  d.source = src.stats();
+  d.source = source;
   return d;
 }
 

@@ -18,8 +18,8 @@ std::string sha256_file(const std::filesystem::path& path);
 /// Fails the current test unless `path` exists and hashes to `sha256`.
 void require_pinned(const std::filesystem::path& path, const std::string& sha256);
 
-/// All datagrams of a capture, read as fast as possible.
-std::vector<drivers::Datagram> read_capture(const std::filesystem::path& path);
+/// All datagrams of a capture, read as fast as possible; the source's counters in `stats`.
+std::vector<drivers::Datagram> read_capture(const std::filesystem::path& path, drivers::SourceStats* stats = nullptr);
 
 /// Runs a capture through a single-threaded assembler; returns the sweeps.
 struct Decoded {
