@@ -24,6 +24,7 @@ find_package(Boost 1.74 REQUIRED)
 find_package(spdlog REQUIRED)
 find_package(CLI11 REQUIRED)
 find_package(nlohmann_json 3.10 REQUIRED)
+find_package(PCL 1.13 REQUIRED COMPONENTS common io)
 
 add_subdirectory(drivers)
 add_subdirectory(tools)

@@ -1,4 +1,3 @@
-find_package(PCL 1.13 REQUIRED COMPONENTS common io)
 
 add_library(pceslam_drivers STATIC
   src/counters.cpp

@@ -3,3 +3,6 @@ target_link_libraries(pceslam-bench PRIVATE pceslam::drivers CLI11::CLI11)
 target_compile_definitions(pceslam-bench PRIVATE
   PCESLAM_DEFAULT_CAPTURE="${PCESLAM_SHARED_DATA}/velodyne-veloview-testdata/vlp-16-test-90deg-1-50-frames.pcap")
 pceslam_warnings(pceslam-bench)
+# PCL's VLPGrabber is the same-run comparison (BENCHMARK.md).
+target_include_directories(pceslam-bench SYSTEM PRIVATE ${PCL_INCLUDE_DIRS})
+target_link_libraries(pceslam-bench PRIVATE ${PCL_IO_LIBRARIES} ${PCL_COMMON_LIBRARIES})

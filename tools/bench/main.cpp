@@ -1,9 +1,16 @@
 // pceslam-bench: benchmarks printed as key=value lines (see BENCHMARK.md). Not a test.
 #include <CLI/CLI.hpp>
 
+#include <pcl/io/vlp_grabber.h>
+
+#include <atomic>
 #include <chrono>
 #include <cstdio>
+#include <filesystem>
+#include <thread>
 #include <vector>
+
+#include "pceslam/drivers/packet_writer.hpp"
 
 #include "pceslam/drivers/pcap_source.hpp"
 #include "pceslam/drivers/sweep_assembler.hpp"
@@ -15,7 +22,9 @@ namespace {
 /// Decode: every data packet of a capture (read into memory first) parsed and turned into
 /// points on one thread, repeated for at least `seconds`; then the same through the whole
 /// sweep assembler (reorder window, cuts, statistics).
-int bench_decode(const std::string& path, double seconds) {
+void bench_pcl(const std::vector<drv::Datagram>& all, std::size_t copies);
+
+int bench_decode(const std::string& path, double seconds, std::size_t pcl_copies) {
   drv::PcapConfig pc;
   pc.path = path;
   drv::PcapSource src(pc);
@@ -84,7 +93,55 @@ int bench_decode(const std::string& path, double seconds) {
   std::printf("assembler_packets_per_s=%.0f\nassembler_points_per_s=%.0f\nassembler_sweeps_per_s=%.1f\n",
               static_cast<double>(a_packets) / elapsed, static_cast<double>(a_points) / elapsed,
               static_cast<double>(a_sweeps) / elapsed);
+  if (pcl_copies > 0) bench_pcl(all, pcl_copies);
   return 0;
+}
+
+/// The same packets through PCL 1.13's VLPGrabber (Debian's libpcl-io): a well-known
+/// open-source VLP-16 decoder, measured in the same run. VLPGrabber only reads pcap files and
+/// sleeps between packets by their capture times, so it gets a copy of the capture's data
+/// packets, `copies` times over, all stamped with one capture time: it then reads as fast as
+/// it can. Its reader and decoder are two threads; the figure is packets over the time from
+/// start() to the last sweep it delivers.
+void bench_pcl(const std::vector<drv::Datagram>& all, std::size_t copies) {
+  const auto path = std::filesystem::temp_directory_path() / "pceslam-bench-pcl.pcap";
+  {
+    drv::PcapWriter w(path);
+    for (std::size_t k = 0; k < copies; ++k) {
+      for (const auto& d : all) w.write_udp(1'400'000'000'000'000'000LL, 2368, d.payload());
+    }
+  }
+  std::atomic<std::uint64_t> points{0}, sweeps{0};
+  std::atomic<std::int64_t> last_ns{0};
+  using clock = std::chrono::steady_clock;
+  pcl::VLPGrabber grabber(path.string());
+  std::function<void(const pcl::PointCloud<pcl::PointXYZI>::ConstPtr&)> on_sweep =
+      [&](const pcl::PointCloud<pcl::PointXYZI>::ConstPtr& c) {
+        points += c->size();
+        ++sweeps;
+        last_ns = clock::now().time_since_epoch().count();
+      };
+  grabber.registerCallback(on_sweep);
+  const auto t0 = clock::now();
+  grabber.start();
+  // The grabber has no end-of-file signal: wait until it has delivered nothing for 2 s.
+  std::uint64_t seen = 0;
+  auto quiet_since = clock::now();
+  while (clock::now() - quiet_since < std::chrono::seconds(2) && clock::now() - t0 < std::chrono::seconds(600)) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    if (sweeps != seen) {
+      seen = sweeps;
+      quiet_since = clock::now();
+    }
+  }
+  grabber.stop();
+  std::filesystem::remove(path);
+  const double s = static_cast<double>(last_ns.load() - t0.time_since_epoch().count()) * 1e-9;
+  const double packets = static_cast<double>(all.size() * copies);
+  std::printf("pcl_vlp_grabber_packets=%.0f\npcl_vlp_grabber_sweeps=%llu\npcl_vlp_grabber_seconds=%.3f\n"
+              "pcl_vlp_grabber_packets_per_s=%.0f\npcl_vlp_grabber_points_per_s=%.0f\n",
+              packets, static_cast<unsigned long long>(sweeps.load()), s, s > 0 ? packets / s : 0.0,
+              s > 0 ? static_cast<double>(points.load()) / s : 0.0);
 }
 
 }  // namespace
@@ -97,9 +154,11 @@ int main(int argc, char** argv) {
   double seconds = 3.0;
   decode->add_option("file", file, "capture (default: the VeloView VLP-16 capture)")->check(CLI::ExistingFile);
   decode->add_option("--seconds", seconds, "minimum measuring time per figure")->check(CLI::PositiveNumber);
+  std::size_t pcl_copies = 50;
+  decode->add_option("--pcl-copies", pcl_copies, "copies of the capture fed to PCL's VLPGrabber (0: skip it)");
   CLI11_PARSE(app, argc, argv);
   try {
-    if (decode->parsed()) return bench_decode(file, seconds);
+    if (decode->parsed()) return bench_decode(file, seconds, pcl_copies);
   } catch (const std::exception& e) {
     std::fprintf(stderr, "pceslam-bench: %s\n", e.what());
     return 1;
