@@ -202,12 +202,18 @@ void DataPacketDecoder::decode_dual(const DataPacketHeader& h, Bytes p, std::int
       const std::uint8_t refl_last = p[last_base + 3 * c + 2];
       const std::uint32_t raw_other = read_u16_le(p, other_base + 3 * c);
       const std::uint8_t refl_other = p[other_base + 3 * c + 2];
-      if (raw_last == raw_other && refl_last == refl_other) {
-        // One return only: the sensor repeats it in both blocks.
-        emit(raw_last, refl_last, ReturnFlag::last | ReturnFlag::strongest, ch, s, co, t);
+      if (raw_last == raw_other || raw_last == 0 || raw_other == 0) {
+        // One return: the sensor repeats it in both blocks, or one block is empty. It is both
+        // the last and the strongest.
+        const bool in_last = raw_last != 0;
+        emit(in_last ? raw_last : raw_other, in_last ? refl_last : refl_other, ReturnFlag::last | ReturnFlag::strongest,
+             ch, s, co, t);
         continue;
       }
-      const bool last_is_strongest = refl_last >= refl_other;
+      // Two returns. The odd block holds the strongest, unless the last return is the strongest;
+      // then it holds the second strongest. On equal reflectivity the odd block keeps its
+      // default role (strongest), as nebula decides too.
+      const bool last_is_strongest = refl_last > refl_other;
       emit(raw_last, refl_last,
            last_is_strongest ? ReturnFlag::last | ReturnFlag::strongest : static_cast<std::uint8_t>(ReturnFlag::last),
            ch, s, co, t);

@@ -70,23 +70,28 @@ TEST_CASE("nebula VLP-16 dual: the same points and the same return classificatio
   CHECK(d.stats.data_packets == 603);
   CHECK(d.stats.rpm == Approx(600.0).epsilon(0.02));
 
-  // Nearest point of the same ring in `sweep`, for each reference point.
-  const auto nearest_error = [](const Sweep& sweep, const RefPoint& r) {
-    double best = 1e9;
+  // Nearest point of the same ring in `sweep`, and its distance, for a reference point.
+  const auto nearest = [](const Sweep& sweep, const RefPoint& r) {
+    double best = 1e18;
+    const Point* at = nullptr;
     for (const auto& p : sweep.points) {
       if (p.ring != r.channel) continue;
       const double dx = static_cast<double>(p.x - r.x), dy = static_cast<double>(p.y - r.y),
                    dz = static_cast<double>(p.z - r.z);
-      best = std::min(best, dx * dx + dy * dy + dz * dz);
+      const double e = dx * dx + dy * dy + dz * dz;
+      if (e < best) {
+        best = e;
+        at = &p;
+      }
     }
-    return std::sqrt(best);
+    return std::pair{std::sqrt(best), at};
   };
-  // Our sweep that holds nebula's cloud: the one nearest its first points.
+  // Our sweep that holds nebula's cloud: the one nearest a sample of its points.
   std::size_t best = 0;
   double best_sum = 1e18;
   for (std::size_t s = 0; s < d.sweeps.size(); ++s) {
     double sum = 0.0;
-    for (std::size_t i = 0; i < ref.size(); i += 97) sum += nearest_error(d.sweeps[s], ref[i]);
+    for (std::size_t i = 0; i < ref.size(); i += 97) sum += nearest(d.sweeps[s], ref[i]).first;
     if (sum < best_sum) {
       best_sum = sum;
       best = s;
@@ -95,43 +100,50 @@ TEST_CASE("nebula VLP-16 dual: the same points and the same return classificatio
   const Sweep& ours = d.sweeps[best];
   INFO("sweep " << best << " of " << d.sweeps.size() << " with " << ours.points.size() << " points");
   CHECK(ours.points.size() == Approx(ref.size()).epsilon(0.01));
-  // Blocks 0-9 of each packet (nebula stamps them below 10 x 110.592 us): the same points to
-  // a millimetre. The last firing pair (blocks 10, 11) nebula leaves at the block azimuth for
-  // every laser, where we reuse the previous pair's azimuth gap (VLP-16 manual 9.5, ROS
-  // velodyne): there the two differ by up to the 0.4 degree gap, so only a bound is checked.
-  std::size_t interior = 0, interior_ok = 0, last_pair = 0;
-  double last_pair_max = 0.0;
+
+  // nebula's return classes: 6 IDENTICAL (one return), and for two returns 9 / 10 the brighter
+  // and 4 / 5 the weaker one. Ours: one return is last|strongest; of two, the brighter carries
+  // the strongest bit.
+  constexpr auto kStrongest = static_cast<std::uint8_t>(ReturnFlag::strongest);
+  const auto nebula_two_returns = [](const RefPoint& r) { return r.return_type != 6; };
+  const auto nebula_brighter = [](const RefPoint& r) { return r.return_type == 6 || r.return_type == 9 || r.return_type == 10; };
+
+  // Where both decoders agree on the azimuth, they give the same point: the even blocks 0-8
+  // (nebula's time_stamp uses single-return timing, so block b is stamped from b x 110.592 us).
+  // The tolerance is nebula's rounding of the azimuth to 0.01 degree (range x 8.7e-5).
+  // Elsewhere nebula's azimuth differs from ours and the manual's by up to one firing's gap
+  // (0.4 degrees at 600 rpm), so only that bound is checked:
+  // - odd blocks take the next pair's azimuth (nebula carries azimuth_next from block 2k to 2k+1);
+  // - block 10, the last pair's even block, gets no azimuth gap at all.
+  std::size_t even = 0, even_ok = 0, class_ok = 0, other = 0;
+  double other_max = 0.0;
   for (const auto& r : ref) {
-    const double e = nearest_error(ours, r);
+    const auto [e, p] = nearest(ours, r);
+    REQUIRE(p != nullptr);
     const double range = std::sqrt(static_cast<double>(r.x * r.x + r.y * r.y + r.z * r.z));
-    if (r.time_stamp_ns < 10 * 110'592) {
-      ++interior;
-      interior_ok += e < 0.001 ? 1U : 0U;
+    const std::uint32_t block = r.time_stamp_ns / 110'592;
+    if (block % 2 == 0 && block < 10) {
+      ++even;
+      const bool same = e < 0.0005 + range * 1e-4;
+      even_ok += same ? 1U : 0U;
+      const bool ours_brighter = (p->return_type & kStrongest) != 0;
+      class_ok += same && ours_brighter == nebula_brighter(r) ? 1U : 0U;
     } else {
-      ++last_pair;
-      last_pair_max = std::max(last_pair_max, e / range);
+      ++other;
+      other_max = std::max(other_max, e / range);
     }
   }
-  CHECK(interior > 12000);
-  // 98.9% today; the rest are dual-return pairs that nebula splits differently (see the class counts below).
-  CHECK(interior_ok >= interior * 985 / 1000);
-  CHECK(last_pair > 1000);
-  CHECK(last_pair_max < 0.45 * 3.14159265 / 180.0);  // within the azimuth gap of one firing
+  CHECK(even > 12000);
+  CHECK(even_ok == even);
+  CHECK(class_ok == even);
+  CHECK(other > 2000);
+  CHECK(other_max < 0.45 * 3.14159265 / 180.0);
 
-  // nebula's classes: IDENTICAL 6, LAST_STRONGEST 10 + FIRST_WEAK 4, FIRST_STRONGEST 9 + LAST_WEAK 5.
-  std::size_t second = 0, strongest_only = 0, last_only = 0;
-  for (const auto& p : ours.points) {
-    second += p.return_type == static_cast<std::uint8_t>(ReturnFlag::second_strongest);
-    strongest_only += p.return_type == static_cast<std::uint8_t>(ReturnFlag::strongest);
-    last_only += p.return_type == static_cast<std::uint8_t>(ReturnFlag::last);
-  }
-  std::map<int, std::size_t> ref_classes;
-  for (const auto& r : ref) ref_classes[r.return_type]++;
-  // Same order of magnitude as nebula's split (our counts differ by up to 50%: open, see the note).
-  CHECK(second >= ref_classes[4] / 2);
-  CHECK(second <= ref_classes[4] * 2);
-  CHECK(strongest_only >= ref_classes[9] / 2);
-  CHECK(strongest_only <= ref_classes[9] * 2);
-  CHECK(last_only >= ref_classes[5] / 2);
-  CHECK(last_only <= ref_classes[5] * 2);
+  // The same firings hold two returns in both decoders.
+  std::map<std::pair<std::int64_t, std::uint16_t>, int> per_firing;
+  for (const auto& p : ours.points) per_firing[{p.stamp_ns, p.ring}]++;
+  std::size_t our_pairs = 0;
+  for (const auto& [firing, n] : per_firing) our_pairs += n == 2 ? 1U : 0U;
+  const auto ref_two = static_cast<std::size_t>(std::count_if(ref.begin(), ref.end(), nebula_two_returns));
+  CHECK(our_pairs * 2 == ref_two);
 }

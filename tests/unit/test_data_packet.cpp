@@ -105,6 +105,11 @@ TEST_CASE("VLP-16 dual return keeps both returns where they differ and marks the
   // Channel 2: the last return is also the strongest; block 1 holds the second strongest.
   b.set_return(0, 2, 4000, 80);
   b.set_return(1, 2, 1500, 20);
+  // Channel 3: two returns of equal reflectivity: the odd block is the strongest.
+  b.set_return(0, 3, 5000, 30);
+  b.set_return(1, 3, 2000, 30);
+  // Channel 4: the odd block is empty: the last return is the only one.
+  b.set_return(0, 4, 6000, 60);
   // Pair 1 (blocks 2, 3), channel 16: one return, 110.592 + 55.296 us after the stamp.
   b.set_return(2, 16, 2500, 5);
   b.set_return(3, 16, 2500, 5);
@@ -115,7 +120,7 @@ TEST_CASE("VLP-16 dual return keeps both returns where they differ and marks the
   std::vector<Point> pts;
   DropCounters drops;
   dec.decode(h.value(), b.bytes(), 0, 0, 12, pts, drops);
-  REQUIRE(pts.size() == 6);
+  REQUIRE(pts.size() == 9);
   CHECK(pts[0].return_type == static_cast<std::uint8_t>(ReturnFlag::last));
   CHECK(pts[0].stamp_ns == 0);
   CHECK(pts[1].return_type == static_cast<std::uint8_t>(ReturnFlag::strongest));
@@ -126,9 +131,14 @@ TEST_CASE("VLP-16 dual return keeps both returns where they differ and marks the
   CHECK(pts[3].return_type == (ReturnFlag::last | ReturnFlag::strongest));
   CHECK(pts[4].return_type == static_cast<std::uint8_t>(ReturnFlag::second_strongest));
   CHECK(pts[4].intensity == 20);
-  CHECK(pts[5].stamp_ns == 110'592 + 55'296);
+  CHECK(pts[5].return_type == static_cast<std::uint8_t>(ReturnFlag::last));
+  CHECK(pts[5].intensity == 30);
+  CHECK(pts[6].return_type == static_cast<std::uint8_t>(ReturnFlag::strongest));
+  CHECK(pts[7].return_type == (ReturnFlag::last | ReturnFlag::strongest));
+  CHECK(pts[7].intensity == 60);
+  CHECK(pts[8].stamp_ns == 110'592 + 55'296);
   // Dual-mode gaps run pair to pair: 40 cdeg over one firing of 110.592 us.
-  check_point(pts[5], expected_point(5.0, -15.0, 1040.0 + 40.0 * 55.296 / 110.592, 0.0112));
+  check_point(pts[8], expected_point(5.0, -15.0, 1040.0 + 40.0 * 55.296 / 110.592, 0.0112));
 }
 
 TEST_CASE("VLP-16 Hi-Res geometry: +-10 degrees", "[packet]") {
