@@ -38,3 +38,11 @@ pceslam_test(test_drivers_integration
 add_dependencies(test_drivers_integration pceslam-decode)
 
 add_subdirectory(fuzz)
+
+pceslam_test(test_sim
+  sim/test_sim_model.cpp
+  sim/test_sim_drive.cpp
+  sim/test_sim_cli.cpp)
+target_link_libraries(test_sim PRIVATE pceslam::sim ${GeographicLib_LIBRARIES})
+target_include_directories(test_sim SYSTEM PRIVATE ${GeographicLib_INCLUDE_DIRS})
+add_dependencies(test_sim pceslam-sim)

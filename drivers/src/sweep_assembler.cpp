@@ -182,10 +182,10 @@ void SweepAssembler::emit_oldest() {
   last_emitted_ns_ = t;
 }
 
-bool SweepAssembler::crosses_cut(std::uint16_t from, std::uint16_t to) const noexcept {
+bool crosses_azimuth(std::uint16_t from_cdeg, std::uint16_t to_cdeg, std::uint16_t cut_cdeg) noexcept {
   const int lim = static_cast<int>(kAzimuthLimit);
-  const int step = (static_cast<int>(to) - static_cast<int>(from) + lim) % lim;
-  const int to_cut = (static_cast<int>(cut_cdeg_) - static_cast<int>(from) + lim) % lim;
+  const int step = (static_cast<int>(to_cdeg) - static_cast<int>(from_cdeg) + lim) % lim;
+  const int to_cut = (static_cast<int>(cut_cdeg) - static_cast<int>(from_cdeg) + lim) % lim;
   return to_cut > 0 && to_cut <= step;
 }
 
@@ -260,7 +260,7 @@ void SweepAssembler::process(const Pending& p) {
   std::size_t begin = 0;
   for (std::size_t b = 0; b < kBlocksPerPacket; b += step) {
     const std::uint16_t az = h.azimuth_cdeg[b];
-    if (last_azimuth_ && crosses_cut(*last_azimuth_, az)) {
+    if (last_azimuth_ && crosses_azimuth(*last_azimuth_, az, cut_cdeg_)) {
       decoder_->decode(h, bytes, p.stamp_ns, begin, b, current_.points, stats_.drops);
       const std::int64_t cut_ns = p.stamp_ns + decoder_->block_offset_ns(h.return_mode, b);
       close_sweep(cut_ns, false);

@@ -13,21 +13,10 @@ namespace fs = std::filesystem;
 
 namespace {
 
-struct Run {
-  int status;
-  std::string out;
-};
+using Run = pceslam::test::CommandResult;
 
 Run run(const std::string& args) {
-  const std::string cmd = std::string(PCESLAM_BINARY_DIR) + "/tools/decode/pceslam-decode " + args + " 2>&1";
-  FILE* p = popen(cmd.c_str(), "r");
-  REQUIRE(p != nullptr);
-  std::string out;
-  char buf[4096];
-  std::size_t n = 0;
-  while ((n = fread(buf, 1, sizeof buf, p)) > 0) out.append(buf, n);
-  const int rc = pclose(p);
-  return {WEXITSTATUS(rc), out};
+  return pceslam::test::run_command(std::string(PCESLAM_BINARY_DIR) + "/tools/decode/pceslam-decode " + args);
 }
 
 }  // namespace

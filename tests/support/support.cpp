@@ -3,7 +3,10 @@
 #include <openssl/evp.h>
 
 #include <catch2/catch.hpp>
+#include <sys/wait.h>
+
 #include <cmath>
+#include <cstdio>
 #include <fstream>
 
 #include "pceslam/drivers/packet_writer.hpp"
@@ -109,6 +112,25 @@ std::vector<drv::Datagram> synthetic_vlp16(std::size_t packets, double rpm, std:
     d.receive_ns = 1'700'000'000'000'000'000LL + static_cast<std::int64_t>(t0 * 1000.0);
   }
   return out;
+}
+
+CommandResult run_command(const std::string& command) {
+  CommandResult r;
+  FILE* p = popen((command + " 2>&1").c_str(), "r");
+  if (p == nullptr) return r;
+  char buf[4096];
+  std::size_t n = 0;
+  while ((n = fread(buf, 1, sizeof buf, p)) > 0) r.out.append(buf, n);
+  const int rc = pclose(p);
+  r.status = WIFEXITED(rc) ? WEXITSTATUS(rc) : -1;
+  return r;
+}
+
+std::filesystem::path scratch_dir(const std::string& name) {
+  const auto dir = std::filesystem::path(PCESLAM_BINARY_DIR) / "test-scratch" / name;
+  std::filesystem::remove_all(dir);
+  std::filesystem::create_directories(dir);
+  return dir;
 }
 
 }  // namespace pceslam::test

@@ -36,4 +36,14 @@ Decoded decode_datagrams(const std::vector<drivers::Datagram>& datagrams, const 
 std::vector<drivers::Datagram> synthetic_vlp16(std::size_t packets, double rpm, std::uint32_t first_stamp_us,
                                                std::uint16_t raw = 5000, double start_azimuth_deg = 10.0);
 
+/// Runs a shell command (stderr folded into stdout); its exit status and output.
+struct CommandResult {
+  int status = -1;
+  std::string out;
+};
+CommandResult run_command(const std::string& command);
+
+/// A fresh empty directory under the build tree's test scratch area, named after `name`.
+std::filesystem::path scratch_dir(const std::string& name);
+
 }  // namespace pceslam::test

@@ -61,7 +61,14 @@ int main(int argc, char** argv) {
   nlohmann::json sweeps = nlohmann::json::array();
   std::uint64_t points = 0, min_points = UINT64_MAX, max_points = 0, n_sweeps = 0;
   drv::Sweep s;
+  drv::GpsFix fix;
+  std::uint64_t fixes_received = 0;
+  // Fixes are taken as they come: their queue drops the newest when full (GPS never stalls the driver).
+  const auto drain_fixes = [&] {
+    while (driver.next_fix(fix)) ++fixes_received;
+  };
   while (!driver.finished()) {
+    drain_fixes();
     if (!driver.next_sweep(s, std::chrono::milliseconds(100))) continue;
     ++n_sweeps;
     points += s.points.size();
@@ -93,7 +100,9 @@ int main(int argc, char** argv) {
       drv::write_sweep_pcd(std::filesystem::path(pcd_dir) / name, s);
     }
   }
+  drain_fixes();
   driver.stop();
+  drain_fixes();
   const drv::DriverStats st = driver.stats();
   const drv::SourceStats src = driver.source_stats();
 

@@ -46,6 +46,10 @@ struct DriverStats {
   DropCounters drops;
 };
 
+/// The sweep cut rule: true when going from block azimuth `from_cdeg` to the next block's
+/// `to_cdeg` (0.01 degree, forward rotation) passes `cut_cdeg`, i.e. from < cut <= to on the circle.
+[[nodiscard]] bool crosses_azimuth(std::uint16_t from_cdeg, std::uint16_t to_cdeg, std::uint16_t cut_cdeg) noexcept;
+
 /// Orders data packets by stamp (a small reorder window), drops duplicates and late ones,
 /// counts gaps, decodes them and cuts sweeps at the configured azimuth. Single-threaded:
 /// one owner pushes and receives the callbacks on its own thread.
@@ -79,7 +83,6 @@ class SweepAssembler {
   void process(const Pending& p);
   void close_sweep(std::int64_t end_ns, bool partial);
   void start_sweep(std::int64_t start_ns, bool partial);
-  [[nodiscard]] bool crosses_cut(std::uint16_t from_cdeg, std::uint16_t to_cdeg) const noexcept;
   [[nodiscard]] bool accept_stamp(std::int64_t t_ns);
   void update_rpm_estimate(const DataPacketHeader& h);
 

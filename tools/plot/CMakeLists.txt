@@ -1,0 +1,5 @@
+add_library(pceslam_plot STATIC src/image.cpp)
+add_library(pceslam::plot ALIAS pceslam_plot)
+target_include_directories(pceslam_plot PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
+target_link_libraries(pceslam_plot PRIVATE PNG::PNG)
+pceslam_warnings(pceslam_plot)

@@ -1,0 +1,118 @@
+#pragma once
+/// Every parameter of a simulated drive, with its default, unit and range. scenario.yaml is
+/// this struct written out; a run is reproduced from it byte for byte (`--config`).
+#include <cstdint>
+#include <filesystem>
+#include <optional>
+#include <string>
+#include <string_view>
+#include <utility>
+#include <vector>
+
+namespace pceslam::sim {
+
+/// Scenario names the simulator builds.
+[[nodiscard]] const std::vector<std::string>& scenario_names();
+
+struct RouteConfig {
+  double length_m = 1000.0;           ///< target route length (scales the world's grid)
+  double max_speed_mps = 15.0;        ///< speed limit on straights; 0 = the sensor stands still
+  double lateral_accel_mps2 = 2.5;    ///< sets the speed in curves: v = sqrt(a r)
+  double accel_mps2 = 1.5;            ///< longitudinal acceleration
+  double decel_mps2 = 2.0;            ///< braking
+  double corner_radius_m = 9.0;       ///< radius of the turns at junctions
+  std::int64_t stop_every = 3;        ///< stop at every n-th junction passed (0 = never)
+  double stop_duration_s = 3.0;       ///< standing time at each stop
+};
+
+struct WorldConfig {
+  std::int64_t traffic = 4;           ///< moving vehicles
+  double parked_cars = 0.6;           ///< fraction of kerb places taken by parked cars
+  double trees = 0.5;                 ///< fraction of pavement places with a tree
+  double terrain_slope_m = 1.5;       ///< amplitude of the gentle slopes (wavelengths 150-400 m)
+  double terrain_bump_m = 0.04;       ///< amplitude of the road bumps (wavelengths 6-15 m)
+  double tunnel_length_m = 500.0;     ///< tunnel scenario: length of the featureless tube
+};
+
+struct SensorConfig {
+  std::string model = "vlp16";        ///< vlp16 or vlp16-hires
+  double rpm = 600.0;                 ///< 300 to 1200
+  std::string return_mode = "strongest";  ///< strongest, last or dual
+  double range_noise_m = 0.02;        ///< sigma of the range noise
+  double dropout = 0.002;             ///< probability that a return is lost
+  double max_range_m = 100.0;         ///< no return beyond
+  double mount_height_m = 1.9;        ///< sensor origin above the ground
+  double beam_divergence_deg = 0.17;  ///< beam width: returns split on edges it straddles (3 mrad)
+  double cut_azimuth_deg = 0.0;       ///< where a sweep starts (as the driver cuts it) in groundtruth.tum
+  double start_azimuth_deg = -1.0;    ///< rotor azimuth at the start; < 0 = drawn from the seed
+};
+
+struct GpsConfig {
+  bool enabled = true;                ///< position packets carry NMEA at all
+  double origin_lat_deg = 48.137154;  ///< geodetic origin of the world frame (x east, y north, z up)
+  double origin_lon_deg = 11.576124;
+  double origin_alt_m = 520.0;        ///< ellipsoidal height of the origin
+  double sigma_h_m = 1.5;             ///< horizontal error sigma, per axis (east, north)
+  double sigma_v_m = 3.0;             ///< vertical error sigma
+  double drift_tau_s = 60.0;          ///< correlation time of the slow drift
+  double white_fraction = 0.2;        ///< share of the variance that is white (the rest drifts)
+  double rate_hz = 1.0;               ///< fixes per second (1, 2, 5 or 10)
+  std::string outages;                ///< extra outages "t0-t1,t2-t3" in seconds from the start
+  double reacquire_s = 3.0;           ///< after leaving a covered area, seconds until the next fix
+  double uere_m = 1.0;                ///< user equivalent range error: HDOP = sigma_h / uere
+  std::int64_t position_every = 14;   ///< one position packet per this many data packets (VLP-16 manual 8.2.2)
+};
+
+struct NetworkConfig {
+  std::int64_t data_port = 2368;
+  std::int64_t position_port = 8308;
+  double latency_us = 150.0;          ///< from the packet's last firing to the capture stamp
+};
+
+struct SimConfig {
+  std::string scenario = "urban-loop";
+  std::uint64_t seed = 1;
+  std::string start_time = "2026-06-01T10:00:00Z";  ///< UTC of the first firing (ISO 8601)
+  double duration_s = 0.0;            ///< 0 = one pass of the route; else cut or extended (standing)
+  RouteConfig route;
+  WorldConfig world;
+  SensorConfig sensor;
+  GpsConfig gps;
+  NetworkConfig network;
+};
+
+/// The defaults of a scenario; nullopt when the name is unknown.
+[[nodiscard]] std::optional<SimConfig> scenario_defaults(std::string_view name);
+
+/// One settable parameter: its dotted key ("sensor.rpm"), what it is, and its range.
+struct ParamInfo {
+  std::string key;
+  std::string doc;
+  std::string type;  ///< "float", "int", "bool", "string"
+};
+[[nodiscard]] std::vector<ParamInfo> parameters();
+
+/// Sets one parameter from text. Returns an error message (naming the key and the reason) or nullopt.
+[[nodiscard]] std::optional<std::string> set_parameter(SimConfig& config, std::string_view key, std::string_view value);
+
+/// Checks ranges and combinations; returns the problems (empty when the configuration is valid).
+[[nodiscard]] std::vector<std::string> validate(const SimConfig& config);
+
+/// The configuration as YAML with one comment per key.
+[[nodiscard]] std::string to_yaml(const SimConfig& config);
+
+/// Reads a YAML file written by to_yaml() (or by hand): the scenario's defaults first, then
+/// every key in the file. Errors name the file, the line and the reason.
+struct LoadResult {
+  std::optional<SimConfig> config;
+  std::string error;
+};
+[[nodiscard]] LoadResult load_yaml(const std::filesystem::path& path);
+
+/// start_time as ns since the Unix epoch; nullopt when it is not "YYYY-MM-DDThh:mm:ss[.f]Z".
+[[nodiscard]] std::optional<std::int64_t> parse_utc(std::string_view iso);
+
+/// Parses "t0-t1,t2-t3" (seconds); nullopt when malformed.
+[[nodiscard]] std::optional<std::vector<std::pair<double, double>>> parse_intervals(std::string_view text);
+
+}  // namespace pceslam::sim

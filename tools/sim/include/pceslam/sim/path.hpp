@@ -1,0 +1,99 @@
+#pragma once
+/// Routes: polylines with circular turns, a speed profile over them, and the sensor pose on
+/// the terrain at any time.
+#include <cstdint>
+#include <vector>
+
+#include <Eigen/Core>
+#include <Eigen/Geometry>
+
+#include "pceslam/sim/terrain.hpp"
+
+namespace pceslam::sim {
+
+/// A point on a path: position, heading (radians, counter-clockwise from +x) and signed curvature.
+struct PathState {
+  Eigen::Vector2d position = Eigen::Vector2d::Zero();
+  double heading = 0.0;
+  double curvature = 0.0;
+};
+
+/// Straight segments joined by circular arcs of a given radius (smaller where a segment is short).
+/// A closed path starts and ends in the middle of its first segment.
+class Path {
+ public:
+  Path() = default;
+  Path(const std::vector<Eigen::Vector2d>& vertices, bool closed, double corner_radius);
+  [[nodiscard]] double length() const noexcept { return length_; }
+  [[nodiscard]] bool closed() const noexcept { return closed_; }
+  /// State at arc length s (clamped to the path; wraps on a closed path).
+  [[nodiscard]] PathState at(double s) const noexcept;
+  /// Arc length of the path point nearest to `p` (sampled every 0.25 m) and its distance.
+  [[nodiscard]] std::pair<double, double> project(const Eigen::Vector2d& p) const;
+  /// The same route moved `offset` metres to its right (a lane); mitred at the vertices.
+  [[nodiscard]] static std::vector<Eigen::Vector2d> offset_right(const std::vector<Eigen::Vector2d>& vertices,
+                                                                 bool closed, double offset);
+
+ private:
+  struct Piece {
+    double s0 = 0, length = 0;
+    Eigen::Vector2d start = Eigen::Vector2d::Zero();
+    double heading0 = 0;   ///< at the start
+    double curvature = 0;  ///< 0 for a line, +-1/r for an arc (+ = left turn)
+  };
+  std::vector<Piece> pieces_;
+  double length_ = 0;
+  bool closed_ = false;
+};
+
+/// A rigid pose: position and orientation (T_world_body).
+struct Pose {
+  Eigen::Vector3d p = Eigen::Vector3d::Zero();
+  Eigen::Quaterniond q = Eigen::Quaterniond::Identity();
+  [[nodiscard]] Eigen::Isometry3d iso() const {
+    Eigen::Isometry3d t = Eigen::Isometry3d::Identity();
+    t.linear() = q.toRotationMatrix();
+    t.translation() = p;
+    return t;
+  }
+};
+
+/// Position and orientation in between two poses (linear, spherical-linear).
+[[nodiscard]] Pose interpolate(const Pose& a, const Pose& b, double f) noexcept;
+
+/// The body of a car resting on the terrain at a path state: yaw from the heading, pitch and roll
+/// from the ground under its four wheels; `height` above the ground along the body's z axis.
+[[nodiscard]] Pose pose_on_terrain(const PathState& st, const Terrain& terrain, double height);
+
+/// Speed limits along a route.
+struct DriveLimits {
+  double max_speed = 15.0, lateral_accel = 2.5, accel = 1.5, decel = 2.0;
+};
+
+/// A stop: arc length where the vehicle halts and for how long.
+struct Stop {
+  double s = 0, duration = 0;
+};
+
+/// A vehicle driving a path once: standing at the start, accelerating, obeying the speed limits
+/// and the stops, and standing at the end.
+class Trajectory {
+ public:
+  Trajectory(Path path, const DriveLimits& limits, std::vector<Stop> stops);
+  [[nodiscard]] double duration() const noexcept { return times_.empty() ? 0.0 : times_.back(); }
+  [[nodiscard]] const Path& path() const noexcept { return path_; }
+  /// Arc length and speed at time t (s from the start); before 0 and after the end it stands.
+  [[nodiscard]] std::pair<double, double> travel(double t) const noexcept;
+  [[nodiscard]] PathState state(double t) const noexcept { return path_.at(travel(t).first); }
+  [[nodiscard]] const std::vector<Stop>& stops() const noexcept { return stops_; }
+
+ private:
+  Path path_;
+  std::vector<Stop> stops_;
+  double ds_ = 0.2;
+  std::vector<double> v_;       ///< speed at each node
+  std::vector<double> times_;   ///< departure time from each node (dwell included)
+  std::vector<double> arrive_;  ///< arrival time at each node
+};
+
+}  // namespace pceslam::sim

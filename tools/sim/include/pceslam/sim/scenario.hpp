@@ -1,0 +1,36 @@
+#pragma once
+/// The procedural scenarios: a world and the route through it.
+#include <memory>
+#include <string>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "pceslam/sim/config.hpp"
+#include "pceslam/sim/path.hpp"
+#include "pceslam/sim/world.hpp"
+
+namespace pceslam::sim {
+
+/// An axis-aligned area without sky view (GPS lost inside).
+struct CoveredArea {
+  Eigen::Vector2d min, max;
+  [[nodiscard]] bool contains(const Eigen::Vector2d& p) const noexcept {
+    return p.x() >= min.x() && p.x() <= max.x() && p.y() >= min.y() && p.y() <= max.y();
+  }
+};
+
+struct Scenario {
+  std::unique_ptr<World> world;
+  Path route;
+  std::vector<Stop> stops;
+  DriveLimits limits;
+  std::vector<CoveredArea> covered;
+  std::string description;
+};
+
+/// Builds the world and route of `config.scenario` from `config.seed`. Throws std::invalid_argument
+/// when the parameters do not make a valid world (naming the parameter).
+[[nodiscard]] Scenario build_scenario(const SimConfig& config);
+
+}  // namespace pceslam::sim

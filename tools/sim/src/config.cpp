@@ -1,0 +1,410 @@
+#include "pceslam/sim/config.hpp"
+
+#include <yaml-cpp/yaml.h>
+
+#include <charconv>
+#include <cmath>
+#include <cstdio>
+#include <ctime>
+#include <functional>
+#include <sstream>
+#include <variant>
+
+namespace pceslam::sim {
+namespace {
+
+template <class T>
+using Ref = T& (*)(SimConfig&);
+using AnyRef = std::variant<Ref<double>, Ref<std::int64_t>, Ref<std::uint64_t>, Ref<bool>, Ref<std::string>>;
+
+struct Entry {
+  const char* key;
+  const char* doc;
+  AnyRef ref;
+  double lo = -1e300;
+  double hi = 1e300;
+  std::vector<std::string> choices{};
+};
+
+// clang-format off
+const std::vector<Entry>& table() {
+  static const std::vector<Entry> t{
+    {"scenario", "world and route: urban-loop, parking, tunnel, repeated-streets, demo",
+     +[](SimConfig& c) -> std::string& { return c.scenario; }, 0, 0, scenario_names()},
+    {"seed", "seed of every random choice (world, traffic, noise); same seed, same bytes",
+     +[](SimConfig& c) -> std::uint64_t& { return c.seed; }},
+    {"start_time", "UTC of the first firing, ISO 8601",
+     +[](SimConfig& c) -> std::string& { return c.start_time; }},
+    {"duration_s", "seconds of data; 0 = one pass of the route, longer = standing at the end",
+     +[](SimConfig& c) -> double& { return c.duration_s; }, 0, 86400},
+    {"route.length_m", "target route length in metres (scales the world)",
+     +[](SimConfig& c) -> double& { return c.route.length_m; }, 50, 100000},
+    {"route.max_speed_mps", "speed limit on straights in m/s; 0 = the sensor stands still",
+     +[](SimConfig& c) -> double& { return c.route.max_speed_mps; }, 0, 40},
+    {"route.lateral_accel_mps2", "lateral acceleration in curves, m/s^2",
+     +[](SimConfig& c) -> double& { return c.route.lateral_accel_mps2; }, 0.2, 8},
+    {"route.accel_mps2", "longitudinal acceleration, m/s^2",
+     +[](SimConfig& c) -> double& { return c.route.accel_mps2; }, 0.1, 5},
+    {"route.decel_mps2", "braking, m/s^2",
+     +[](SimConfig& c) -> double& { return c.route.decel_mps2; }, 0.1, 8},
+    {"route.corner_radius_m", "radius of the turns, m",
+     +[](SimConfig& c) -> double& { return c.route.corner_radius_m; }, 2, 100},
+    {"route.stop_every", "stop at every n-th junction passed (0 = never)",
+     +[](SimConfig& c) -> std::int64_t& { return c.route.stop_every; }, 0, 1000},
+    {"route.stop_duration_s", "standing time at a stop, s",
+     +[](SimConfig& c) -> double& { return c.route.stop_duration_s; }, 0, 600},
+    {"world.traffic", "moving vehicles",
+     +[](SimConfig& c) -> std::int64_t& { return c.world.traffic; }, 0, 200},
+    {"world.parked_cars", "fraction of kerb places with a parked car",
+     +[](SimConfig& c) -> double& { return c.world.parked_cars; }, 0, 1},
+    {"world.trees", "fraction of pavement places with a tree",
+     +[](SimConfig& c) -> double& { return c.world.trees; }, 0, 1},
+    {"world.terrain_slope_m", "amplitude of the gentle slopes, m",
+     +[](SimConfig& c) -> double& { return c.world.terrain_slope_m; }, 0, 20},
+    {"world.terrain_bump_m", "amplitude of the road bumps, m",
+     +[](SimConfig& c) -> double& { return c.world.terrain_bump_m; }, 0, 0.5},
+    {"world.tunnel_length_m", "tunnel scenario: length of the tunnel, m",
+     +[](SimConfig& c) -> double& { return c.world.tunnel_length_m; }, 50, 5000},
+    {"sensor.model", "vlp16 or vlp16-hires",
+     +[](SimConfig& c) -> std::string& { return c.sensor.model; }, 0, 0, {"vlp16", "vlp16-hires"}},
+    {"sensor.rpm", "rotation rate, 300 to 1200 rpm",
+     +[](SimConfig& c) -> double& { return c.sensor.rpm; }, 300, 1200},
+    {"sensor.return_mode", "strongest, last or dual",
+     +[](SimConfig& c) -> std::string& { return c.sensor.return_mode; }, 0, 0, {"strongest", "last", "dual"}},
+    {"sensor.range_noise_m", "sigma of the range noise, m",
+     +[](SimConfig& c) -> double& { return c.sensor.range_noise_m; }, 0, 1},
+    {"sensor.dropout", "probability that a return is lost",
+     +[](SimConfig& c) -> double& { return c.sensor.dropout; }, 0, 1},
+    {"sensor.max_range_m", "no return beyond this range, m",
+     +[](SimConfig& c) -> double& { return c.sensor.max_range_m; }, 1, 130},
+    {"sensor.mount_height_m", "sensor origin above the ground, m",
+     +[](SimConfig& c) -> double& { return c.sensor.mount_height_m; }, 0.3, 5},
+    {"sensor.beam_divergence_deg", "beam width; an edge inside it gives two returns, degrees",
+     +[](SimConfig& c) -> double& { return c.sensor.beam_divergence_deg; }, 0, 2},
+    {"sensor.cut_azimuth_deg", "azimuth where a sweep starts (as the driver cuts), degrees",
+     +[](SimConfig& c) -> double& { return c.sensor.cut_azimuth_deg; }, 0, 359.99},
+    {"sensor.start_azimuth_deg", "rotor azimuth at the start, degrees; < 0 = from the seed",
+     +[](SimConfig& c) -> double& { return c.sensor.start_azimuth_deg; }, -1, 359.99},
+    {"gps.enabled", "position packets carry NMEA sentences",
+     +[](SimConfig& c) -> bool& { return c.gps.enabled; }},
+    {"gps.origin_lat_deg", "latitude of the world origin, degrees",
+     +[](SimConfig& c) -> double& { return c.gps.origin_lat_deg; }, -85, 85},
+    {"gps.origin_lon_deg", "longitude of the world origin, degrees",
+     +[](SimConfig& c) -> double& { return c.gps.origin_lon_deg; }, -180, 180},
+    {"gps.origin_alt_m", "ellipsoidal height of the world origin, m",
+     +[](SimConfig& c) -> double& { return c.gps.origin_alt_m; }, -500, 9000},
+    {"gps.sigma_h_m", "horizontal error sigma per axis, m",
+     +[](SimConfig& c) -> double& { return c.gps.sigma_h_m; }, 0, 100},
+    {"gps.sigma_v_m", "vertical error sigma, m",
+     +[](SimConfig& c) -> double& { return c.gps.sigma_v_m; }, 0, 200},
+    {"gps.drift_tau_s", "correlation time of the drift, s",
+     +[](SimConfig& c) -> double& { return c.gps.drift_tau_s; }, 0.1, 36000},
+    {"gps.white_fraction", "share of the error variance that is white noise",
+     +[](SimConfig& c) -> double& { return c.gps.white_fraction; }, 0, 1},
+    {"gps.rate_hz", "fixes per second: 1, 2, 5 or 10",
+     +[](SimConfig& c) -> double& { return c.gps.rate_hz; }, 1, 10},
+    {"gps.outages", "extra outages, \"t0-t1,t2-t3\" in seconds from the start",
+     +[](SimConfig& c) -> std::string& { return c.gps.outages; }},
+    {"gps.reacquire_s", "seconds without a fix after leaving a covered area",
+     +[](SimConfig& c) -> double& { return c.gps.reacquire_s; }, 0, 600},
+    {"gps.uere_m", "user equivalent range error; HDOP = sigma_h / uere, m",
+     +[](SimConfig& c) -> double& { return c.gps.uere_m; }, 0.01, 100},
+    {"gps.position_every", "one position packet per this many data packets",
+     +[](SimConfig& c) -> std::int64_t& { return c.gps.position_every; }, 1, 10000},
+    {"network.data_port", "UDP port of the data packets",
+     +[](SimConfig& c) -> std::int64_t& { return c.network.data_port; }, 1, 65535},
+    {"network.position_port", "UDP port of the position packets",
+     +[](SimConfig& c) -> std::int64_t& { return c.network.position_port; }, 1, 65535},
+    {"network.latency_us", "from a packet's last firing to its capture stamp, us",
+     +[](SimConfig& c) -> double& { return c.network.latency_us; }, 0, 1e6},
+  };
+  return t;
+}
+// clang-format on
+
+const Entry* find(std::string_view key) {
+  for (const auto& e : table()) {
+    if (key == e.key) return &e;
+  }
+  return nullptr;
+}
+
+std::string format_double(double v) {
+  char buf[64];
+  const auto r = std::to_chars(buf, buf + sizeof buf, v);
+  std::string s(buf, r.ptr);
+  if (s.find_first_of(".eEn") == std::string::npos) s += ".0";
+  return s;
+}
+
+std::string quote(const std::string& s) {
+  std::string out = "\"";
+  for (char c : s) {
+    if (c == '"' || c == '\\') out += '\\';
+    out += c;
+  }
+  return out + "\"";
+}
+
+std::string value_text(const Entry& e, SimConfig& c) {
+  return std::visit(
+      [&](auto ref) -> std::string {
+        auto& v = ref(c);
+        using T = std::decay_t<decltype(v)>;
+        if constexpr (std::is_same_v<T, double>) return format_double(v);
+        else if constexpr (std::is_same_v<T, bool>) return v ? "true" : "false";
+        else if constexpr (std::is_same_v<T, std::string>) return quote(v);
+        else return std::to_string(v);
+      },
+      e.ref);
+}
+
+template <class T>
+bool parse_number(std::string_view text, T& out) {
+  const char* b = text.data();
+  const char* e = text.data() + text.size();
+  const auto r = std::from_chars(b, e, out);
+  return r.ec == std::errc{} && r.ptr == e;
+}
+
+}  // namespace
+
+const std::vector<std::string>& scenario_names() {
+  static const std::vector<std::string> names{"urban-loop", "parking", "tunnel", "repeated-streets", "demo"};
+  return names;
+}
+
+std::optional<SimConfig> scenario_defaults(std::string_view name) {
+  SimConfig c;
+  c.scenario = std::string(name);
+  if (name == "urban-loop") {
+    return c;
+  }
+  if (name == "parking") {
+    c.route.length_m = 540.0;
+    c.route.max_speed_mps = 3.0;
+    c.route.lateral_accel_mps2 = 1.5;
+    c.route.corner_radius_m = 4.5;
+    c.route.stop_every = 4;
+    c.route.stop_duration_s = 2.0;
+    c.world.traffic = 2;
+    c.world.parked_cars = 0.7;
+    c.world.terrain_slope_m = 0.4;
+    c.world.terrain_bump_m = 0.02;
+    return c;
+  }
+  if (name == "tunnel") {
+    c.route.stop_every = 0;
+    c.route.max_speed_mps = 14.0;
+    c.world.traffic = 2;
+    return c;
+  }
+  if (name == "repeated-streets") {
+    c.route.length_m = 1500.0;
+    c.route.stop_every = 4;
+    return c;
+  }
+  if (name == "demo") {
+    c.route.length_m = 360.0;
+    c.route.max_speed_mps = 10.0;
+    c.route.stop_every = 2;
+    c.world.traffic = 2;
+    c.duration_s = 60.0;
+    return c;
+  }
+  return std::nullopt;
+}
+
+std::vector<ParamInfo> parameters() {
+  std::vector<ParamInfo> out;
+  for (const auto& e : table()) {
+    static constexpr const char* kNames[] = {"float", "int", "int", "bool", "string"};
+    out.push_back({e.key, e.doc, kNames[e.ref.index()]});
+  }
+  return out;
+}
+
+std::optional<std::string> set_parameter(SimConfig& config, std::string_view key, std::string_view value) {
+  const Entry* e = find(key);
+  if (!e) return "unknown key '" + std::string(key) + "'";
+  const std::string k(key), v(value);
+  return std::visit(
+      [&](auto ref) -> std::optional<std::string> {
+        auto& dst = ref(config);
+        using T = std::decay_t<decltype(dst)>;
+        if constexpr (std::is_same_v<T, std::string>) {
+          if (!e->choices.empty()) {
+            bool known = false;
+            std::string list;
+            for (const auto& ch : e->choices) {
+              known = known || ch == v;
+              list += (list.empty() ? "" : ", ") + ch;
+            }
+            if (!known) return k + ": '" + v + "' is not one of " + list;
+          }
+          dst = v;
+          return std::nullopt;
+        } else if constexpr (std::is_same_v<T, bool>) {
+          if (v == "true" || v == "yes" || v == "on" || v == "1") dst = true;
+          else if (v == "false" || v == "no" || v == "off" || v == "0") dst = false;
+          else return k + ": '" + v + "' is not a boolean (true or false)";
+          return std::nullopt;
+        } else {
+          T parsed{};
+          if (!parse_number(value, parsed) || (std::is_same_v<T, double> && !std::isfinite(static_cast<double>(parsed)))) {
+            return k + ": '" + v + "' is not " + (std::is_same_v<T, double> ? "a number" : "an integer");
+          }
+          const double d = static_cast<double>(parsed);
+          if (d < e->lo || d > e->hi) {
+            return k + ": " + v + " is outside [" + format_double(e->lo) + ", " + format_double(e->hi) + "]";
+          }
+          dst = parsed;
+          return std::nullopt;
+        }
+      },
+      e->ref);
+}
+
+std::vector<std::string> validate(const SimConfig& c) {
+  std::vector<std::string> errors;
+  if (!scenario_defaults(c.scenario)) errors.push_back("scenario: unknown '" + c.scenario + "'");
+  if (!parse_utc(c.start_time)) errors.push_back("start_time: '" + c.start_time + "' is not YYYY-MM-DDThh:mm:ss[.fff]Z");
+  if (!parse_intervals(c.gps.outages)) errors.push_back("gps.outages: '" + c.gps.outages + "' is not \"t0-t1,t2-t3\" with t0 < t1");
+  const double r = c.gps.rate_hz;
+  if (r != 1.0 && r != 2.0 && r != 5.0 && r != 10.0) errors.push_back("gps.rate_hz: must be 1, 2, 5 or 10");
+  if (c.network.data_port == c.network.position_port) errors.push_back("network: data_port and position_port are equal");
+  // Ranges again: a config built in code bypasses set_parameter().
+  SimConfig copy = c;
+  for (const auto& e : table()) {
+    const std::string text = value_text(e, copy);
+    const std::string raw = e.ref.index() == 4 ? text.substr(1, text.size() - 2) : text;
+    if (e.ref.index() == 4 && e.choices.empty()) continue;
+    SimConfig probe = c;
+    if (auto err = set_parameter(probe, e.key, raw)) errors.push_back(*err);
+  }
+  return errors;
+}
+
+std::string to_yaml(const SimConfig& config) {
+  SimConfig c = config;
+  std::ostringstream out;
+  out << "# pceslam-sim: every parameter of this drive. Reproduce it with\n"
+         "#   pceslam-sim --config scenario.yaml --out DIR\n";
+  std::string section;
+  for (const auto& e : table()) {
+    const std::string key = e.key;
+    const auto dot = key.find('.');
+    const std::string sec = dot == std::string::npos ? "" : key.substr(0, dot);
+    const std::string name = dot == std::string::npos ? key : key.substr(dot + 1);
+    if (sec != section && !sec.empty()) out << sec << ":\n";
+    section = sec;
+    out << (sec.empty() ? "" : "  ") << name << ": " << value_text(e, c) << "  # " << e.doc << "\n";
+  }
+  return out.str();
+}
+
+namespace {
+
+std::optional<std::string> apply_node(SimConfig& c, const YAML::Node& node, const std::string& prefix,
+                                      const std::string& file) {
+  for (const auto& kv : node) {
+    const std::string where = file + ":" + std::to_string(kv.first.Mark().line + 1);
+    const std::string key = prefix + kv.first.as<std::string>();
+    if (kv.second.IsMap()) {
+      if (auto err = apply_node(c, kv.second, key + ".", file)) return err;
+      continue;
+    }
+    if (!kv.second.IsScalar()) return where + ": " + key + ": expected a value";
+    if (auto err = set_parameter(c, key, kv.second.Scalar())) return where + ": " + *err;
+  }
+  return std::nullopt;
+}
+
+}  // namespace
+
+LoadResult load_yaml(const std::filesystem::path& path) {
+  LoadResult out;
+  YAML::Node root;
+  try {
+    root = YAML::LoadFile(path.string());
+  } catch (const YAML::BadFile&) {
+    out.error = path.string() + ": cannot be read";
+    return out;
+  } catch (const YAML::Exception& ex) {
+    out.error = path.string() + ":" + std::to_string(ex.mark.line + 1) + ": " + ex.msg;
+    return out;
+  }
+  if (!root.IsMap()) {
+    out.error = path.string() + ": expected a mapping of parameters";
+    return out;
+  }
+  std::string name = "urban-loop";
+  if (root["scenario"] && root["scenario"].IsScalar()) name = root["scenario"].Scalar();
+  auto c = scenario_defaults(name);
+  if (!c) {
+    out.error = path.string() + ":" + std::to_string(root["scenario"].Mark().line + 1) + ": scenario: unknown '" + name + "'";
+    return out;
+  }
+  try {
+    if (auto err = apply_node(*c, root, "", path.string())) {
+      out.error = *err;
+      return out;
+    }
+  } catch (const YAML::Exception& ex) {
+    out.error = path.string() + ":" + std::to_string(ex.mark.line + 1) + ": " + ex.msg;
+    return out;
+  }
+  out.config = std::move(c);
+  return out;
+}
+
+std::optional<std::int64_t> parse_utc(std::string_view iso) {
+  int y = 0, mo = 0, d = 0, h = 0, mi = 0, s = 0, n = 0;
+  const std::string text(iso);
+  if (std::sscanf(text.c_str(), "%4d-%2d-%2dT%2d:%2d:%2d%n", &y, &mo, &d, &h, &mi, &s, &n) != 6) return std::nullopt;
+  std::size_t pos = static_cast<std::size_t>(n);
+  std::int64_t frac_ns = 0;
+  if (pos < text.size() && text[pos] == '.') {
+    std::int64_t scale = 100'000'000;
+    ++pos;
+    if (pos >= text.size() || !std::isdigit(static_cast<unsigned char>(text[pos]))) return std::nullopt;
+    while (pos < text.size() && std::isdigit(static_cast<unsigned char>(text[pos]))) {
+      frac_ns += (text[pos] - '0') * scale;
+      scale /= 10;
+      ++pos;
+    }
+  }
+  if (pos + 1 != text.size() || text[pos] != 'Z') return std::nullopt;
+  if (y < 1970 || y > 2200 || mo < 1 || mo > 12 || d < 1 || d > 31 || h > 23 || mi > 59 || s > 59) return std::nullopt;
+  std::tm tm{};
+  tm.tm_year = y - 1900;
+  tm.tm_mon = mo - 1;
+  tm.tm_mday = d;
+  tm.tm_hour = h;
+  tm.tm_min = mi;
+  tm.tm_sec = s;
+  const std::time_t t = timegm(&tm);
+  std::tm back{};
+  gmtime_r(&t, &back);
+  if (back.tm_mday != d) return std::nullopt;  // 31 April and the like
+  return static_cast<std::int64_t>(t) * 1'000'000'000 + frac_ns;
+}
+
+std::optional<std::vector<std::pair<double, double>>> parse_intervals(std::string_view text) {
+  std::vector<std::pair<double, double>> out;
+  std::size_t pos = 0;
+  while (pos < text.size()) {
+    const std::size_t comma = std::min(text.find(',', pos), text.size());
+    const std::string_view item = text.substr(pos, comma - pos);
+    const std::size_t dash = item.find('-');
+    if (dash == std::string_view::npos) return std::nullopt;
+    double a = 0, b = 0;
+    if (!parse_number(item.substr(0, dash), a) || !parse_number(item.substr(dash + 1), b)) return std::nullopt;
+    if (!(a >= 0 && b > a)) return std::nullopt;
+    out.emplace_back(a, b);
+    pos = comma + 1;
+  }
+  return out;
+}
+
+}  // namespace pceslam::sim

@@ -1,0 +1,423 @@
+#include "pceslam/sim/drive.hpp"
+
+#include <GeographicLib/LocalCartesian.hpp>
+#include <tbb/parallel_for.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <fstream>
+#include <numbers>
+#include <stdexcept>
+
+#include "pceslam/drivers/packet_writer.hpp"
+#include "pceslam/drivers/sweep_assembler.hpp"
+#include "pceslam/drivers/time_resolver.hpp"
+#include "pceslam/sim/random.hpp"
+
+namespace pceslam::sim {
+namespace drv = pceslam::drivers;
+namespace {
+
+constexpr double kDeg = std::numbers::pi / 180.0;
+constexpr double kDistanceUnit = 0.002;     // VLP-16: 2 mm per count
+constexpr double kSeparableRange = 1.0;     // two returns closer than this merge into one
+constexpr std::int64_t kSequenceNs = 55'296;
+constexpr std::int64_t kLaserNs = 2'304;
+constexpr std::uint64_t kSaltRange = 1, kSaltDrop = 2, kSaltIntensity = 3, kSaltRange2 = 4;
+
+struct Return {
+  double range = 0;
+  double reflectivity = 0;  // 0-255 before rounding
+};
+
+double reflectivity(const Hit& h, const Eigen::Vector3d& dir, double energy) {
+  const MaterialInfo& m = material_info(h.material);
+  const double c = std::clamp(-h.normal.dot(dir), 0.0, 1.0);
+  if (m.retro) return 101.0 + 154.0 * std::sqrt(c) * energy;
+  return 100.0 * m.albedo * c * energy;
+}
+
+std::uint8_t to_byte(double v, bool retro) {
+  return static_cast<std::uint8_t>(std::clamp(std::lround(v), retro ? 101L : 0L, retro ? 255L : 100L));
+}
+
+/// ddmm.mmmmmmm (or dddmm...) with the hemisphere letter, rounded once so 60' never appears.
+std::string nmea_angle(double deg, int degree_digits, char pos, char neg) {
+  const auto units = static_cast<long long>(std::llround(std::abs(deg) * 60.0 * 1e7));
+  const long long d = units / 600'000'000LL, rem = units % 600'000'000LL;
+  char buf[48];
+  std::snprintf(buf, sizeof buf, "%0*lld%02lld.%07lld,%c", degree_digits, d, rem / 10'000'000LL, rem % 10'000'000LL,
+                deg >= 0 ? pos : neg);
+  return buf;
+}
+
+std::string nmea_time(std::int64_t utc_ns) {
+  const std::int64_t day_ns = ((utc_ns % 86'400'000'000'000LL) + 86'400'000'000'000LL) % 86'400'000'000'000LL;
+  const std::int64_t cs = day_ns / 10'000'000;  // centiseconds
+  char buf[24];
+  std::snprintf(buf, sizeof buf, "%02lld%02lld%02lld.%02lld", static_cast<long long>(cs / 360000),
+                static_cast<long long>(cs / 6000 % 60), static_cast<long long>(cs / 100 % 60), static_cast<long long>(cs % 100));
+  return buf;
+}
+
+std::string nmea_date(std::int64_t utc_ns) {
+  const std::time_t t = static_cast<std::time_t>(utc_ns / 1'000'000'000);
+  std::tm tm{};
+  gmtime_r(&t, &tm);
+  char buf[40];
+  std::snprintf(buf, sizeof buf, "%02d%02d%02d", tm.tm_mday, tm.tm_mon + 1, tm.tm_year % 100);
+  return buf;
+}
+
+}  // namespace
+
+Drive::Drive(SimConfig config)
+    : config_(std::move(config)),
+      scenario_((
+          [&] {
+            const auto errors = validate(config_);
+            if (!errors.empty()) throw std::invalid_argument(errors.front());
+          }(),
+          build_scenario(config_))),
+      trajectory_(scenario_.route, scenario_.limits, scenario_.stops) {
+  model_ = config_.sensor.model == "vlp16-hires" ? drv::SensorModel::vlp16_hires : drv::SensorModel::vlp16;
+  mode_ = config_.sensor.return_mode == "dual"   ? drv::ReturnMode::dual
+          : config_.sensor.return_mode == "last" ? drv::ReturnMode::last
+                                                 : drv::ReturnMode::strongest;
+  // Packet times are whole microseconds (the stamp's unit): start on one.
+  start_ns_ = *parse_utc(config_.start_time) / 1000 * 1000;
+  period_ns_ = mode_ == drv::ReturnMode::dual ? 12 * kSequenceNs : 24 * kSequenceNs;
+  duration_s_ = config_.duration_s > 0 ? config_.duration_s : trajectory_.duration();
+  if (duration_s_ <= 0) throw std::invalid_argument("duration_s: must be set when the sensor stands still (route.max_speed_mps = 0)");
+  packet_count_ = static_cast<std::uint64_t>(duration_s_ * 1e9 / static_cast<double>(period_ns_));
+  start_azimuth_deg_ = config_.sensor.start_azimuth_deg >= 0 ? config_.sensor.start_azimuth_deg
+                                                             : Rng::child(config_.seed, 0xa21).uniform(0.0, 360.0);
+  outages_ = *parse_intervals(config_.gps.outages);
+}
+
+Pose Drive::sensor_pose(double t) const {
+  return pose_on_terrain(trajectory_.state(std::max(0.0, t)), world().terrain(), config_.sensor.mount_height_m);
+}
+
+std::int64_t Drive::packet_time_ns(std::uint64_t k) const noexcept {
+  // The nominal period is 1327.104 us; the stamp counts whole microseconds.
+  const std::int64_t nominal = start_ns_ + static_cast<std::int64_t>(k) * period_ns_;
+  return nominal / 1000 * 1000;
+}
+
+std::array<std::uint8_t, drv::kDataPacketSize> Drive::data_packet(std::uint64_t k, std::uint64_t* returns) const {
+  const drv::LaserTable& table = drv::laser_table(model_);
+  const std::uint8_t product = model_ == drv::SensorModel::vlp16_hires ? 0x24 : 0x22;
+  drv::DataPacketBuilder pb(mode_, product);
+  const std::int64_t t_ns = packet_time_ns(k);
+  pb.set_stamp(static_cast<std::uint32_t>((t_ns % drv::kNsPerHour) / 1000));
+  const double t0 = static_cast<double>(t_ns - start_ns_) * 1e-9;
+  const double period = static_cast<double>(period_ns_) * 1e-9;
+  const Pose pa = sensor_pose(t0), pb_pose = sensor_pose(t0 + period);
+  const bool dual = mode_ == drv::ReturnMode::dual;
+  const std::size_t sequences = dual ? 12 : 24;
+  const double sigma = config_.sensor.range_noise_m;
+  const double half_beam = 0.5 * config_.sensor.beam_divergence_deg;
+  const double max_range = config_.sensor.max_range_m;
+  std::uint64_t n_returns = 0;
+  std::vector<MoverBox> movers;
+  for (std::size_t q = 0; q < sequences; ++q) {
+    const std::int64_t seq_ns = static_cast<std::int64_t>(q) * kSequenceNs;
+    const double tq = t0 + static_cast<double>(seq_ns) * 1e-9;
+    // Block(s) this sequence is written to and their azimuth (at the block's first firing).
+    const std::size_t block = dual ? 2 * (q / 2) : q / 2;
+    const std::size_t channel0 = 16 * (q % 2);
+    if (q % 2 == 0) {
+      const double az = std::fmod(azimuth_deg(tq), 360.0);
+      const auto cdeg = static_cast<std::uint16_t>(std::lround(az * 100.0) % 36000);
+      pb.set_azimuth(block, cdeg);
+      if (dual) pb.set_azimuth(block + 1, cdeg);
+      // Moving vehicles where they are at this block's middle (55 us either side: < 1 mm at 15 m/s).
+      world().movers_at(tq + 55.296e-6, pa.p, max_range + 5.0, movers);
+    }
+    const Eigen::Matrix3d R = interpolate(pa, pb_pose, (tq + 18.4e-6 - t0) / period).q.toRotationMatrix();
+    // The sequence's 16 beams: centres and leading edges, each set one Embree packet.
+    const std::size_t lasers = std::min<std::size_t>(table.lasers, 16);
+    std::array<Eigen::Vector3d, 16> origins, d_centres, d_edges;
+    std::array<std::optional<Hit>, 16> centres, edges;
+    for (std::size_t l = 0; l < lasers; ++l) {
+      const double tl = tq + static_cast<double>(l) * static_cast<double>(kLaserNs) * 1e-9;
+      const Eigen::Vector3d p = pa.p + (pb_pose.p - pa.p) * ((tl - t0) / period);
+      const double el = table.elevation_deg[l] * kDeg;
+      const double az = azimuth_deg(tl) * kDeg;
+      origins[l] = p + R * Eigen::Vector3d(0, 0, table.vertical_offset_m[l]);
+      auto ray_dir = [&](double a) {
+        return Eigen::Vector3d(std::cos(el) * std::cos(a), -std::cos(el) * std::sin(a), std::sin(el));
+      };
+      d_centres[l] = R * ray_dir(az);
+      d_edges[l] = R * ray_dir(az + half_beam * kDeg);
+    }
+    world().cast16(origins.data(), d_centres.data(), lasers, max_range + 1.0, movers, centres.data());
+    if (half_beam > 0) world().cast16(origins.data(), d_edges.data(), lasers, max_range + 1.0, movers, edges.data());
+    for (std::size_t l = 0; l < lasers; ++l) {
+      const Eigen::Vector3d& d_centre = d_centres[l];
+      const std::size_t channel = channel0 + l;
+      const std::uint64_t ray = block * 32 + channel;
+      // The beam's centre and its leading edge: an edge between them splits the energy in two returns.
+      const auto& h1 = centres[l];
+      const auto& h2 = half_beam > 0 ? edges[l] : centres[l];
+      std::array<Return, 2> ret{};
+      std::array<bool, 2> retro{};
+      std::size_t n = 0;
+      if (h1 && h2 && std::abs(h1->distance - h2->distance) < kSeparableRange) {
+        ret[n] = {h1->distance, reflectivity(*h1, d_centre, 1.0)};
+        retro[n++] = material_info(h1->material).retro;
+      } else {
+        for (const auto* h : {&h1, &h2}) {
+          if (*h) {
+            ret[n] = {(*h)->distance, reflectivity(**h, d_centre, 0.5)};
+            retro[n++] = material_info((*h)->material).retro;
+          }
+        }
+      }
+      // Noise, dropout and quantisation per return.
+      std::array<std::uint16_t, 2> raw{};
+      std::array<std::uint8_t, 2> refl{};
+      for (std::size_t i = 0; i < n; ++i) {
+        const std::uint64_t salt = i == 0 ? kSaltRange : kSaltRange2;
+        double r = ret[i].range;
+        if (sigma > 0) r += sigma * normal_from(hash_keys(config_.seed, k, ray, salt), hash_keys(config_.seed, k, ray, salt + 16));
+        const bool lost = unit_double(hash_keys(config_.seed, k, ray, kSaltDrop + 32 * i)) < config_.sensor.dropout;
+        if (lost || r <= 0.0 || r > max_range) continue;
+        raw[i] = static_cast<std::uint16_t>(std::min(65535L, std::lround(r / kDistanceUnit)));
+        const double jitter = 2.0 * (unit_double(hash_keys(config_.seed, k, ray, kSaltIntensity + 32 * i)) - 0.5);
+        refl[i] = to_byte(ret[i].reflectivity + jitter, retro[i]);
+      }
+      // What the return mode reports (VLP-16 manual 9.3.1.4): last = farthest; strongest = brightest;
+      // dual = last in the even block, the other (or the same, when only one) in the odd block.
+      std::size_t far = 0, bright = 0;
+      if (n == 2) {
+        if (raw[0] == 0) far = bright = 1;
+        else if (raw[1] != 0) {
+          far = raw[1] > raw[0] ? 1 : 0;
+          bright = refl[1] > refl[0] ? 1 : 0;
+        }
+      }
+      if (dual) {
+        const std::size_t other = (n == 2 && raw[0] != 0 && raw[1] != 0) ? 1 - far : far;
+        pb.set_return(block, channel, raw[far], refl[far]);
+        pb.set_return(block + 1, channel, raw[other], refl[other]);
+        n_returns += static_cast<std::uint64_t>(raw[far] != 0) + static_cast<std::uint64_t>(raw[other] != 0 && other != far);
+      } else {
+        const std::size_t pick = mode_ == drv::ReturnMode::last ? far : bright;
+        pb.set_return(block, channel, raw[pick], refl[pick]);
+        n_returns += static_cast<std::uint64_t>(raw[pick] != 0);
+      }
+    }
+  }
+  if (returns) *returns = n_returns;
+  return pb.bytes();
+}
+
+std::vector<std::int64_t> Drive::sweep_starts() const {
+  std::vector<std::int64_t> out;
+  const auto cut = static_cast<std::uint16_t>(std::lround(config_.sensor.cut_azimuth_deg * 100.0) % 36000);
+  const std::size_t blocks = mode_ == drv::ReturnMode::dual ? 6 : 12;
+  std::optional<std::uint16_t> prev;
+  for (std::uint64_t k = 0; k < packet_count_; ++k) {
+    const std::int64_t t_ns = packet_time_ns(k);
+    for (std::size_t b = 0; b < blocks; ++b) {
+      const std::int64_t block_ns = t_ns + static_cast<std::int64_t>(2 * b) * kSequenceNs;
+      const double az = std::fmod(azimuth_deg(static_cast<double>(block_ns - start_ns_) * 1e-9), 360.0);
+      const auto cdeg = static_cast<std::uint16_t>(std::lround(az * 100.0) % 36000);
+      if (prev && drv::crosses_azimuth(*prev, cdeg, cut)) out.push_back(block_ns);
+      prev = cdeg;
+    }
+  }
+  return out;
+}
+
+bool Drive::gps_denied(double t) const {
+  for (const auto& [a, b] : outages_) {
+    if (t >= a && t < b) return true;
+  }
+  // Under cover now, or within reacquire_s after leaving it.
+  for (double back = 0.0; back <= config_.gps.reacquire_s + 1e-9; back += 0.1) {
+    if (t - back < 0) break;
+    const Eigen::Vector2d p = sensor_pose(t - back).p.head<2>();
+    for (const auto& c : scenario_.covered) {
+      if (c.contains(p)) return true;
+    }
+  }
+  return false;
+}
+
+std::vector<GpsEpoch> Drive::gps_epochs() const {
+  std::vector<GpsEpoch> out;
+  if (!config_.gps.enabled) return out;
+  const GpsConfig& g = config_.gps;
+  const GeographicLib::LocalCartesian enu(g.origin_lat_deg, g.origin_lon_deg, g.origin_alt_m);
+  Rng rng = Rng::child(config_.seed, 0x6e55);
+  const auto step_ns = static_cast<std::int64_t>(std::llround(1e9 / g.rate_hz));
+  std::int64_t t = (start_ns_ + step_ns - 1) / step_ns * step_ns;  // epochs on whole fractions of a second
+  const double dt = static_cast<double>(step_ns) * 1e-9;
+  const double phi = std::exp(-dt / g.drift_tau_s);
+  const double sd_h = g.sigma_h_m * std::sqrt(1.0 - g.white_fraction), sw_h = g.sigma_h_m * std::sqrt(g.white_fraction);
+  const double sd_v = g.sigma_v_m * std::sqrt(1.0 - g.white_fraction), sw_v = g.sigma_v_m * std::sqrt(g.white_fraction);
+  // Drift starts in its stationary distribution.
+  Eigen::Vector3d drift(sd_h * rng.normal(), sd_h * rng.normal(), sd_v * rng.normal());
+  const double hdop = std::clamp(g.sigma_h_m / g.uere_m, 0.5, 50.0);
+  const int sats = std::clamp(static_cast<int>(std::lround(4.0 + 8.0 / hdop)), 4, 12);
+  const char quality = g.sigma_h_m < 0.05 ? '4' : g.sigma_h_m < 0.5 ? '2' : '1';
+  const char mode = quality == '1' ? 'A' : 'D';
+  const std::int64_t end_ns = start_ns_ + static_cast<std::int64_t>(packet_count_) * period_ns_;
+  for (; t < end_ns; t += step_ns) {
+    const double ts = static_cast<double>(t - start_ns_) * 1e-9;
+    const double q = std::sqrt(1.0 - phi * phi);
+    drift = phi * drift + q * Eigen::Vector3d(sd_h * rng.normal(), sd_h * rng.normal(), sd_v * rng.normal());
+    const Eigen::Vector3d white(sw_h * rng.normal(), sw_h * rng.normal(), sw_v * rng.normal());
+    const Pose truth = sensor_pose(ts);
+    const Eigen::Vector3d measured = truth.p + drift + white;
+    // Velocity over ground from the trajectory.
+    const auto [s, v] = trajectory_.travel(ts);
+    const PathState st = trajectory_.path().at(s);
+    const double course = std::fmod(450.0 - st.heading / kDeg, 360.0);
+    const double speed_noise = std::abs(v + 0.05 * rng.normal() * (v > 0));
+    GpsEpoch e;
+    e.utc_ns = t;
+    e.fix = !gps_denied(ts);
+    enu.Reverse(measured.x(), measured.y(), measured.z(), e.lat, e.lon, e.alt);
+    char speed[64];
+    std::snprintf(speed, sizeof speed, "%.3f,%.1f", speed_noise / 0.514444, course);
+    const std::string time = nmea_time(t);
+    if (e.fix) {
+      e.rmc = drv::nmea_sentence("GPRMC," + time + ",A," + nmea_angle(e.lat, 2, 'N', 'S') + "," +
+                                 nmea_angle(e.lon, 3, 'E', 'W') + "," + speed + "," + nmea_date(t) + ",,," + mode);
+      char tail[96];
+      // No geoid model: the separation is reported as 0, so the MSL field holds the ellipsoidal height.
+      std::snprintf(tail, sizeof tail, ",%c,%02d,%.1f,%.3f,M,0.000,M,,", quality, sats, hdop, e.alt);
+      e.gga = drv::nmea_sentence("GPGGA," + time + "," + nmea_angle(e.lat, 2, 'N', 'S') + "," +
+                                 nmea_angle(e.lon, 3, 'E', 'W') + tail);
+    } else {
+      e.rmc = drv::nmea_sentence("GPRMC," + time + ",V,,,,,,," + nmea_date(t) + ",,,N");
+      e.gga = drv::nmea_sentence("GPGGA," + time + ",,,,,0,00,,,M,,M,,");
+    }
+    out.push_back(std::move(e));
+  }
+  return out;
+}
+
+RunSummary Drive::write(const std::filesystem::path& dir, const std::function<void(double, double)>& progress) const {
+  const auto wall0 = std::chrono::steady_clock::now();
+  std::filesystem::create_directories(dir);
+  RunSummary sum;
+  sum.sim_seconds = static_cast<double>(packet_count_ * static_cast<std::uint64_t>(period_ns_)) * 1e-9;
+  sum.route_length_m = scenario_.route.length();
+  sum.distance_m = trajectory_.travel(sum.sim_seconds).first;
+  sum.triangles = world().triangles();
+  {
+    std::ofstream yaml(dir / "scenario.yaml");
+    yaml << "# " << scenario_.description << "\n" << to_yaml(config_);
+    if (!yaml) throw std::runtime_error((dir / "scenario.yaml").string() + ": write failed");
+  }
+  // GPS sentences as they reach the sensor: RMC 50 ms after the epoch, GGA half an interval later.
+  const auto epochs = gps_epochs();
+  struct Sentence {
+    std::int64_t arrive_ns;
+    const std::string* text;
+  };
+  std::vector<Sentence> sentences;
+  const auto step_ns = static_cast<std::int64_t>(std::llround(1e9 / config_.gps.rate_hz));
+  for (const auto& e : epochs) {
+    sentences.push_back({e.utc_ns + 50'000'000, &e.rmc});
+    sentences.push_back({e.utc_ns + 50'000'000 + step_ns / 2, &e.gga});
+    (e.fix ? sum.fixes : sum.outage_epochs) += 1;
+  }
+  std::size_t next_sentence = 0;
+  const std::string* current = nullptr;
+  const drv::PpsStatus pps = config_.gps.enabled ? drv::PpsStatus::locked : drv::PpsStatus::absent;
+
+  drv::PcapWriter pcap(dir / "drive.pcap");
+  const auto latency_ns = static_cast<std::int64_t>(config_.network.latency_us * 1000.0);
+  constexpr std::uint64_t kChunk = 1024;
+  std::vector<std::array<std::uint8_t, drv::kDataPacketSize>> chunk(kChunk);
+  std::vector<std::uint64_t> chunk_returns(kChunk);
+  const auto every = static_cast<std::uint64_t>(config_.gps.position_every);
+  for (std::uint64_t first = 0; first < packet_count_; first += kChunk) {
+    const std::uint64_t n = std::min(kChunk, packet_count_ - first);
+    tbb::parallel_for(tbb::blocked_range<std::uint64_t>(0, n, 16), [&](const tbb::blocked_range<std::uint64_t>& r) {
+      for (std::uint64_t i = r.begin(); i < r.end(); ++i) chunk[i] = data_packet(first + i, &chunk_returns[i]);
+    });
+    for (std::uint64_t i = 0; i < n; ++i) {
+      const std::uint64_t k = first + i;
+      const std::int64_t t_ns = packet_time_ns(k);
+      if (k % every == 0) {
+        // A position packet in the middle of this data packet's firings, with the latest sentence.
+        const std::int64_t pos_ns = t_ns + period_ns_ / 2;
+        while (next_sentence < sentences.size() && sentences[next_sentence].arrive_ns <= pos_ns) {
+          current = sentences[next_sentence++].text;
+        }
+        const auto stamp = static_cast<std::uint32_t>((pos_ns % drv::kNsPerHour) / 1000);
+        const auto pkt = drv::build_position_packet(stamp, pps, current ? *current : std::string());
+        pcap.write_udp(pos_ns + latency_ns, static_cast<std::uint16_t>(config_.network.position_port), pkt);
+        ++sum.position_packets;
+      }
+      pcap.write_udp(t_ns + period_ns_ + latency_ns, static_cast<std::uint16_t>(config_.network.data_port), chunk[i]);
+      sum.returns += chunk_returns[i];
+    }
+    sum.data_packets += n;
+    sum.rays += n * (mode_ == drv::ReturnMode::dual ? 12 : 24) * 16 * (config_.sensor.beam_divergence_deg > 0 ? 2 : 1);
+    if (progress) progress(static_cast<double>(first + n) * static_cast<double>(period_ns_) * 1e-9, sum.sim_seconds);
+  }
+  pcap.flush();
+
+  // Ground truth: the pose at 100 Hz and at every sweep start; the sweeps; the geodetic path.
+  const auto starts = sweep_starts();
+  sum.sweeps = starts.size() > 1 ? starts.size() - 1 : 0;
+  std::vector<std::int64_t> times;
+  const std::int64_t end_ns = start_ns_ + static_cast<std::int64_t>(packet_count_) * period_ns_;
+  for (std::int64_t t = start_ns_; t <= end_ns; t += 10'000'000) times.push_back(t);
+  times.insert(times.end(), starts.begin(), starts.end());
+  std::sort(times.begin(), times.end());
+  times.erase(std::unique(times.begin(), times.end()), times.end());
+  auto seconds = [](std::int64_t ns) {
+    char b[32];
+    std::snprintf(b, sizeof b, "%lld.%09lld", static_cast<long long>(ns / 1'000'000'000), static_cast<long long>(ns % 1'000'000'000));
+    return std::string(b);
+  };
+  {
+    std::ofstream tum(dir / "groundtruth.tum");
+    tum << "# T_world_sensor, world = ENU at the geodetic origin of scenario.yaml; at 100 Hz and at every sweep start\n"
+           "# timestamp tx ty tz qx qy qz qw\n";
+    char line[256];
+    for (std::int64_t t : times) {
+      const Pose p = sensor_pose(static_cast<double>(t - start_ns_) * 1e-9);
+      std::snprintf(line, sizeof line, " %.6f %.6f %.6f %.9f %.9f %.9f %.9f\n", p.p.x(), p.p.y(), p.p.z(), p.q.x(), p.q.y(),
+                    p.q.z(), p.q.w());
+      tum << seconds(t) << line;
+    }
+    if (!tum) throw std::runtime_error((dir / "groundtruth.tum").string() + ": write failed");
+  }
+  {
+    std::ofstream sw(dir / "sweeps.csv");
+    sw << "index,start_s,end_s\n";
+    for (std::size_t i = 0; i + 1 < starts.size(); ++i) sw << i << "," << seconds(starts[i]) << "," << seconds(starts[i + 1]) << "\n";
+  }
+  {
+    const GpsConfig& g = config_.gps;
+    const GeographicLib::LocalCartesian enu(g.origin_lat_deg, g.origin_lon_deg, g.origin_alt_m);
+    std::ofstream geo(dir / "groundtruth_geo.csv");
+    geo << "time_s,latitude_deg,longitude_deg,altitude_m,gps_fix\n";
+    char line[160];
+    for (std::int64_t t = start_ns_; t <= end_ns; t += 10'000'000) {
+      const double ts = static_cast<double>(t - start_ns_) * 1e-9;
+      const Pose p = sensor_pose(ts);
+      double lat = 0, lon = 0, alt = 0;
+      enu.Reverse(p.p.x(), p.p.y(), p.p.z(), lat, lon, alt);
+      std::snprintf(line, sizeof line, ",%.9f,%.9f,%.4f,%d\n", lat, lon, alt, (g.enabled && !gps_denied(ts)) ? 1 : 0);
+      geo << seconds(t) << line;
+    }
+  }
+  write_overview(*this, dir / "overview.png");
+  sum.wall_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - wall0).count();
+  return sum;
+}
+
+}  // namespace pceslam::sim

@@ -1,0 +1,128 @@
+// pceslam-sim: a simulated VLP-16 drive with ground truth (README, BENCHMARK.md).
+#include <CLI/CLI.hpp>
+
+#include <unistd.h>
+
+#include <chrono>
+#include <cstdio>
+#include <exception>
+#include <iostream>
+#include <string>
+#include <vector>
+
+#include "pceslam/sim/drive.hpp"
+
+namespace sim = pceslam::sim;
+
+int main(int argc, char** argv) {
+  CLI::App app{"pceslam-sim: writes DIR/drive.pcap (a VLP-16's UDP packets), DIR/groundtruth.tum, DIR/sweeps.csv,\n"
+               "DIR/groundtruth_geo.csv, DIR/scenario.yaml and DIR/overview.png for a procedural scenario."};
+  std::string scenario, config_file, out;
+  std::uint64_t seed = 0;
+  double duration = -1.0;
+  std::vector<std::string> sets;
+  bool noise_off = false, list = false, print = false, quiet = false;
+  app.add_option("--scenario", scenario, "urban-loop, parking, tunnel, repeated-streets or demo");
+  app.add_option("--seed", seed, "seed of every random choice; the same seed gives the same bytes");
+  app.add_option("--config", config_file, "a scenario.yaml to start from (reproduces that run)")->check(CLI::ExistingFile);
+  app.add_option("--out", out, "output directory (created)");
+  app.add_option("--duration", duration, "seconds of data (shorthand for --set duration_s=...)");
+  app.add_option("--set", sets, "KEY=VALUE, any parameter (see --list); repeatable");
+  app.add_flag("--noise-off", noise_off, "no range noise, dropouts or GPS error");
+  app.add_flag("--list", list, "print the scenarios and every parameter, then exit");
+  app.add_flag("--print-config", print, "print the effective configuration as YAML, then exit");
+  app.add_flag("--quiet", quiet, "no progress line");
+  CLI11_PARSE(app, argc, argv);
+
+  if (list) {
+    std::cout << "scenarios:";
+    for (const auto& n : sim::scenario_names()) std::cout << " " << n;
+    std::cout << "\nparameters:\n";
+    for (const auto& p : sim::parameters()) std::cout << "  " << p.key << " (" << p.type << "): " << p.doc << "\n";
+    return 0;
+  }
+  sim::SimConfig cfg;
+  if (!config_file.empty()) {
+    auto loaded = sim::load_yaml(config_file);
+    if (!loaded.config) {
+      std::cerr << "pceslam-sim: " << loaded.error << "\n";
+      return 2;
+    }
+    cfg = *loaded.config;
+    if (!scenario.empty() && scenario != cfg.scenario) {
+      std::cerr << "pceslam-sim: --scenario " << scenario << " contradicts " << config_file << " (" << cfg.scenario << ")\n";
+      return 2;
+    }
+  } else {
+    const auto d = sim::scenario_defaults(scenario.empty() ? "urban-loop" : scenario);
+    if (!d) {
+      std::cerr << "pceslam-sim: unknown scenario '" << scenario << "' (see --list)\n";
+      return 2;
+    }
+    cfg = *d;
+  }
+  if (app.count("--seed") > 0) cfg.seed = seed;
+  if (noise_off) {
+    cfg.sensor.range_noise_m = 0;
+    cfg.sensor.dropout = 0;
+    cfg.gps.sigma_h_m = 0;
+    cfg.gps.sigma_v_m = 0;
+  }
+  if (duration >= 0) sets.insert(sets.begin(), "duration_s=" + std::to_string(duration));
+  for (const auto& s : sets) {
+    const auto eq = s.find('=');
+    if (eq == std::string::npos) {
+      std::cerr << "pceslam-sim: --set " << s << ": expected KEY=VALUE\n";
+      return 2;
+    }
+    if (auto err = sim::set_parameter(cfg, s.substr(0, eq), s.substr(eq + 1))) {
+      std::cerr << "pceslam-sim: --set " << *err << "\n";
+      return 2;
+    }
+  }
+  if (const auto errors = sim::validate(cfg); !errors.empty()) {
+    for (const auto& e : errors) std::cerr << "pceslam-sim: " << e << "\n";
+    return 2;
+  }
+  if (print) {
+    std::cout << sim::to_yaml(cfg);
+    return 0;
+  }
+  if (out.empty()) {
+    std::cerr << "pceslam-sim: --out DIR is required\n";
+    return 2;
+  }
+  try {
+    const auto t0 = std::chrono::steady_clock::now();
+    const sim::Drive drive(cfg);
+    const double build_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    const bool tty = isatty(STDERR_FILENO) != 0;
+    double last_report = -1.0;
+    auto progress = [&](double done, double total) {
+      if (quiet) return;
+      const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count() - build_s;
+      const double rate = wall > 0 ? done / wall : 0.0;
+      const double eta = rate > 0 ? (total - done) / rate : 0.0;
+      if (!tty && done < total && done - last_report < total / 10) return;
+      last_report = done;
+      std::fprintf(stderr, "%ssim %7.1f / %.1f s  %5.1fx real time  ETA %4.0f s%s", tty ? "\r" : "", done, total, rate, eta,
+                   tty ? "" : "\n");
+      std::fflush(stderr);
+    };
+    const sim::RunSummary s = drive.write(out, progress);
+    if (!quiet && tty) std::fputc('\n', stderr);
+    std::printf("scenario=%s\nseed=%llu\nout=%s\nsim_seconds=%.3f\nroute_length_m=%.1f\ndistance_m=%.1f\n"
+                "data_packets=%llu\nposition_packets=%llu\nsweeps=%llu\nrays=%llu\nreturns=%llu\ngps_fixes=%llu\n"
+                "gps_outage_epochs=%llu\ntriangles=%zu\nworld_build_seconds=%.3f\nwall_seconds=%.3f\nrealtime_factor=%.2f\n",
+                cfg.scenario.c_str(), static_cast<unsigned long long>(cfg.seed), out.c_str(), s.sim_seconds,
+                s.route_length_m, s.distance_m, static_cast<unsigned long long>(s.data_packets),
+                static_cast<unsigned long long>(s.position_packets), static_cast<unsigned long long>(s.sweeps),
+                static_cast<unsigned long long>(s.rays), static_cast<unsigned long long>(s.returns),
+                static_cast<unsigned long long>(s.fixes), static_cast<unsigned long long>(s.outage_epochs), s.triangles,
+                build_s, build_s + s.wall_seconds, s.sim_seconds / (build_s + s.wall_seconds));
+  } catch (const std::exception& ex) {
+    std::cerr << "pceslam-sim: " << ex.what() << "\n";
+    return 1;
+  }
+  return 0;
+}
