@@ -10,7 +10,10 @@
 #include <thread>
 #include <vector>
 
+#include <tbb/global_control.h>
+
 #include "pceslam/drivers/packet_writer.hpp"
+#include "pceslam/sim/drive.hpp"
 
 #include "pceslam/drivers/pcap_source.hpp"
 #include "pceslam/drivers/sweep_assembler.hpp"
@@ -144,6 +147,69 @@ void bench_pcl(const std::vector<drv::Datagram>& all, std::size_t copies) {
               s > 0 ? static_cast<double>(points.load()) / s : 0.0);
 }
 
+/// Sim: a whole scenario generated as pceslam-sim does (world, packets on all cores, ground truth,
+/// overview), then the packets alone on one thread (rays per second), then the pcap read back.
+int bench_sim(const std::string& scenario, std::uint64_t seed, const std::string& out, bool keep) {
+  auto cfg = pceslam::sim::scenario_defaults(scenario);
+  if (!cfg) {
+    std::fprintf(stderr, "pceslam-bench: unknown scenario %s\n", scenario.c_str());
+    return 2;
+  }
+  cfg->seed = seed;
+  using clock = std::chrono::steady_clock;
+  const auto t0 = clock::now();
+  const pceslam::sim::Drive drive(*cfg);
+  const double build_s = std::chrono::duration<double>(clock::now() - t0).count();
+  const std::filesystem::path dir = out.empty() ? std::filesystem::temp_directory_path() / ("pceslam-bench-sim-" + scenario) : std::filesystem::path(out);
+  const auto summary = drive.write(dir);
+  const double total_s = build_s + summary.wall_seconds;
+  // One thread, packets only: the ray-casting rate without parallelism or file output.
+  double one_s = 0.0;
+  std::uint64_t one_packets = 0;
+  {
+    const tbb::global_control one(tbb::global_control::max_allowed_parallelism, 1);
+    const auto a = clock::now();
+    for (std::uint64_t k = 0; k < drive.packet_count() && one_s < 3.0; ++k, ++one_packets) {
+      volatile auto byte = drive.data_packet(k)[100];
+      (void)byte;
+      if (k % 256 == 0) one_s = std::chrono::duration<double>(clock::now() - a).count();
+    }
+    one_s = std::chrono::duration<double>(clock::now() - a).count();
+  }
+  const double rays_per_packet = static_cast<double>(summary.rays) / static_cast<double>(summary.data_packets);
+  // Read back by our decoder: packets lost must be zero.
+  drv::PcapConfig pc;
+  pc.path = dir / "drive.pcap";
+  drv::PcapSource src(pc);
+  std::uint64_t sweeps = 0;
+  drv::SweepAssembler assembler(drv::AssemblerConfig{}, [&](drv::Sweep&&) { ++sweeps; });
+  std::vector<drv::Datagram> batch(64);
+  while (!src.at_end()) {
+    const std::size_t n = src.read(batch);
+    for (std::size_t i = 0; i < n; ++i) {
+      if (batch[i].stream == drv::Stream::data) assembler.push_data(batch[i].payload(), batch[i].receive_ns);
+      else assembler.push_position(batch[i].payload(), batch[i].receive_ns);
+    }
+  }
+  assembler.finish();
+  const auto& st = assembler.stats();
+  std::printf("scenario=%s\nseed=%llu\nthreads=%u\nsim_seconds=%.3f\nroute_length_m=%.1f\ndistance_m=%.1f\n"
+              "triangles=%zu\nworld_build_seconds=%.3f\nwrite_seconds=%.3f\ntotal_seconds=%.3f\nrealtime_factor=%.2f\n"
+              "data_packets=%llu\nrays=%llu\nrays_per_s=%.0f\nsingle_thread_rays_per_s=%.0f\n"
+              "decoded_sweeps=%llu\ndecoded_packets=%llu\npackets_lost=%llu\ngps_fixes=%llu\n",
+              scenario.c_str(), static_cast<unsigned long long>(seed), std::thread::hardware_concurrency(),
+              summary.sim_seconds, summary.route_length_m, summary.distance_m, summary.triangles, build_s,
+              summary.wall_seconds, total_s, summary.sim_seconds / total_s,
+              static_cast<unsigned long long>(summary.data_packets), static_cast<unsigned long long>(summary.rays),
+              static_cast<double>(summary.rays) / summary.wall_seconds,
+              one_s > 0 ? static_cast<double>(one_packets) * rays_per_packet / one_s : 0.0,
+              static_cast<unsigned long long>(sweeps), static_cast<unsigned long long>(st.data_packets),
+              static_cast<unsigned long long>(st.gaps + st.missing_packets + st.duplicates + st.late),
+              static_cast<unsigned long long>(st.valid_fixes));
+  if (!keep && out.empty()) std::filesystem::remove_all(dir);
+  return 0;
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -156,9 +222,18 @@ int main(int argc, char** argv) {
   decode->add_option("--seconds", seconds, "minimum measuring time per figure")->check(CLI::PositiveNumber);
   std::size_t pcl_copies = 50;
   decode->add_option("--pcl-copies", pcl_copies, "copies of the capture fed to PCL's VLPGrabber (0: skip it)");
+  auto* simc = app.add_subcommand("sim", "pceslam-sim: a whole scenario, its speed, and the pcap read back");
+  std::string scenario = "urban-loop", out;
+  std::uint64_t seed = 1;
+  bool keep = false;
+  simc->add_option("--scenario", scenario, "scenario (default urban-loop: 1 km)");
+  simc->add_option("--seed", seed, "seed");
+  simc->add_option("--out", out, "keep the drive in this directory (default: a temporary one, removed)");
+  simc->add_flag("--keep", keep, "keep the temporary directory");
   CLI11_PARSE(app, argc, argv);
   try {
     if (decode->parsed()) return bench_decode(file, seconds, pcl_copies);
+    if (simc->parsed()) return bench_sim(scenario, seed, out, keep);
   } catch (const std::exception& e) {
     std::fprintf(stderr, "pceslam-bench: %s\n", e.what());
     return 1;

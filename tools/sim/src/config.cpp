@@ -205,9 +205,10 @@ std::optional<SimConfig> scenario_defaults(std::string_view name) {
     return c;
   }
   if (name == "demo") {
-    c.route.length_m = 360.0;
-    c.route.max_speed_mps = 10.0;
-    c.route.stop_every = 2;
+    // One lap of two blocks (about 58 s with a stop), then standing until 60 s.
+    c.route.length_m = 300.0;
+    c.route.max_speed_mps = 12.0;
+    c.route.stop_every = 3;
     c.world.traffic = 2;
     c.duration_s = 60.0;
     return c;
