@@ -314,3 +314,20 @@ TEST_CASE("the tunnel has no GPS fix inside and for reacquire_s after it", "[sim
   CHECK(inside >= 8);
   CHECK(before >= 5);
 }
+
+TEST_CASE("configured GPS outages drop the fix, and the time stays", "[sim][gps]") {
+  auto c = quiet_config("demo", 12.0);
+  c.gps.rate_hz = 2;
+  c.gps.outages = "3-5,8-9.5";
+  const sim::Drive drive(c);
+  std::size_t lost = 0;
+  for (const auto& e : drive.gps_epochs()) {
+    const double t = static_cast<double>(e.utc_ns - drive.start_ns()) * 1e-9;
+    const bool out = (t >= 3 && t < 5) || (t >= 8 && t < 9.5);
+    CHECK(e.fix == !out);
+    lost += out;
+    // The receiver keeps time: RMC carries it with or without a fix.
+    CHECK(e.rmc.rfind("$GPRMC,1000", 0) == 0);  // 10:00:00 to 10:00:12 UTC
+  }
+  CHECK(lost == 7);
+}
