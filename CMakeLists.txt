@@ -34,6 +34,7 @@ list(APPEND CMAKE_MODULE_PATH /usr/share/cmake/geographiclib)
 find_package(GeographicLib REQUIRED)
 
 add_subdirectory(drivers)
+add_subdirectory(pipeline)
 add_subdirectory(tools)
 
 if(PCESLAM_BUILD_TESTS)

@@ -46,3 +46,7 @@ pceslam_test(test_sim
 target_link_libraries(test_sim PRIVATE pceslam::sim ${GeographicLib_LIBRARIES})
 target_include_directories(test_sim SYSTEM PRIVATE ${GeographicLib_INCLUDE_DIRS})
 add_dependencies(test_sim pceslam-sim)
+
+pceslam_test(test_pipeline
+  pipeline/test_pipeline_unit.cpp)
+target_link_libraries(test_pipeline PRIVATE pceslam::pipeline pceslam::eval pceslam::sim)

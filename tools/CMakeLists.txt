@@ -1,4 +1,6 @@
 add_subdirectory(plot)
 add_subdirectory(sim)
+add_subdirectory(eval)
+add_subdirectory(run)
 add_subdirectory(decode)
 add_subdirectory(bench)

@@ -1,0 +1,10 @@
+add_library(pceslam_pipeline STATIC
+  src/features.cpp
+  src/geometry.cpp
+  src/local_map.cpp
+  src/odometry.cpp
+  src/registration.cpp)
+add_library(pceslam::pipeline ALIAS pceslam_pipeline)
+target_include_directories(pceslam_pipeline PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
+target_link_libraries(pceslam_pipeline PUBLIC pceslam::drivers Eigen3::Eigen TBB::tbb Threads::Threads)
+pceslam_warnings(pceslam_pipeline)

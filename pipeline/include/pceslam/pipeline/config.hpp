@@ -1,0 +1,65 @@
+#pragma once
+/// Every parameter of the SLAM pipeline in one place, with its default and unit.
+#include <cstddef>
+#include <string>
+
+namespace pceslam::pipeline {
+
+/// How mapping features are corrected for the motion during the sweep.
+enum class Deskew {
+  none,        ///< points used as measured (input already motion-compensated, e.g. KITTI)
+  batch,       ///< with each ring batch's sweep-to-sweep estimate at the point's time (PCE-SLAM)
+  continuous,  ///< with the motion between the previous and the current refined pose, re-applied in every ICP iteration
+};
+
+struct FeatureConfig {
+  std::size_t neighbours = 5;            ///< points either side for the smoothness (LOAM)
+  std::size_t sub_regions = 4;           ///< per ring
+  std::size_t edges_per_region = 8;      ///< sweep-to-sweep: sharpest edges per sub-region
+  std::size_t planes_per_region = 16;    ///< sweep-to-sweep: flattest planes per sub-region
+  std::size_t map_factor = 5;            ///< sweep-to-map takes this many times more
+  /// Smoothness c = |sum of (X_j - X_i)| / (2 k |X_i|) (LOAM eq. 1, range-normalised, so the
+  /// thresholds hold at any range): a right-angle corner seen at 0.2 degree spacing gives about
+  /// 0.004, a flat wall with 2 cm noise at 10 m below 0.001.
+  double edge_threshold = 0.002;         ///< smoothness above which a point is an edge
+  double plane_threshold = 0.001;        ///< smoothness below which a point is planar
+  double min_range_m = 1.0;              ///< closer points are ignored (the car itself)
+  double max_range_m = 100.0;
+  double occlusion_ratio = 0.1;          ///< depth jump (relative) that marks an occluded edge
+  double parallel_ratio = 0.02;          ///< gap to a neighbour (relative to range) that marks a grazing beam
+};
+
+struct SweepToSweepConfig {
+  bool enabled = true;
+  std::size_t batches = 4;               ///< ring batches, solved in parallel
+  std::size_t max_iterations = 12;       ///< Levenberg-Marquardt iterations per batch
+  double max_correspondence_m = 1.5;     ///< nearest-neighbour distance limit
+  double lambda0 = 1e-3;                 ///< initial LM damping (relative to the diagonal)
+  double degeneracy_eigenvalue = 10.0;   ///< directions of the normal matrix below this keep the initial guess
+};
+
+struct MappingConfig {
+  double local_radius_m = 100.0;         ///< map points within this of the vehicle form the local map
+  double voxel_m = 0.3;                  ///< map voxel filter: at most one point per voxel
+  std::size_t downsample_every = 10;     ///< sweeps between crops of the map to the local radius
+  std::size_t max_iterations = 25;       ///< ICP iterations
+  double error_threshold_m = 0.001;      ///< stop when the mean absolute residual is below this
+  double min_error_change = 0.001;       ///< stop when the mean residual changes by less than this fraction
+  double max_correspondence_m = 1.0;     ///< point-to-plane pairs farther apart are rejected
+  double max_normal_angle_deg = 30.0;    ///< pairs whose normals differ more are rejected
+  double max_plane_rms_m = 0.1;          ///< map neighbourhoods less planar than this give no normal
+  std::size_t normal_neighbours = 5;     ///< map points per plane or line fit (at most 8)
+  double degeneracy_eigenvalue = 50.0;   ///< directions of the ICP normal matrix below this keep the prediction
+  bool async_search = true;              ///< search the next local map on its own thread
+};
+
+struct PipelineConfig {
+  FeatureConfig features;
+  SweepToSweepConfig sweep_to_sweep;
+  MappingConfig mapping;
+  Deskew deskew = Deskew::continuous;
+};
+
+[[nodiscard]] std::string to_string(Deskew d);
+
+}  // namespace pceslam::pipeline

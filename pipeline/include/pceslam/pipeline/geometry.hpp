@@ -1,0 +1,44 @@
+#pragma once
+/// Rigid motions: small-angle updates, interpolation along a motion, and a KD-tree over points.
+#include <memory>
+#include <vector>
+
+#include <Eigen/Core>
+#include <Eigen/Geometry>
+
+namespace pceslam::pipeline {
+
+using Pose = Eigen::Isometry3d;
+
+/// so(3) exponential (Rodrigues) of a rotation vector.
+[[nodiscard]] Eigen::Matrix3d exp_so3(const Eigen::Vector3d& w);
+/// Rotation vector of a rotation matrix.
+[[nodiscard]] Eigen::Vector3d log_so3(const Eigen::Matrix3d& r);
+/// exp of a twist (rotation vector, translation) applied as a left update: [exp(w) | v] * T.
+[[nodiscard]] Pose apply_left(const Eigen::Matrix<double, 6, 1>& delta, const Pose& t);
+/// The pose a fraction `s` along the motion `m` (rotation vector scaled, translation scaled): the
+/// constant-velocity interpolation LOAM uses for points inside a sweep.
+[[nodiscard]] Pose scale_motion(const Pose& m, double s);
+
+/// A KD-tree (nanoflann) over a fixed set of float points; radius and k-nearest queries.
+class KdTree {
+ public:
+  KdTree();
+  explicit KdTree(std::vector<Eigen::Vector3f> points);
+  ~KdTree();
+  KdTree(KdTree&&) noexcept;
+  KdTree& operator=(KdTree&&) noexcept;
+  [[nodiscard]] const std::vector<Eigen::Vector3f>& points() const noexcept { return points_; }
+  [[nodiscard]] std::size_t size() const noexcept { return points_.size(); }
+  /// Up to k nearest: indices and squared distances, nearest first.
+  std::size_t knn(const Eigen::Vector3f& q, std::size_t k, std::size_t* indices, float* sq_dists) const;
+  /// All points within `radius`, (index, squared distance) sorted by distance.
+  void radius(const Eigen::Vector3f& q, float radius, std::vector<std::pair<std::uint32_t, float>>& out) const;
+
+ private:
+  struct Index;
+  std::vector<Eigen::Vector3f> points_;
+  std::unique_ptr<Index> index_;
+};
+
+}  // namespace pceslam::pipeline

@@ -1,0 +1,60 @@
+#pragma once
+/// The per-sweep pipeline (PCE-SLAM Fig. 1): features, sweep-to-sweep motion in ring batches run
+/// as oneTBB tasks, deskew, sweep-to-map ICP against the asynchronously searched local map,
+/// transform integration, map update.
+#include <cstdint>
+#include <memory>
+#include <optional>
+
+#include "pceslam/drivers/sweep.hpp"
+#include "pceslam/pipeline/config.hpp"
+#include "pceslam/pipeline/features.hpp"
+#include "pceslam/pipeline/geometry.hpp"
+#include "pceslam/pipeline/local_map.hpp"
+#include "pceslam/pipeline/registration.hpp"
+
+namespace pceslam::pipeline {
+
+/// Milliseconds per stage of one sweep.
+struct StageTimes {
+  double features = 0, sweep_to_sweep = 0, deskew = 0, map_wait = 0, sweep_to_map = 0, map_update = 0, total = 0;
+  double map_build = 0;  ///< the local-map search and tree build on its own thread (not in total)
+  double batch_max = 0, batch_sum = 0;  ///< the slowest batch and the sum of all (overlap = sum / max)
+};
+
+struct SweepResult {
+  std::uint64_t index = 0;
+  std::int64_t stamp_ns = 0;      ///< the sweep's end: the time `pose` refers to
+  Pose pose = Pose::Identity();   ///< T_world_sensor at stamp_ns
+  Pose motion = Pose::Identity(); ///< over this sweep (end frame in start frame), after ICP
+  std::size_t edges = 0, planes = 0, map_points = 0;
+  IcpResult icp;
+  int s2s_degenerate = 0;
+  bool registered = false;        ///< ICP ran against a map (false for the first sweep)
+  StageTimes ms;
+};
+
+class Odometry {
+ public:
+  /// `rings` of the sensor (16 for a VLP-16, 64 for KITTI's HDL-64E).
+  Odometry(const PipelineConfig& config, std::size_t rings);
+  ~Odometry();
+  Odometry(const Odometry&) = delete;
+  Odometry& operator=(const Odometry&) = delete;
+
+  SweepResult process(const drivers::Sweep& sweep);
+  [[nodiscard]] const PointMap& map() const noexcept { return map_; }
+  [[nodiscard]] const PipelineConfig& config() const noexcept { return config_; }
+
+ private:
+  PipelineConfig config_;
+  std::size_t rings_;
+  PointMap map_;
+  std::unique_ptr<MapSearch> search_;
+  std::optional<SweepModel> previous_;
+  Pose pose_ = Pose::Identity();
+  Pose velocity_ = Pose::Identity();  ///< last sweep's motion: the constant-velocity prediction
+  std::uint64_t count_ = 0;
+};
+
+}  // namespace pceslam::pipeline

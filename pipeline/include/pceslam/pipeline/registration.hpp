@@ -1,0 +1,62 @@
+#pragma once
+/// The two solvers: sweep-to-sweep motion (Levenberg-Marquardt on point-to-line and point-to-plane
+/// distances to the previous sweep's features) and sweep-to-map point-to-plane ICP.
+#include <array>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "pceslam/pipeline/config.hpp"
+#include "pceslam/pipeline/features.hpp"
+#include "pceslam/pipeline/geometry.hpp"
+#include "pceslam/pipeline/local_map.hpp"
+
+namespace pceslam::pipeline {
+
+using Matrix6d = Eigen::Matrix<double, 6, 6>;
+using Vector6d = Eigen::Matrix<double, 6, 1>;
+
+/// The previous sweep's mapping features, in its end frame (= this sweep's start frame).
+struct SweepModel {
+  KdTree edges, planes;
+};
+[[nodiscard]] SweepModel make_sweep_model(const std::vector<Eigen::Vector3f>& edges, const std::vector<Eigen::Vector3f>& planes);
+
+/// A motion over one sweep: the sweep's end frame in its start frame.
+struct MotionEstimate {
+  Pose motion = Pose::Identity();
+  Matrix6d information = Matrix6d::Zero();  ///< J^T W J at the solution (rotation, translation)
+  std::size_t correspondences = 0;
+  std::size_t iterations = 0;
+  double rms = 0.0;
+  int degenerate = 0;                       ///< directions kept from the initial guess
+};
+
+/// One batch of rings: `edges` and `planes` (sensor frame, their own times) against `model`.
+[[nodiscard]] MotionEstimate estimate_sweep_motion(const std::vector<FeaturePoint>& edges,
+                                                   const std::vector<FeaturePoint>& planes, const SweepModel& model,
+                                                   const Pose& initial, const SweepToSweepConfig& config);
+
+/// The point `p` measured at sweep fraction `s`, in the sweep's end frame, for the sweep motion `m`.
+[[nodiscard]] inline Eigen::Vector3d to_end_frame(const Pose& m_inverse, const Pose& m, double s, const Eigen::Vector3d& p) {
+  return m_inverse * (scale_motion(m, s) * p);
+}
+
+struct IcpResult {
+  Pose pose = Pose::Identity();   ///< T_world_end
+  std::size_t iterations = 0;
+  std::size_t correspondences = 0;
+  double mean_error = 0.0;        ///< mean absolute residual of the used pairs (m)
+  int degenerate = 0;             ///< directions kept from the prediction
+  Eigen::Matrix<double, 6, 1> eigenvalues = Eigen::Matrix<double, 6, 1>::Zero();
+  bool converged = false;
+};
+
+/// Sweep-to-map ICP. `points` with their sweep fractions; `deskew_motion` (when set) re-deskews
+/// them in every iteration with the motion from `previous` (T_world at the previous sweep's end)
+/// to the current estimate; otherwise they are taken as already in the end frame.
+[[nodiscard]] IcpResult register_to_map(const std::vector<Eigen::Vector3f>& points, const std::vector<float>& times,
+                                        MapSnapshot& map, const Pose& prediction, const Pose& previous,
+                                        bool continuous_deskew, const MappingConfig& config);
+
+}  // namespace pceslam::pipeline

@@ -1,0 +1,148 @@
+#include "pceslam/pipeline/features.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <numeric>
+
+namespace pceslam::pipeline {
+
+std::string to_string(Deskew d) {
+  switch (d) {
+    case Deskew::none: return "none";
+    case Deskew::batch: return "batch";
+    case Deskew::continuous: return "continuous";
+  }
+  return "?";
+}
+
+namespace {
+
+struct RingPoint {
+  Eigen::Vector3f p;
+  float range;
+  float time;
+  std::int64_t stamp;
+};
+
+}  // namespace
+
+FeatureSet extract_features(const drivers::Sweep& sweep, std::size_t rings, const FeatureConfig& cfg) {
+  FeatureSet out;
+  out.rings = rings;
+  if (rings == 0) return out;
+  const double span = static_cast<double>(std::max<std::int64_t>(1, sweep.end_ns - sweep.start_ns));
+  std::vector<std::vector<RingPoint>> by_ring(rings);
+  for (const auto& pt : sweep.points) {
+    if (pt.ring >= rings) continue;
+    const Eigen::Vector3f p(pt.x, pt.y, pt.z);
+    const float r = p.norm();
+    if (!std::isfinite(r) || static_cast<double>(r) < cfg.min_range_m || static_cast<double>(r) > cfg.max_range_m) continue;
+    const float t = static_cast<float>(std::clamp(static_cast<double>(pt.stamp_ns - sweep.start_ns) / span, 0.0, 1.0));
+    by_ring[pt.ring].push_back({p, r, t, pt.stamp_ns});
+  }
+  const auto k = static_cast<std::ptrdiff_t>(cfg.neighbours);
+  const std::size_t map_edges = cfg.edges_per_region * cfg.map_factor;
+  const std::size_t map_planes = cfg.planes_per_region * cfg.map_factor;
+  std::vector<float> curv;
+  std::vector<std::uint8_t> blocked, picked;
+  std::vector<std::size_t> order;
+  for (std::size_t ring = 0; ring < rings; ++ring) {
+    auto& pts = by_ring[ring];
+    std::stable_sort(pts.begin(), pts.end(), [](const RingPoint& a, const RingPoint& b) { return a.stamp < b.stamp; });
+    const auto n = static_cast<std::ptrdiff_t>(pts.size());
+    out.points += pts.size();
+    if (n < 2 * k + 2) continue;
+    curv.assign(pts.size(), 0.0F);
+    blocked.assign(pts.size(), 0);
+    for (std::ptrdiff_t i = k; i < n - k; ++i) {
+      Eigen::Vector3f diff = Eigen::Vector3f::Zero();
+      for (std::ptrdiff_t j = -k; j <= k; ++j) {
+        if (j != 0) diff += pts[static_cast<std::size_t>(i + j)].p - pts[static_cast<std::size_t>(i)].p;
+      }
+      curv[static_cast<std::size_t>(i)] = diff.norm() / (static_cast<float>(2 * k) * pts[static_cast<std::size_t>(i)].range);
+    }
+    // Unreliable points (LOAM section V-A): the far side of a depth jump is occluded and may
+    // vanish from the next sweep; a point far from both neighbours lies on a surface nearly
+    // parallel to the beam.
+    const auto ratio = static_cast<float>(cfg.occlusion_ratio);
+    const auto par = static_cast<float>(cfg.parallel_ratio);
+    for (std::ptrdiff_t i = 0; i + 1 < n; ++i) {
+      const auto& a = pts[static_cast<std::size_t>(i)];
+      const auto& b = pts[static_cast<std::size_t>(i + 1)];
+      const float jump = a.range - b.range;
+      const float gap = (a.p - b.p).norm();
+      // Only between angular neighbours: a jump across a gap of missing returns is not an occlusion.
+      if (gap > 0.0F && std::abs(jump) > ratio * std::min(a.range, b.range)) {
+        if (jump > 0) {  // a is farther: a and the points before it are occluded
+          for (std::ptrdiff_t j = std::max<std::ptrdiff_t>(0, i - k + 1); j <= i; ++j) blocked[static_cast<std::size_t>(j)] = 1;
+        } else {
+          for (std::ptrdiff_t j = i + 1; j <= std::min(n - 1, i + k); ++j) blocked[static_cast<std::size_t>(j)] = 1;
+        }
+      }
+    }
+    for (std::ptrdiff_t i = 1; i + 1 < n; ++i) {
+      const auto& c = pts[static_cast<std::size_t>(i)];
+      const float lim = par * c.range;
+      if ((c.p - pts[static_cast<std::size_t>(i - 1)].p).norm() > lim &&
+          (c.p - pts[static_cast<std::size_t>(i + 1)].p).norm() > lim) {
+        blocked[static_cast<std::size_t>(i)] = 1;
+      }
+    }
+    picked.assign(pts.size(), 0);
+    auto take = [&](std::ptrdiff_t i) {
+      // Neighbours of a sweep-to-sweep feature are not taken too (unless across a gap), so the
+      // few features spread; the map sets are denser and not thinned.
+      picked[static_cast<std::size_t>(i)] = 1;
+      for (std::ptrdiff_t d = 1; d <= k; ++d) {
+        for (const std::ptrdiff_t j : {i - d, i + d}) {
+          if (j < 0 || j >= n) continue;
+          const auto& a = pts[static_cast<std::size_t>(j)];
+          const auto& b = pts[static_cast<std::size_t>(j + (j < i ? 1 : -1))];
+          if ((a.p - b.p).squaredNorm() > 0.05F) break;
+          picked[static_cast<std::size_t>(j)] = 1;
+        }
+      }
+    };
+    auto emit = [&](std::vector<FeaturePoint>& dst, std::ptrdiff_t i) {
+      const auto& p = pts[static_cast<std::size_t>(i)];
+      dst.push_back({p.p, p.time, static_cast<std::uint16_t>(ring), curv[static_cast<std::size_t>(i)]});
+    };
+    const std::ptrdiff_t usable = n - 2 * k;
+    for (std::size_t r = 0; r < cfg.sub_regions; ++r) {
+      const std::ptrdiff_t b = k + usable * static_cast<std::ptrdiff_t>(r) / static_cast<std::ptrdiff_t>(cfg.sub_regions);
+      const std::ptrdiff_t e = k + usable * static_cast<std::ptrdiff_t>(r + 1) / static_cast<std::ptrdiff_t>(cfg.sub_regions);
+      if (e <= b) continue;
+      order.resize(static_cast<std::size_t>(e - b));
+      std::iota(order.begin(), order.end(), static_cast<std::size_t>(b));
+      std::sort(order.begin(), order.end(), [&](std::size_t x, std::size_t y) { return curv[x] > curv[y]; });
+      std::size_t edges = 0, s2s_edges = 0;
+      for (const std::size_t i : order) {
+        if (edges >= map_edges || static_cast<double>(curv[i]) <= cfg.edge_threshold) break;
+        if (blocked[i]) continue;
+        if (s2s_edges < cfg.edges_per_region && !picked[i]) {
+          emit(out.edges, static_cast<std::ptrdiff_t>(i));
+          take(static_cast<std::ptrdiff_t>(i));
+          ++s2s_edges;
+        }
+        emit(out.map_edges, static_cast<std::ptrdiff_t>(i));
+        ++edges;
+      }
+      std::size_t planes = 0, s2s_planes = 0;
+      for (auto it = order.rbegin(); it != order.rend(); ++it) {
+        const std::size_t i = *it;
+        if (planes >= map_planes || static_cast<double>(curv[i]) >= cfg.plane_threshold) break;
+        if (blocked[i]) continue;
+        if (s2s_planes < cfg.planes_per_region && !picked[i]) {
+          emit(out.planes, static_cast<std::ptrdiff_t>(i));
+          take(static_cast<std::ptrdiff_t>(i));
+          ++s2s_planes;
+        }
+        emit(out.map_planes, static_cast<std::ptrdiff_t>(i));
+        ++planes;
+      }
+    }
+  }
+  return out;
+}
+
+}  // namespace pceslam::pipeline

@@ -1,0 +1,92 @@
+#include "pceslam/pipeline/geometry.hpp"
+
+#include <nanoflann.hpp>
+
+#include <cmath>
+
+namespace pceslam::pipeline {
+
+Eigen::Matrix3d exp_so3(const Eigen::Vector3d& w) {
+  const double angle = w.norm();
+  if (angle < 1e-12) return Eigen::Matrix3d::Identity();
+  return Eigen::AngleAxisd(angle, w / angle).toRotationMatrix();
+}
+
+Eigen::Vector3d log_so3(const Eigen::Matrix3d& r) {
+  const Eigen::AngleAxisd aa(r);
+  return aa.axis() * aa.angle();
+}
+
+Pose apply_left(const Eigen::Matrix<double, 6, 1>& delta, const Pose& t) {
+  Pose d = Pose::Identity();
+  d.linear() = exp_so3(delta.head<3>());
+  d.translation() = delta.tail<3>();
+  return d * t;
+}
+
+Pose scale_motion(const Pose& m, double s) {
+  Pose out = Pose::Identity();
+  out.linear() = exp_so3(s * log_so3(m.linear()));
+  out.translation() = s * m.translation();
+  return out;
+}
+
+namespace {
+
+struct CloudAdaptor {
+  const std::vector<Eigen::Vector3f>* pts;
+  [[nodiscard]] std::size_t kdtree_get_point_count() const { return pts->size(); }
+  [[nodiscard]] float kdtree_get_pt(std::size_t i, std::size_t d) const { return (*pts)[i][static_cast<Eigen::Index>(d)]; }
+  template <class B>
+  bool kdtree_get_bbox(B&) const {
+    return false;
+  }
+};
+
+using Tree = nanoflann::KDTreeSingleIndexAdaptor<nanoflann::L2_Simple_Adaptor<float, CloudAdaptor>, CloudAdaptor, 3, std::uint32_t>;
+
+}  // namespace
+
+struct KdTree::Index {
+  CloudAdaptor adaptor;
+  Tree tree;
+  explicit Index(const std::vector<Eigen::Vector3f>* p)
+      : adaptor{p}, tree(3, adaptor, nanoflann::KDTreeSingleIndexAdaptorParams(16)) {
+    tree.buildIndex();
+  }
+};
+
+KdTree::KdTree() = default;
+KdTree::KdTree(std::vector<Eigen::Vector3f> points) : points_(std::move(points)) {
+  if (!points_.empty()) index_ = std::make_unique<Index>(&points_);
+}
+KdTree::~KdTree() = default;
+KdTree::KdTree(KdTree&& o) noexcept : points_(std::move(o.points_)), index_(std::move(o.index_)) {
+  if (index_) index_->adaptor.pts = &points_;
+}
+KdTree& KdTree::operator=(KdTree&& o) noexcept {
+  points_ = std::move(o.points_);
+  index_ = std::move(o.index_);
+  if (index_) index_->adaptor.pts = &points_;
+  return *this;
+}
+
+std::size_t KdTree::knn(const Eigen::Vector3f& q, std::size_t k, std::size_t* indices, float* sq_dists) const {
+  if (!index_ || k == 0) return 0;
+  std::uint32_t idx[64];
+  k = std::min<std::size_t>(k, 64);
+  nanoflann::KNNResultSet<float, std::uint32_t, std::size_t> rs(k);
+  rs.init(idx, sq_dists);
+  index_->tree.findNeighbors(rs, q.data(), nanoflann::SearchParams(32, 0.0F, true));
+  const std::size_t n = rs.size();
+  for (std::size_t i = 0; i < n; ++i) indices[i] = idx[i];
+  return n;
+}
+
+void KdTree::radius(const Eigen::Vector3f& q, float radius, std::vector<std::pair<std::uint32_t, float>>& out) const {
+  out.clear();
+  if (!index_) return;
+  index_->tree.radiusSearch(q.data(), radius * radius, out, nanoflann::SearchParams(32, 0.0F, true));
+}
+
+}  // namespace pceslam::pipeline

@@ -1,0 +1,207 @@
+#include "pceslam/pipeline/odometry.hpp"
+
+#include <tbb/task_group.h>
+
+#include <Eigen/Eigenvalues>
+
+#include <algorithm>
+#include <array>
+#include <chrono>
+
+namespace pceslam::pipeline {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+double ms_since(Clock::time_point t0) { return std::chrono::duration<double, std::milli>(Clock::now() - t0).count(); }
+
+Vector6d twist(const Pose& m) {
+  Vector6d x;
+  x.head<3>() = log_so3(m.linear());
+  x.tail<3>() = m.translation();
+  return x;
+}
+
+Pose from_twist(const Vector6d& x) {
+  Pose m = Pose::Identity();
+  m.linear() = exp_so3(x.head<3>());
+  m.translation() = x.tail<3>();
+  return m;
+}
+
+/// An ICP result is taken only if finite and within what a vehicle can move away from the
+/// prediction in one sweep (2 m, 10 degrees); otherwise the prediction stands.
+bool plausible(const Pose& p, const Pose& prediction) {
+  if (!p.matrix().allFinite()) return false;
+  const Pose d = prediction.inverse() * p;
+  return d.translation().norm() < 2.0 && Eigen::AngleAxisd(d.linear()).angle() < 10.0 * 3.14159265358979 / 180.0;
+}
+
+/// Re-orthonormalises the rotation (products of many poses drift from SO(3)).
+Pose normalised(const Pose& p) {
+  Pose out = p;
+  out.linear() = Eigen::Quaterniond(p.linear()).normalized().toRotationMatrix();
+  return out;
+}
+
+}  // namespace
+
+Odometry::Odometry(const PipelineConfig& config, std::size_t rings)
+    : config_(config), rings_(rings), map_(config.mapping.voxel_m),
+      search_(std::make_unique<MapSearch>(map_, config.mapping.local_radius_m, config.mapping.async_search)) {}
+
+Odometry::~Odometry() = default;
+
+SweepResult Odometry::process(const drivers::Sweep& sweep) {
+  const auto t_all = Clock::now();
+  SweepResult res;
+  res.index = count_;
+  res.stamp_ns = sweep.end_ns;
+
+  // 1. Features.
+  auto t0 = Clock::now();
+  FeatureSet f = extract_features(sweep, rings_, config_.features);
+  if (config_.deskew == Deskew::none) {
+    // Already motion-compensated: every point is taken as measured at the sweep's end.
+    for (auto* v : {&f.edges, &f.planes, &f.map_edges, &f.map_planes}) {
+      for (auto& p : *v) p.time = 1.0F;
+    }
+  }
+  res.edges = f.edges.size();
+  res.planes = f.planes.size();
+  res.ms.features = ms_since(t0);
+
+  // 2. Sweep-to-sweep in ring batches, one oneTBB task each; fused by their information.
+  t0 = Clock::now();
+  const std::size_t nb = std::max<std::size_t>(1, config_.sweep_to_sweep.batches);
+  std::vector<MotionEstimate> batch(nb);
+  std::vector<bool> batch_ok(nb, false);
+  Pose motion = velocity_;
+  if (previous_ && config_.sweep_to_sweep.enabled) {
+    std::vector<std::vector<FeaturePoint>> be(nb), bp(nb);
+    auto batch_of = [&](std::uint16_t ring) { return std::min(nb - 1, static_cast<std::size_t>(ring) * nb / rings_); };
+    for (const auto& p : f.edges) be[batch_of(p.ring)].push_back(p);
+    for (const auto& p : f.planes) bp[batch_of(p.ring)].push_back(p);
+    std::vector<double> took(nb, 0.0);
+    tbb::task_group tasks;
+    for (std::size_t b = 0; b < nb; ++b) {
+      tasks.run([&, b] {
+        const auto tb = Clock::now();
+        batch[b] = estimate_sweep_motion(be[b], bp[b], *previous_, velocity_, config_.sweep_to_sweep);
+        took[b] = ms_since(tb);
+      });
+    }
+    tasks.wait();
+    Matrix6d h = Matrix6d::Zero();
+    Vector6d hx = Vector6d::Zero();
+    for (std::size_t b = 0; b < nb; ++b) {
+      res.ms.batch_max = std::max(res.ms.batch_max, took[b]);
+      res.ms.batch_sum += took[b];
+      batch_ok[b] = batch[b].correspondences >= 12;
+      if (!batch_ok[b]) continue;
+      h += batch[b].information;
+      hx += batch[b].information * twist(batch[b].motion);
+      res.s2s_degenerate = std::max(res.s2s_degenerate, batch[b].degenerate);
+    }
+    // Information-weighted mean of the batch motions; the prediction where they say nothing.
+    const Eigen::SelfAdjointEigenSolver<Matrix6d> es(h + 1e-6 * Matrix6d::Identity());
+    if (es.eigenvalues()(0) > config_.sweep_to_sweep.degeneracy_eigenvalue) motion = from_twist(h.ldlt().solve(hx));
+  }
+  res.ms.sweep_to_sweep = ms_since(t0);
+
+  // 3. Deskew the mapping features to the sweep's end: batch with each ring batch's own
+  // sweep-to-sweep motion at the point's time; continuous with one motion for the whole sweep
+  // (the fused estimate), re-applied with the refined motion after ICP.
+  t0 = Clock::now();
+  std::vector<Eigen::Vector3f> raw;
+  std::vector<float> times;
+  std::vector<std::size_t> batch_index;
+  raw.reserve(f.map_edges.size() + f.map_planes.size());
+  for (const auto* v : {&f.map_edges, &f.map_planes}) {
+    for (const auto& p : *v) {
+      raw.push_back(p.p);
+      times.push_back(p.time);
+      batch_index.push_back(std::min(nb - 1, static_cast<std::size_t>(p.ring) * nb / rings_));
+    }
+  }
+  std::vector<Eigen::Vector3f> pts(raw.size());
+  auto deskew_all = [&](const Pose& whole, bool per_batch) {
+    std::array<Pose, 16> ms{}, inv{};
+    for (std::size_t b = 0; b < std::min<std::size_t>(nb, 16); ++b) {
+      ms[b] = per_batch && batch_ok[b] ? batch[b].motion : whole;
+      inv[b] = ms[b].inverse();
+    }
+    for (std::size_t i = 0; i < raw.size(); ++i) {
+      if (config_.deskew == Deskew::none) {
+        pts[i] = raw[i];
+        continue;
+      }
+      const std::size_t b = std::min<std::size_t>(batch_index[i], 15);
+      pts[i] = to_end_frame(inv[b], ms[b], times[i], raw[i].cast<double>()).cast<float>();
+    }
+  };
+  deskew_all(motion, config_.deskew == Deskew::batch);
+  res.ms.deskew = ms_since(t0);
+
+  // 4. Sweep-to-map: wait for the local map searched since the last sweep, then ICP.
+  const Pose prediction = pose_ * motion;
+  t0 = Clock::now();
+  double waited = 0.0;
+  const std::shared_ptr<MapSnapshot> snap = count_ > 0 ? search_->take(&waited) : nullptr;
+  res.ms.map_wait = waited;
+  if (snap) {
+    res.ms.map_build = snap->build_ms;
+    res.map_points = snap->tree.size();
+  }
+  t0 = Clock::now();
+  Pose pose = prediction;
+  if (snap && snap->tree.size() >= 50) {
+    res.icp = register_to_map(pts, times, *snap, prediction, pose_, false, config_.mapping);
+    if (res.icp.correspondences >= 30 && plausible(res.icp.pose, prediction)) {
+      pose = res.icp.pose;
+      res.registered = true;
+      if (config_.deskew == Deskew::continuous) {
+        // Once more with the points deskewed by the refined motion.
+        deskew_all(pose_.inverse() * pose, false);
+        const IcpResult again = register_to_map(pts, times, *snap, pose, pose_, false, config_.mapping);
+        if (again.correspondences >= 30 && plausible(again.pose, prediction)) {
+          res.icp.iterations += again.iterations;
+          res.icp.pose = again.pose;
+          res.icp.mean_error = again.mean_error;
+          res.icp.degenerate = again.degenerate;
+          res.icp.eigenvalues = again.eigenvalues;
+          pose = again.pose;
+        }
+      }
+    }
+  }
+  res.ms.sweep_to_map = ms_since(t0);
+
+  // 5. Integration and map update; the search for the next sweep's local map starts at once.
+  t0 = Clock::now();
+  const Pose m = pose_.inverse() * pose;
+  if (config_.deskew == Deskew::continuous) deskew_all(m, false);
+  // The previous-sweep model for the next sweep-to-sweep: this sweep's features in its end frame.
+  std::vector<Eigen::Vector3f> model_edges(pts.begin(), pts.begin() + static_cast<std::ptrdiff_t>(f.map_edges.size()));
+  std::vector<Eigen::Vector3f> model_planes(pts.begin() + static_cast<std::ptrdiff_t>(f.map_edges.size()), pts.end());
+  std::vector<Eigen::Vector3f> world(pts.size());
+  const Eigen::Matrix3f r = pose.linear().cast<float>();
+  const Eigen::Vector3f t = pose.translation().cast<float>();
+  for (std::size_t i = 0; i < pts.size(); ++i) world[i] = r * pts[i] + t;
+  map_.insert(world);
+  if ((count_ + 1) % std::max<std::size_t>(1, config_.mapping.downsample_every) == 0) {
+    map_.crop(pose.translation(), config_.mapping.local_radius_m * 1.5);
+  }
+  velocity_ = m.matrix().allFinite() ? normalised(m) : Pose::Identity();
+  pose_ = normalised(pose);
+  search_->request((pose * velocity_).translation());
+  previous_ = make_sweep_model(model_edges, model_planes);
+  res.ms.map_update = ms_since(t0);
+
+  res.pose = pose;
+  res.motion = m;
+  ++count_;
+  res.ms.total = ms_since(t_all);
+  return res;
+}
+
+}  // namespace pceslam::pipeline

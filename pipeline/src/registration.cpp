@@ -1,0 +1,300 @@
+#include "pceslam/pipeline/registration.hpp"
+
+#include <Eigen/Cholesky>
+#include <Eigen/Eigenvalues>
+
+#include <algorithm>
+#include <cmath>
+
+namespace pceslam::pipeline {
+namespace {
+
+Eigen::Matrix3d skew(const Eigen::Vector3d& v) {
+  Eigen::Matrix3d m;
+  m << 0, -v.z(), v.y(), v.z(), 0, -v.x(), -v.y(), v.x(), 0;
+  return m;
+}
+
+/// Keeps the step only along the well-constrained directions of H (Zhang, Kaess and Singh,
+/// "On degeneracy of optimization-based state estimation problems", ICRA 2016).
+int project_degenerate(const Matrix6d& h, double threshold, Vector6d& delta, Vector6d* eigenvalues = nullptr) {
+  const Eigen::SelfAdjointEigenSolver<Matrix6d> es(h);
+  if (eigenvalues) *eigenvalues = es.eigenvalues();
+  int degenerate = 0;
+  Vector6d kept = Vector6d::Zero();
+  for (int i = 0; i < 6; ++i) {
+    if (es.eigenvalues()(i) < threshold) {
+      ++degenerate;
+      continue;
+    }
+    const Vector6d v = es.eigenvectors().col(i);
+    kept += v * v.dot(delta);
+  }
+  if (degenerate > 0) delta = kept;
+  return degenerate;
+}
+
+/// One linearised correspondence: residual r ~ a^T (x - c) for the point at sweep fraction s.
+struct Pair {
+  Eigen::Vector3d p;  ///< measured (sensor frame at its time)
+  double s;
+  Eigen::Vector3d a;  ///< unit: plane normal, or the perpendicular to the line
+  Eigen::Vector3d c;  ///< a point of the plane or line
+  Eigen::Vector3d line = Eigen::Vector3d::Zero();  ///< line direction (zero for planes)
+};
+
+double cauchy(double r, double k) { return 1.0 / (1.0 + (r / k) * (r / k)); }
+
+/// PCA of up to 5 neighbours: mean, eigenvalues ascending, eigenvectors.
+bool fit(const KdTree& tree, const Eigen::Vector3d& x, double max_dist, Eigen::Vector3d& mean,
+         Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d>& es) {
+  std::size_t idx[5];
+  float d2[5];
+  const std::size_t n = tree.knn(x.cast<float>(), 5, idx, d2);
+  if (n < 5 || static_cast<double>(d2[4]) > max_dist * max_dist) return false;
+  mean.setZero();
+  for (std::size_t i = 0; i < n; ++i) mean += tree.points()[idx[i]].cast<double>();
+  mean /= static_cast<double>(n);
+  Eigen::Matrix3d cov = Eigen::Matrix3d::Zero();
+  for (std::size_t i = 0; i < n; ++i) {
+    const Eigen::Vector3d d = tree.points()[idx[i]].cast<double>() - mean;
+    cov += d * d.transpose();
+  }
+  es.computeDirect(cov / static_cast<double>(n));
+  return true;
+}
+
+Eigen::Vector3d apply_motion(const Vector6d& xi, double s, const Eigen::Vector3d& p) {
+  return exp_so3(s * xi.head<3>()) * p + s * xi.tail<3>();
+}
+
+}  // namespace
+
+SweepModel make_sweep_model(const std::vector<Eigen::Vector3f>& edges, const std::vector<Eigen::Vector3f>& planes) {
+  return {KdTree(edges), KdTree(planes)};
+}
+
+MotionEstimate estimate_sweep_motion(const std::vector<FeaturePoint>& edges, const std::vector<FeaturePoint>& planes,
+                                     const SweepModel& model, const Pose& initial, const SweepToSweepConfig& cfg) {
+  MotionEstimate out;
+  Vector6d xi;
+  xi.head<3>() = log_so3(initial.linear());
+  xi.tail<3>() = initial.translation();
+  const Vector6d xi0 = xi;
+  double lambda = cfg.lambda0;
+  std::vector<Pair> pairs;
+  auto residual = [](const Pair& q, const Vector6d& x) {
+    const Eigen::Vector3d y = apply_motion(x, q.s, q.p) - q.c;
+    if (q.line.isZero()) return q.a.dot(y);
+    return (y - q.line * q.line.dot(y)).norm();
+  };
+  constexpr double kRobust = 0.2;
+  for (std::size_t it = 0; it < cfg.max_iterations; ++it) {
+    // Correspondences at the current estimate (LOAM: lines from 5 edge neighbours, planes from 5 planar ones).
+    pairs.clear();
+    Eigen::Vector3d mean;
+    Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> es;
+    for (const auto& f : edges) {
+      const Eigen::Vector3d p = f.p.cast<double>();
+      const Eigen::Vector3d x = apply_motion(xi, f.time, p);
+      if (!fit(model.edges, x, cfg.max_correspondence_m, mean, es)) continue;
+      if (es.eigenvalues()(2) < 3.0 * es.eigenvalues()(1)) continue;  // not a line
+      const Eigen::Vector3d d = es.eigenvectors().col(2).normalized();
+      pairs.push_back({p, f.time, Eigen::Vector3d::Zero(), mean, d});
+    }
+    for (const auto& f : planes) {
+      const Eigen::Vector3d p = f.p.cast<double>();
+      const Eigen::Vector3d x = apply_motion(xi, f.time, p);
+      if (!fit(model.planes, x, cfg.max_correspondence_m, mean, es)) continue;
+      // Not a plane: too thick, thin in two directions (one ring), or mixing two surfaces.
+      if (std::sqrt(std::max(0.0, es.eigenvalues()(0))) > 0.05 || es.eigenvalues()(1) < 1e-3 ||
+          es.eigenvalues()(0) > 0.02 * es.eigenvalues()(1)) {
+        continue;
+      }
+      pairs.push_back({p, f.time, es.eigenvectors().col(0).normalized(), mean, Eigen::Vector3d::Zero()});
+    }
+    out.correspondences = pairs.size();
+    if (pairs.size() < 12) break;
+    // Linearise: r(xi + d) ~ r + J d with J = a^T [-s [x]x, s I].
+    Matrix6d h = Matrix6d::Zero();
+    Vector6d g = Vector6d::Zero();
+    double cost = 0.0;
+    for (auto& q : pairs) {
+      const Eigen::Vector3d xr = exp_so3(q.s * xi.head<3>()) * q.p;
+      const Eigen::Vector3d y = xr + q.s * xi.tail<3>() - q.c;
+      double r = 0.0;
+      if (q.line.isZero()) {
+        r = q.a.dot(y);
+      } else {
+        const Eigen::Vector3d perp = y - q.line * q.line.dot(y);
+        r = perp.norm();
+        q.a = r > 1e-9 ? Eigen::Vector3d(perp / r) : Eigen::Vector3d::UnitZ();
+      }
+      Eigen::Matrix<double, 1, 6> j;
+      j.head<3>() = -q.s * q.a.transpose() * skew(xr);
+      j.tail<3>() = q.s * q.a.transpose();
+      const double w = cauchy(r, kRobust);
+      h += w * j.transpose() * j;
+      g += w * j.transpose() * r;
+      cost += w * r * r;
+    }
+    out.information = h;
+    // Levenberg-Marquardt: damp until the step lowers the cost of these correspondences.
+    bool accepted = false;
+    for (int tries = 0; tries < 6 && !accepted; ++tries) {
+      Matrix6d a = h;
+      a.diagonal() += lambda * h.diagonal().cwiseMax(1e-6);
+      Vector6d delta = a.ldlt().solve(-g);
+      out.degenerate = project_degenerate(h, cfg.degeneracy_eigenvalue, delta);
+      // The step as a left update of the motion (the Jacobian's convention), back to a twist.
+      Pose mm = Pose::Identity();
+      mm.linear() = exp_so3(xi.head<3>());
+      mm.translation() = xi.tail<3>();
+      mm = apply_left(delta, mm);
+      Vector6d cand;
+      cand.head<3>() = log_so3(mm.linear());
+      cand.tail<3>() = mm.translation();
+      double new_cost = 0.0;
+      for (const auto& q : pairs) {
+        const double r = residual(q, cand);
+        new_cost += cauchy(r, kRobust) * r * r;
+      }
+      if (new_cost <= cost) {
+        xi = cand;
+        lambda = std::max(lambda / 3.0, 1e-7);
+        accepted = true;
+        out.iterations = it + 1;
+        if (delta.head<3>().norm() < 1e-6 && delta.tail<3>().norm() < 1e-5) it = cfg.max_iterations;  // converged
+      } else {
+        lambda *= 4.0;
+      }
+    }
+    if (!accepted) break;
+    out.rms = std::sqrt(cost / static_cast<double>(pairs.size()));
+  }
+  (void)xi0;
+  out.motion = Pose::Identity();
+  out.motion.linear() = exp_so3(xi.head<3>());
+  out.motion.translation() = xi.tail<3>();
+  return out;
+}
+
+IcpResult register_to_map(const std::vector<Eigen::Vector3f>& points, const std::vector<float>& times,
+                          MapSnapshot& map, const Pose& prediction, const Pose& previous, bool continuous,
+                          const MappingConfig& cfg) {
+  IcpResult out;
+  out.pose = prediction;
+  if (map.tree.size() == 0 || points.empty()) return out;
+  const Pose previous_inv = previous.inverse();
+  std::vector<Eigen::Vector3d> end(points.size());
+  auto deskew = [&](const Pose& t) {
+    if (!continuous) {
+      for (std::size_t i = 0; i < points.size(); ++i) end[i] = points[i].cast<double>();
+      return;
+    }
+    const Pose m = previous_inv * t;  // this sweep's motion: end frame in start frame
+    const Pose m_inv = m.inverse();
+    for (std::size_t i = 0; i < points.size(); ++i) end[i] = to_end_frame(m_inv, m, times[i], points[i].cast<double>());
+  };
+  // Source normals from the sweep's own voxels (for the normal-angle test).
+  deskew(out.pose);
+  VoxelMap own(cfg.voxel_m);
+  {
+    std::vector<Eigen::Vector3f> e(end.size());
+    for (std::size_t i = 0; i < end.size(); ++i) e[i] = end[i].cast<float>();
+    own.insert(e);
+  }
+  std::vector<std::pair<VoxelShape, Eigen::Vector3f>> src_shape(points.size());
+  for (std::size_t i = 0; i < points.size(); ++i) src_shape[i] = own.shape_at(end[i].cast<float>());
+  const double cos_max = std::cos(cfg.max_normal_angle_deg * 3.14159265358979 / 180.0);
+  double last_error = 1e9;
+  for (std::size_t it = 0; it < cfg.max_iterations; ++it) {
+    const Eigen::Matrix3d rot = out.pose.linear();
+    const Eigen::Vector3d centre = out.pose.translation();
+    Matrix6d h = Matrix6d::Zero();
+    Vector6d g = Vector6d::Zero();
+    double err = 0.0;
+    std::size_t n = 0;
+    const double kRobust = std::max(0.05, std::min(0.3, 3.0 * (last_error < 1e8 ? last_error : 0.1)));
+    for (std::size_t i = 0; i < end.size(); ++i) {
+      const Eigen::Vector3d x = out.pose * end[i];
+      // The plane (or line) of the map points nearest to this point (LOAM's mapping step).
+      std::size_t idx[8];
+      float d2[8];
+      const std::size_t k = map.tree.knn(x.cast<float>(), cfg.normal_neighbours, idx, d2);
+      if (k < 4 || static_cast<double>(d2[0]) > cfg.max_correspondence_m * cfg.max_correspondence_m ||
+          static_cast<double>(d2[k - 1]) > 4.0 * cfg.max_correspondence_m * cfg.max_correspondence_m) {
+        continue;
+      }
+      Eigen::Vector3d c = Eigen::Vector3d::Zero();
+      for (std::size_t q = 0; q < k; ++q) c += map.tree.points()[idx[q]].cast<double>();
+      c /= static_cast<double>(k);
+      Eigen::Matrix3d cov = Eigen::Matrix3d::Zero();
+      for (std::size_t q = 0; q < k; ++q) {
+        const Eigen::Vector3d dq = map.tree.points()[idx[q]].cast<double>() - c;
+        cov += dq * dq.transpose();
+      }
+      Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> es;
+      es.computeDirect(cov / static_cast<double>(k));
+      const Eigen::Vector3d ev = es.eigenvalues().cwiseMax(0.0);
+      VoxelShape shape = VoxelShape::unknown;
+      Eigen::Vector3d dir;
+      const double rms = cfg.max_plane_rms_m;
+      if (ev(0) < rms * rms && ev(1) > 4.0 * ev(0) && ev(1) > 0.0025) {
+        shape = VoxelShape::plane;
+        dir = es.eigenvectors().col(0).normalized();
+      } else if (ev(2) > 9.0 * ev(1) && std::abs(es.eigenvectors().col(2).normalized().z()) > 0.8) {
+        shape = VoxelShape::line;
+        dir = es.eigenvectors().col(2).normalized();
+      }
+      if (shape == VoxelShape::unknown) continue;
+      struct {
+        VoxelShape shape;
+      } fit{shape};
+      const auto& [sshape, snormal] = src_shape[i];
+      Eigen::Vector3d a;
+      double r = 0.0;
+      if (fit.shape == VoxelShape::plane) {
+        if (sshape == VoxelShape::plane && std::abs((rot * snormal.cast<double>()).dot(dir)) < cos_max) continue;
+        a = dir;
+        r = a.dot(x - c);
+      } else {
+        if (sshape == VoxelShape::plane) continue;  // a plane point does not match a line
+        const Eigen::Vector3d y = x - c;
+        const Eigen::Vector3d perp = y - dir * dir.dot(y);
+        r = perp.norm();
+        if (r < 1e-9) continue;
+        a = perp / r;
+      }
+      // Rotation about the sensor, not the world origin: H stays well conditioned far from the
+      // origin, and its eigenvalues mean the same everywhere (degeneracy test).
+      Eigen::Matrix<double, 1, 6> j;
+      j.head<3>() = (x - centre).cross(a).transpose();
+      j.tail<3>() = a.transpose();
+      const double w = cauchy(r, kRobust);
+      h += w * j.transpose() * j;
+      g += w * j.transpose() * r;
+      err += std::abs(r);
+      ++n;
+    }
+    out.correspondences = n;
+    if (n < 30) break;
+    Vector6d delta = h.ldlt().solve(-g);
+    out.degenerate = project_degenerate(h, cfg.degeneracy_eigenvalue, delta, &out.eigenvalues);
+    out.pose.linear() = exp_so3(delta.head<3>()) * out.pose.linear();
+    out.pose.translation() += delta.tail<3>();
+    out.iterations = it + 1;
+    const double mean = err / static_cast<double>(n);
+    out.mean_error = mean;
+    // Converged: small enough, or no longer changing (relative), or the step itself is negligible.
+    const bool tiny_step = delta.head<3>().norm() < 1e-6 && delta.tail<3>().norm() < 1e-5;
+    if (mean < cfg.error_threshold_m || std::abs(last_error - mean) < cfg.min_error_change * mean || tiny_step) {
+      out.converged = true;
+      break;
+    }
+    last_error = mean;
+  }
+  return out;
+}
+
+}  // namespace pceslam::pipeline

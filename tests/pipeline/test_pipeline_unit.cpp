@@ -1,0 +1,229 @@
+// The pipeline's stages on their own, with known answers.
+#include <catch2/catch.hpp>
+
+#include <algorithm>
+#include <cmath>
+#include <random>
+
+#include "pceslam/pipeline/features.hpp"
+#include "pceslam/pipeline/geometry.hpp"
+#include "pceslam/pipeline/local_map.hpp"
+#include "pceslam/pipeline/registration.hpp"
+#include "pceslam/sim/drive.hpp"
+#include "support/support.hpp"
+
+namespace pl = pceslam::pipeline;
+using Eigen::Vector3d;
+using Eigen::Vector3f;
+
+namespace {
+
+/// Points on the floor, two walls and a pole: every direction constrained.
+std::vector<Vector3f> room(double step, std::mt19937& rng, double noise) {
+  std::normal_distribution<double> n(0.0, noise);
+  std::vector<Vector3f> pts;
+  for (double a = -20; a <= 20; a += step) {
+    for (double b = -20; b <= 20; b += step) {
+      pts.emplace_back(static_cast<float>(a), static_cast<float>(b), static_cast<float>(n(rng)));          // floor z = 0
+      if (b >= 0 && b <= 8) {
+        pts.emplace_back(static_cast<float>(a), static_cast<float>(15 + n(rng)), static_cast<float>(b));   // wall y = 15
+        pts.emplace_back(static_cast<float>(-12 + n(rng)), static_cast<float>(a), static_cast<float>(b));  // wall x = -12
+      }
+    }
+  }
+  for (double z = 0; z < 6; z += step / 4) pts.emplace_back(static_cast<float>(5 + n(rng)), static_cast<float>(3 + n(rng)), static_cast<float>(z));
+  return pts;
+}
+
+pl::Pose make_pose(double yaw_deg, const Vector3d& t) {
+  pl::Pose p = pl::Pose::Identity();
+  p.linear() = Eigen::AngleAxisd(yaw_deg * M_PI / 180, Vector3d(0.2, 0.1, 1).normalized()).toRotationMatrix();
+  p.translation() = t;
+  return p;
+}
+
+}  // namespace
+
+TEST_CASE("ICP converges from a 1 m and 5 degree offset", "[pipeline][icp]") {
+  std::mt19937 rng(1);
+  pl::PointMap map(0.1);
+  map.insert(room(0.1, rng, 0.005));
+  const auto snap = map.snapshot(Vector3d::Zero(), 100);
+  REQUIRE(snap->tree.size() > 1000);
+  // The sensor's points: the room seen from a pose `truth`, expressed in the sensor frame.
+  const pl::Pose truth = make_pose(3, {0.4, -0.2, 1.5});
+  const auto world = room(0.2, rng, 0.005);
+  std::vector<Vector3f> local;
+  for (const auto& p : world) local.push_back((truth.inverse() * p.cast<double>()).cast<float>());
+  std::vector<float> times(local.size(), 1.0F);
+  const pl::Pose start = make_pose(3 + 5, Vector3d(0.4 + 0.8, -0.2 - 0.6, 1.5));
+  pl::MappingConfig cfg;
+  const auto r = pl::register_to_map(local, times, *snap, start, pl::Pose::Identity(), false, cfg);
+  INFO("iterations " << r.iterations << " pairs " << r.correspondences << " error " << r.mean_error);
+  CHECK((r.pose.translation() - truth.translation()).norm() < 0.01);
+  CHECK(Eigen::AngleAxisd(r.pose.linear().transpose() * truth.linear()).angle() < 0.002);
+  CHECK(r.iterations <= cfg.max_iterations);
+}
+
+TEST_CASE("deskew with the true motion puts a moving sensor's points on the surfaces", "[pipeline][deskew]") {
+  auto c = *pceslam::sim::scenario_defaults("demo");
+  c.duration_s = 4.0;
+  c.world.traffic = 0;
+  c.sensor.range_noise_m = 0;
+  c.sensor.dropout = 0;
+  const pceslam::sim::Drive drive(c);
+  const auto dir = pceslam::test::scratch_dir("pipeline-deskew");
+  drive.write(dir);
+  const auto d = pceslam::test::decode_capture(dir / "drive.pcap", {});
+  REQUIRE(d.sweeps.size() > 30);
+  std::vector<double> fixed, raw;
+  for (const auto& s : d.sweeps) {
+    if (s.start_ns < drive.start_ns() + 3'000'000'000LL) continue;  // at speed (4.5 m/s)
+    auto at = [&](std::int64_t ns) {
+      const auto p = drive.sensor_pose(static_cast<double>(ns - drive.start_ns()) * 1e-9);
+      return pl::Pose(p.iso());
+    };
+    const pl::Pose t_start = at(s.start_ns), t_end = at(s.end_ns);
+    const pl::Pose m = t_start.inverse() * t_end, m_inv = m.inverse();
+    for (std::size_t i = 0; i < s.points.size(); i += 13) {
+      const auto& p = s.points[i];
+      const double f = static_cast<double>(p.stamp_ns - s.start_ns) / static_cast<double>(s.end_ns - s.start_ns);
+      const Vector3d q(p.x, p.y, p.z);
+      fixed.push_back(drive.world().distance_to_surface(t_end * pl::to_end_frame(m_inv, m, f, q), 5.0));
+      raw.push_back(drive.world().distance_to_surface(t_end * q, 5.0));
+    }
+  }
+  REQUIRE(fixed.size() > 1000);
+  std::sort(fixed.begin(), fixed.end());
+  std::sort(raw.begin(), raw.end());
+  INFO("deskewed median " << fixed[fixed.size() / 2] << " p90 " << fixed[fixed.size() * 9 / 10] << "; raw median "
+                          << raw[raw.size() / 2] << " p90 " << raw[raw.size() * 9 / 10]);
+  CHECK(fixed[fixed.size() / 2] < 0.003);
+  CHECK(fixed[fixed.size() * 9 / 10] < 0.01);
+  CHECK(raw[raw.size() * 9 / 10] > 5 * fixed[fixed.size() * 9 / 10]);
+}
+
+TEST_CASE("sweep-to-map ICP against a map built from the true poses", "[pipeline][icp][sim]") {
+  auto c = *pceslam::sim::scenario_defaults("demo");
+  c.duration_s = 6.0;
+  c.world.traffic = 0;
+  c.sensor.range_noise_m = 0;
+  c.sensor.dropout = 0;
+  const pceslam::sim::Drive drive(c);
+  const auto dir = pceslam::test::scratch_dir("pipeline-icp-truth");
+  drive.write(dir);
+  const auto d = pceslam::test::decode_capture(dir / "drive.pcap", {});
+  auto at = [&](std::int64_t ns) { return pl::Pose(drive.sensor_pose(static_cast<double>(ns - drive.start_ns()) * 1e-9).iso()); };
+  pl::PointMap map(0.3);
+  pl::FeatureConfig fc;
+  pl::MappingConfig mc;
+  double worst_t = 0, worst_r = 0;
+  for (std::size_t k = 0; k < d.sweeps.size(); ++k) {
+    const auto& s = d.sweeps[k];
+    const pl::Pose t_start = at(s.start_ns), t_end = at(s.end_ns);
+    const pl::Pose m = t_start.inverse() * t_end, m_inv = m.inverse();
+    const auto f = pl::extract_features(s, 16, fc);
+    std::vector<Vector3f> pts;
+    std::vector<float> times;
+    for (const auto* v : {&f.map_edges, &f.map_planes}) {
+      for (const auto& p : *v) {
+        pts.push_back(pl::to_end_frame(m_inv, m, p.time, p.p.cast<double>()).cast<float>());
+        times.push_back(p.time);
+      }
+    }
+    if (k >= 10 && k % 5 == 0) {
+      auto snap = map.snapshot(t_end.translation(), 100);
+      pl::Pose start = t_end;
+      start.translation() += Vector3d(0.05, -0.03, 0.02);
+      start.linear() = start.linear() * Eigen::AngleAxisd(0.004, Vector3d(0.3, 1, 0.2).normalized()).toRotationMatrix();
+      const auto r = pl::register_to_map(pts, times, *snap, start, t_start, false, mc);
+      const double et = (r.pose.translation() - t_end.translation()).norm();
+      const double er = Eigen::AngleAxisd(r.pose.linear().transpose() * t_end.linear()).angle() * 180 / M_PI;
+      INFO("sweep " << k << " it " << r.iterations << " pairs " << r.correspondences << " err " << r.mean_error << " -> "
+                    << et << " m " << er << " deg");
+      CHECK(et < 0.01);
+      worst_t = std::max(worst_t, et);
+      worst_r = std::max(worst_r, er);
+    }
+    std::vector<Vector3f> world;
+    for (const auto& p : pts) world.push_back((t_end * p.cast<double>()).cast<float>());
+    map.insert(world);
+  }
+  CHECK(worst_t < 0.01);
+  CHECK(worst_r < 0.05);
+}
+
+TEST_CASE("features: a plane gives planar points, a corner gives edge points", "[pipeline][features]") {
+  // One ring looking at a wall x = 10 (a plane), then a corner where a second wall y = 10 meets it.
+  pceslam::drivers::Sweep s;
+  s.start_ns = 0;
+  s.end_ns = 100'000'000;
+  std::int64_t t = 0;
+  for (std::uint16_t ring = 0; ring < 4; ++ring) {
+    const double z = -0.5 + 0.3 * ring;
+    for (double y = -8; y < 10; y += 0.05) s.points.push_back({10.0F, static_cast<float>(y), static_cast<float>(z), 50, 1, ring, t++});
+    for (double x = 10; x > -8; x -= 0.05) s.points.push_back({static_cast<float>(x), 10.0F, static_cast<float>(z), 50, 1, ring, t++});
+  }
+  for (auto& p : s.points) p.stamp_ns = p.stamp_ns * 10'000;
+  pl::FeatureConfig fc;
+  const auto f = pl::extract_features(s, 4, fc);
+  REQUIRE(!f.edges.empty());
+  REQUIRE(!f.planes.empty());
+  for (const auto& e : f.edges) CHECK((e.p.head<2>() - Eigen::Vector2f(10, 10)).norm() < 0.3F);  // the corner
+  for (const auto& p : f.planes) CHECK(std::min(std::abs(p.p.x() - 10.0F), std::abs(p.p.y() - 10.0F)) < 1e-4F);
+  CHECK(f.edges.size() <= 4 * fc.sub_regions * fc.edges_per_region);
+  CHECK(f.planes.size() <= 4 * fc.sub_regions * fc.planes_per_region);
+  CHECK(f.map_planes.size() > f.planes.size());
+  for (const auto& p : f.planes) CHECK(p.time >= 0.0F);
+}
+
+TEST_CASE("sweep-to-sweep LM recovers a known motion to 1e-4", "[pipeline][lm]") {
+  std::mt19937 rng(7);
+  const auto world = room(0.1, rng, 0.0);
+  // Previous sweep's features are the room itself (its end frame = the origin); this sweep's
+  // points are the room seen from `motion`, all taken at the sweep's end (s = 1).
+  pl::Pose motion = make_pose(2.0, {0.6, 0.15, 0.02});
+  std::vector<Vector3f> planes_prev, edges_prev;
+  for (const auto& p : world) (std::abs(p.x() - 5) < 0.01F && std::abs(p.y() - 3) < 0.01F ? edges_prev : planes_prev).push_back(p);
+  const auto model = pl::make_sweep_model(edges_prev, planes_prev);
+  std::vector<pl::FeaturePoint> planes, edges;
+  for (std::size_t i = 0; i < world.size(); i += 7) {
+    const Vector3f q = (motion.inverse() * world[i].cast<double>()).cast<float>();
+    const bool pole = std::abs(world[i].x() - 5) < 0.01F && std::abs(world[i].y() - 3) < 0.01F;
+    (pole ? edges : planes).push_back({q, 1.0F, 0, 0.0F});
+  }
+  pl::SweepToSweepConfig cfg;
+  cfg.max_iterations = 30;
+  const auto est = pl::estimate_sweep_motion(edges, planes, *&model, pl::Pose::Identity(), cfg);
+  INFO("pairs " << est.correspondences << " iterations " << est.iterations);
+  CHECK((est.motion.translation() - motion.translation()).norm() < 1e-4);
+  CHECK(Eigen::AngleAxisd(est.motion.linear().transpose() * motion.linear()).angle() < 1e-4);
+}
+
+TEST_CASE("the KD-tree finds what a brute-force search finds", "[pipeline][kdtree]") {
+  std::mt19937 rng(3);
+  std::uniform_real_distribution<float> u(-20, 20);
+  std::vector<Vector3f> pts(5000);
+  for (auto& p : pts) p = Vector3f(u(rng), u(rng), u(rng) / 4);
+  const pl::KdTree tree(pts);
+  std::vector<std::pair<std::uint32_t, float>> got;
+  for (int q = 0; q < 50; ++q) {
+    const Vector3f c(u(rng), u(rng), u(rng) / 4);
+    tree.radius(c, 3.0F, got);
+    std::vector<std::uint32_t> expect;
+    for (std::uint32_t i = 0; i < pts.size(); ++i) {
+      if ((pts[i] - c).squaredNorm() <= 9.0F) expect.push_back(i);
+    }
+    std::vector<std::uint32_t> ids;
+    for (const auto& [i, d] : got) ids.push_back(i);
+    std::sort(ids.begin(), ids.end());
+    CHECK(ids == expect);
+    std::size_t idx[5];
+    float d2[5];
+    REQUIRE(tree.knn(c, 5, idx, d2) == 5);
+    std::vector<float> all;
+    for (const auto& p : pts) all.push_back((p - c).squaredNorm());
+    std::sort(all.begin(), all.end());
+    for (int k = 0; k < 5; ++k) CHECK(d2[k] == Approx(all[static_cast<std::size_t>(k)]));
+  }
+}

@@ -1,0 +1,10 @@
+add_library(pceslam_eval STATIC src/trajectory.cpp)
+add_library(pceslam::eval ALIAS pceslam_eval)
+target_include_directories(pceslam_eval PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
+target_link_libraries(pceslam_eval PUBLIC Eigen3::Eigen)
+pceslam_warnings(pceslam_eval)
+
+add_executable(pceslam-eval src/main.cpp)
+target_link_libraries(pceslam-eval PRIVATE pceslam::eval pceslam::plot CLI11::CLI11)
+pceslam_warnings(pceslam-eval)
+install(TARGETS pceslam-eval RUNTIME DESTINATION bin)
