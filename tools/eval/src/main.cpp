@@ -15,6 +15,8 @@ int main(int argc, char** argv) {
                "segment errors. TUM or KITTI files; KITTI references are matched by index."};
   std::string est_path, ref_path, calib, plot;
   bool by_index = false;
+  std::string sequence;
+  app.add_option("--kitti-seq", sequence, "with --kitti-calib on a table of sequences: the sequence (\"00\")");
   app.add_option("est", est_path, "estimated trajectory (TUM or KITTI)")->required()->check(CLI::ExistingFile);
   app.add_option("ref", ref_path, "reference trajectory (TUM or KITTI)")->required()->check(CLI::ExistingFile);
   app.add_option("--kitti-calib", calib, "calib.txt with the Tr line: the reference is in KITTI's camera frame")
@@ -27,7 +29,7 @@ int main(int argc, char** argv) {
   try {
     const ev::Trajectory est = ev::read_trajectory(est_path);
     ev::Trajectory ref = ev::read_trajectory(ref_path);
-    if (!calib.empty()) ref = ev::camera_to_velodyne(ref, ev::read_kitti_calib(calib));
+    if (!calib.empty()) ref = ev::camera_to_velodyne(ref, ev::read_kitti_calib(calib, sequence));
     // KITTI files have no times: their poses are matched by position in the file.
     auto kitti = [](const std::string& p) {
       const auto t = ev::read_trajectory(p);

@@ -76,13 +76,20 @@ void write_kitti(const std::filesystem::path& path, const Trajectory& t) {
   if (!out) throw std::runtime_error(path.string() + ": write failed");
 }
 
-Eigen::Isometry3d read_kitti_calib(const std::filesystem::path& path) {
+Eigen::Isometry3d read_kitti_calib(const std::filesystem::path& path, const std::string& sequence) {
   std::ifstream in(path);
   if (!in) throw std::runtime_error(path.string() + ": cannot be read");
   std::string line;
   while (std::getline(in, line)) {
-    if (line.rfind("Tr:", 0) != 0 && line.rfind("Tr_velo_to_cam:", 0) != 0) continue;
-    std::istringstream ss(line.substr(line.find(':') + 1));
+    std::string values;
+    if (!sequence.empty()) {
+      if (line.rfind(sequence + " ", 0) != 0) continue;
+      values = line.substr(sequence.size() + 1);
+    } else {
+      if (line.rfind("Tr:", 0) != 0 && line.rfind("Tr_velo_to_cam:", 0) != 0) continue;
+      values = line.substr(line.find(':') + 1);
+    }
+    std::istringstream ss(values);
     std::vector<double> v;
     double x = 0;
     while (ss >> x) v.push_back(x);
@@ -95,7 +102,7 @@ Eigen::Isometry3d read_kitti_calib(const std::filesystem::path& path) {
     t.translation() = Eigen::Vector3d(v[3], v[7], v[11]);
     return t;
   }
-  throw std::runtime_error(path.string() + ": no \"Tr:\" line");
+  throw std::runtime_error(path.string() + (sequence.empty() ? ": no \"Tr:\" line" : ": no line for sequence " + sequence));
 }
 
 Trajectory camera_to_velodyne(const Trajectory& cam, const Eigen::Isometry3d& tr) {

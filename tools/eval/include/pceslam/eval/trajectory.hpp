@@ -24,8 +24,9 @@ using Trajectory = std::vector<Stamped>;
 void write_tum(const std::filesystem::path& path, const Trajectory& t);
 void write_kitti(const std::filesystem::path& path, const Trajectory& t);
 
-/// KITTI calib.txt (or velo_to_cam_Tr.txt): the "Tr:" line, velodyne to camera 0.
-[[nodiscard]] Eigen::Isometry3d read_kitti_calib(const std::filesystem::path& path);
+/// KITTI calib.txt: the "Tr:" line, velodyne to camera 0; or, with `sequence` ("00"), the line
+/// of that sequence in a table of "SS r11 ... t3" lines (../shared's velo_to_cam_Tr.txt).
+[[nodiscard]] Eigen::Isometry3d read_kitti_calib(const std::filesystem::path& path, const std::string& sequence = "");
 /// Camera-frame poses into the velodyne frame: Tr^-1 * T * Tr.
 [[nodiscard]] Trajectory camera_to_velodyne(const Trajectory& cam, const Eigen::Isometry3d& tr);
 
