@@ -105,45 +105,6 @@ std::shared_ptr<MapSnapshot> PointMap::snapshot(const Eigen::Vector3d& centre, d
   return snap;
 }
 
-const MapSnapshot::Fit& MapSnapshot::fit(std::uint32_t i, std::size_t neighbours, float max_radius, float max_plane_rms) {
-  if (fits_.size() != tree.size()) {
-    fits_.assign(tree.size(), Fit{});
-    done_.assign(tree.size(), 0);
-  }
-  if (done_[i]) return fits_[i];
-  done_[i] = 1;
-  Fit& f = fits_[i];
-  std::size_t idx[32];
-  float d2[32];
-  const std::size_t n = tree.knn(tree.points()[i], std::min<std::size_t>(neighbours, 32), idx, d2);
-  if (n < 4 || d2[n - 1] > max_radius * max_radius) return f;
-  Eigen::Vector3d mean = Eigen::Vector3d::Zero();
-  for (std::size_t k = 0; k < n; ++k) mean += tree.points()[idx[k]].cast<double>();
-  mean /= static_cast<double>(n);
-  Eigen::Matrix3d cov = Eigen::Matrix3d::Zero();
-  for (std::size_t k = 0; k < n; ++k) {
-    const Eigen::Vector3d d = tree.points()[idx[k]].cast<double>() - mean;
-    cov += d * d.transpose();
-  }
-  cov /= static_cast<double>(n);
-  Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> es;
-  es.computeDirect(cov);
-  const Eigen::Vector3d ev = es.eigenvalues().cwiseMax(0.0);
-  f.centroid = mean.cast<float>();
-  const double rms = static_cast<double>(max_plane_rms);
-  // A plane needs spread in two directions (points of one ring alone lie on a line and do not
-  // define one); a line is kept only when steep (poles, corners): a ring's arc on the ground is
-  // a horizontal line that says nothing about the surface across it.
-  if (ev(0) < rms * rms && ev(1) > 4.0 * ev(0) && ev(1) > 0.0025) {
-    f.shape = VoxelShape::plane;
-    f.dir = es.eigenvectors().col(0).normalized().cast<float>();
-  } else if (ev(2) > 9.0 * ev(1) && std::abs(es.eigenvectors().col(2).normalized().z()) > 0.8) {
-    f.shape = VoxelShape::line;
-    f.dir = es.eigenvectors().col(2).normalized().cast<float>();
-  }
-  return f;
-}
-
 MapSearch::MapSearch(const PointMap& map, double radius, bool async) : map_(map), radius_(radius), async_(async) {
   if (async_) worker_ = std::jthread([this](std::stop_token st) { run(st); });
 }

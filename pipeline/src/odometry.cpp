@@ -155,14 +155,14 @@ SweepResult Odometry::process(const drivers::Sweep& sweep) {
   t0 = Clock::now();
   Pose pose = prediction;
   if (snap && snap->tree.size() >= 50) {
-    res.icp = register_to_map(pts, times, *snap, prediction, pose_, false, config_.mapping);
+    res.icp = register_to_map(pts, *snap, prediction, config_.mapping);
     if (res.icp.correspondences >= 30 && plausible(res.icp.pose, prediction)) {
       pose = res.icp.pose;
       res.registered = true;
       if (config_.deskew == Deskew::continuous) {
         // Once more with the points deskewed by the refined motion.
         deskew_all(pose_.inverse() * pose, false);
-        const IcpResult again = register_to_map(pts, times, *snap, pose, pose_, false, config_.mapping);
+        const IcpResult again = register_to_map(pts, *snap, pose, config_.mapping);
         if (again.correspondences >= 30 && plausible(again.pose, prediction)) {
           res.icp.iterations += again.iterations;
           res.icp.pose = again.pose;

@@ -2,6 +2,8 @@
 
 #include <Eigen/Cholesky>
 #include <Eigen/Eigenvalues>
+#include <tbb/blocked_range.h>
+#include <tbb/parallel_reduce.h>
 
 #include <algorithm>
 #include <cmath>
@@ -179,112 +181,122 @@ MotionEstimate estimate_sweep_motion(const std::vector<FeaturePoint>& edges, con
   return out;
 }
 
-IcpResult register_to_map(const std::vector<Eigen::Vector3f>& points, const std::vector<float>& times,
-                          MapSnapshot& map, const Pose& prediction, const Pose& previous, bool continuous,
+namespace {
+
+/// The plane (or steep line) of the k map points nearest to x (LOAM's mapping step).
+bool local_fit(const KdTree& tree, const Eigen::Vector3d& x, const MappingConfig& cfg, VoxelShape& shape,
+               Eigen::Vector3d& c, Eigen::Vector3d& dir) {
+  std::size_t idx[8];
+  float d2[8];
+  const double lim = cfg.max_correspondence_m * cfg.max_correspondence_m;
+  const std::size_t k = tree.knn(x.cast<float>(), std::min<std::size_t>(cfg.normal_neighbours, 8), idx, d2);
+  if (k < 4 || static_cast<double>(d2[0]) > lim || static_cast<double>(d2[k - 1]) > 4.0 * lim) return false;
+  c.setZero();
+  for (std::size_t q = 0; q < k; ++q) c += tree.points()[idx[q]].cast<double>();
+  c /= static_cast<double>(k);
+  Eigen::Matrix3d cov = Eigen::Matrix3d::Zero();
+  for (std::size_t q = 0; q < k; ++q) {
+    const Eigen::Vector3d dq = tree.points()[idx[q]].cast<double>() - c;
+    cov += dq * dq.transpose();
+  }
+  Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> es;
+  es.computeDirect(cov / static_cast<double>(k));
+  const Eigen::Vector3d ev = es.eigenvalues().cwiseMax(0.0);
+  const double rms = cfg.max_plane_rms_m;
+  // A plane needs spread in two directions (one ring's points lie on a line); a line is kept
+  // only when steep (poles, corners): a ring's arc on the ground is horizontal and says nothing
+  // about the surface across it.
+  if (ev(0) < rms * rms && ev(1) > 4.0 * ev(0) && ev(1) > 0.0025) {
+    shape = VoxelShape::plane;
+    dir = es.eigenvectors().col(0).normalized();
+    return true;
+  }
+  if (ev(2) > 9.0 * ev(1) && std::abs(es.eigenvectors().col(2).normalized().z()) > 0.8) {
+    shape = VoxelShape::line;
+    dir = es.eigenvectors().col(2).normalized();
+    return true;
+  }
+  return false;
+}
+
+struct Normal {
+  Matrix6d h = Matrix6d::Zero();
+  Vector6d g = Vector6d::Zero();
+  double err = 0.0;
+  std::size_t n = 0;
+};
+
+}  // namespace
+
+IcpResult register_to_map(const std::vector<Eigen::Vector3f>& points, const MapSnapshot& map, const Pose& prediction,
                           const MappingConfig& cfg) {
   IcpResult out;
   out.pose = prediction;
   if (map.tree.size() == 0 || points.empty()) return out;
-  const Pose previous_inv = previous.inverse();
-  std::vector<Eigen::Vector3d> end(points.size());
-  auto deskew = [&](const Pose& t) {
-    if (!continuous) {
-      for (std::size_t i = 0; i < points.size(); ++i) end[i] = points[i].cast<double>();
-      return;
-    }
-    const Pose m = previous_inv * t;  // this sweep's motion: end frame in start frame
-    const Pose m_inv = m.inverse();
-    for (std::size_t i = 0; i < points.size(); ++i) end[i] = to_end_frame(m_inv, m, times[i], points[i].cast<double>());
-  };
   // Source normals from the sweep's own voxels (for the normal-angle test).
-  deskew(out.pose);
   VoxelMap own(cfg.voxel_m);
-  {
-    std::vector<Eigen::Vector3f> e(end.size());
-    for (std::size_t i = 0; i < end.size(); ++i) e[i] = end[i].cast<float>();
-    own.insert(e);
-  }
+  own.insert(points);
   std::vector<std::pair<VoxelShape, Eigen::Vector3f>> src_shape(points.size());
-  for (std::size_t i = 0; i < points.size(); ++i) src_shape[i] = own.shape_at(end[i].cast<float>());
+  for (std::size_t i = 0; i < points.size(); ++i) src_shape[i] = own.shape_at(points[i]);
   const double cos_max = std::cos(cfg.max_normal_angle_deg * 3.14159265358979 / 180.0);
   double last_error = 1e9;
   for (std::size_t it = 0; it < cfg.max_iterations; ++it) {
-    const Eigen::Matrix3d rot = out.pose.linear();
-    const Eigen::Vector3d centre = out.pose.translation();
-    Matrix6d h = Matrix6d::Zero();
-    Vector6d g = Vector6d::Zero();
-    double err = 0.0;
-    std::size_t n = 0;
-    const double kRobust = std::max(0.05, std::min(0.3, 3.0 * (last_error < 1e8 ? last_error : 0.1)));
-    for (std::size_t i = 0; i < end.size(); ++i) {
-      const Eigen::Vector3d x = out.pose * end[i];
-      // The plane (or line) of the map points nearest to this point (LOAM's mapping step).
-      std::size_t idx[8];
-      float d2[8];
-      const std::size_t k = map.tree.knn(x.cast<float>(), cfg.normal_neighbours, idx, d2);
-      if (k < 4 || static_cast<double>(d2[0]) > cfg.max_correspondence_m * cfg.max_correspondence_m ||
-          static_cast<double>(d2[k - 1]) > 4.0 * cfg.max_correspondence_m * cfg.max_correspondence_m) {
-        continue;
-      }
-      Eigen::Vector3d c = Eigen::Vector3d::Zero();
-      for (std::size_t q = 0; q < k; ++q) c += map.tree.points()[idx[q]].cast<double>();
-      c /= static_cast<double>(k);
-      Eigen::Matrix3d cov = Eigen::Matrix3d::Zero();
-      for (std::size_t q = 0; q < k; ++q) {
-        const Eigen::Vector3d dq = map.tree.points()[idx[q]].cast<double>() - c;
-        cov += dq * dq.transpose();
-      }
-      Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> es;
-      es.computeDirect(cov / static_cast<double>(k));
-      const Eigen::Vector3d ev = es.eigenvalues().cwiseMax(0.0);
-      VoxelShape shape = VoxelShape::unknown;
-      Eigen::Vector3d dir;
-      const double rms = cfg.max_plane_rms_m;
-      if (ev(0) < rms * rms && ev(1) > 4.0 * ev(0) && ev(1) > 0.0025) {
-        shape = VoxelShape::plane;
-        dir = es.eigenvectors().col(0).normalized();
-      } else if (ev(2) > 9.0 * ev(1) && std::abs(es.eigenvectors().col(2).normalized().z()) > 0.8) {
-        shape = VoxelShape::line;
-        dir = es.eigenvectors().col(2).normalized();
-      }
-      if (shape == VoxelShape::unknown) continue;
-      struct {
-        VoxelShape shape;
-      } fit{shape};
-      const auto& [sshape, snormal] = src_shape[i];
-      Eigen::Vector3d a;
-      double r = 0.0;
-      if (fit.shape == VoxelShape::plane) {
-        if (sshape == VoxelShape::plane && std::abs((rot * snormal.cast<double>()).dot(dir)) < cos_max) continue;
-        a = dir;
-        r = a.dot(x - c);
-      } else {
-        if (sshape == VoxelShape::plane) continue;  // a plane point does not match a line
-        const Eigen::Vector3d y = x - c;
-        const Eigen::Vector3d perp = y - dir * dir.dot(y);
-        r = perp.norm();
-        if (r < 1e-9) continue;
-        a = perp / r;
-      }
-      // Rotation about the sensor, not the world origin: H stays well conditioned far from the
-      // origin, and its eigenvalues mean the same everywhere (degeneracy test).
-      Eigen::Matrix<double, 1, 6> j;
-      j.head<3>() = (x - centre).cross(a).transpose();
-      j.tail<3>() = a.transpose();
-      const double w = cauchy(r, kRobust);
-      h += w * j.transpose() * j;
-      g += w * j.transpose() * r;
-      err += std::abs(r);
-      ++n;
-    }
-    out.correspondences = n;
-    if (n < 30) break;
-    Vector6d delta = h.ldlt().solve(-g);
-    out.degenerate = project_degenerate(h, cfg.degeneracy_eigenvalue, delta, &out.eigenvalues);
+    const Pose pose = out.pose;
+    const Eigen::Matrix3d rot = pose.linear();
+    const Eigen::Vector3d centre = pose.translation();
+    const double k_robust = std::max(0.05, std::min(0.3, 3.0 * (last_error < 1e8 ? last_error : 0.1)));
+    // Correspondences and the normal equations, split over the cores.
+    const Normal sum = tbb::parallel_reduce(
+        tbb::blocked_range<std::size_t>(0, points.size(), 256), Normal{},
+        [&](const tbb::blocked_range<std::size_t>& r, Normal acc) {
+          for (std::size_t i = r.begin(); i < r.end(); ++i) {
+            const Eigen::Vector3d x = pose * points[i].cast<double>();
+            VoxelShape shape = VoxelShape::unknown;
+            Eigen::Vector3d c, dir;
+            if (!local_fit(map.tree, x, cfg, shape, c, dir)) continue;
+            const auto& [sshape, snormal] = src_shape[i];
+            Eigen::Vector3d a;
+            double res = 0.0;
+            if (shape == VoxelShape::plane) {
+              if (sshape == VoxelShape::plane && std::abs((rot * snormal.cast<double>()).dot(dir)) < cos_max) continue;
+              a = dir;
+              res = a.dot(x - c);
+            } else {
+              if (sshape == VoxelShape::plane) continue;  // a plane point does not match a line
+              const Eigen::Vector3d y = x - c;
+              const Eigen::Vector3d perp = y - dir * dir.dot(y);
+              res = perp.norm();
+              if (res < 1e-9) continue;
+              a = perp / res;
+            }
+            // Rotation about the sensor, not the world origin: H stays well conditioned far
+            // from the origin, and its eigenvalues mean the same everywhere (degeneracy test).
+            Eigen::Matrix<double, 1, 6> j;
+            j.head<3>() = (x - centre).cross(a).transpose();
+            j.tail<3>() = a.transpose();
+            const double w = cauchy(res, k_robust);
+            acc.h.noalias() += w * j.transpose() * j;
+            acc.g.noalias() += w * j.transpose() * res;
+            acc.err += std::abs(res);
+            ++acc.n;
+          }
+          return acc;
+        },
+        [](Normal a, const Normal& b) {
+          a.h += b.h;
+          a.g += b.g;
+          a.err += b.err;
+          a.n += b.n;
+          return a;
+        });
+    out.correspondences = sum.n;
+    if (sum.n < 30) break;
+    Vector6d delta = sum.h.ldlt().solve(-sum.g);
+    out.degenerate = project_degenerate(sum.h, cfg.degeneracy_eigenvalue, delta, &out.eigenvalues);
     out.pose.linear() = exp_so3(delta.head<3>()) * out.pose.linear();
     out.pose.translation() += delta.tail<3>();
     out.iterations = it + 1;
-    const double mean = err / static_cast<double>(n);
+    const double mean = sum.err / static_cast<double>(sum.n);
     out.mean_error = mean;
     // Converged: small enough, or no longer changing (relative), or the step itself is negligible.
     const bool tiny_step = delta.head<3>().norm() < 1e-6 && delta.tail<3>().norm() < 1e-5;

@@ -58,7 +58,7 @@ TEST_CASE("ICP converges from a 1 m and 5 degree offset", "[pipeline][icp]") {
   std::vector<float> times(local.size(), 1.0F);
   const pl::Pose start = make_pose(3 + 5, Vector3d(0.4 + 0.8, -0.2 - 0.6, 1.5));
   pl::MappingConfig cfg;
-  const auto r = pl::register_to_map(local, times, *snap, start, pl::Pose::Identity(), false, cfg);
+  const auto r = pl::register_to_map(local, *snap, start, cfg);
   INFO("iterations " << r.iterations << " pairs " << r.correspondences << " error " << r.mean_error);
   CHECK((r.pose.translation() - truth.translation()).norm() < 0.01);
   CHECK(Eigen::AngleAxisd(r.pose.linear().transpose() * truth.linear()).angle() < 0.002);
@@ -136,7 +136,7 @@ TEST_CASE("sweep-to-map ICP against a map built from the true poses", "[pipeline
       pl::Pose start = t_end;
       start.translation() += Vector3d(0.05, -0.03, 0.02);
       start.linear() = start.linear() * Eigen::AngleAxisd(0.004, Vector3d(0.3, 1, 0.2).normalized()).toRotationMatrix();
-      const auto r = pl::register_to_map(pts, times, *snap, start, t_start, false, mc);
+      const auto r = pl::register_to_map(pts, *snap, start, mc);
       const double et = (r.pose.translation() - t_end.translation()).norm();
       const double er = Eigen::AngleAxisd(r.pose.linear().transpose() * t_end.linear()).angle() * 180 / M_PI;
       INFO("sweep " << k << " it " << r.iterations << " pairs " << r.correspondences << " err " << r.mean_error << " -> "

@@ -20,25 +20,11 @@ namespace pceslam::pipeline {
 /// What a map point's neighbourhood looks like.
 enum class VoxelShape : std::uint8_t { unknown, plane, line };
 
-/// The local map for one registration: map points in a KD-tree, and the shape of each point's
-/// neighbourhood (plane normal or line direction, from its nearest map points), fitted the first
-/// time a registration asks for it.
+/// The local map for one registration: the map points near the vehicle in a KD-tree.
 struct MapSnapshot {
   KdTree tree;
   Eigen::Vector3d centre = Eigen::Vector3d::Zero();
   double build_ms = 0.0;  ///< radius search + tree build
-
-  struct Fit {
-    VoxelShape shape = VoxelShape::unknown;
-    Eigen::Vector3f dir = Eigen::Vector3f::UnitZ();   ///< normal (plane) or direction (line)
-    Eigen::Vector3f centroid = Eigen::Vector3f::Zero();
-  };
-  /// The neighbourhood fit of map point i (cached; one thread at a time).
-  const Fit& fit(std::uint32_t i, std::size_t neighbours, float max_radius, float max_plane_rms);
-
- private:
-  std::vector<Fit> fits_;
-  std::vector<std::uint8_t> done_;
 };
 
 /// Voxel statistics of a point set (moments per voxel): the shape of the points in a voxel.

@@ -52,11 +52,9 @@ struct IcpResult {
   bool converged = false;
 };
 
-/// Sweep-to-map ICP. `points` with their sweep fractions; `deskew_motion` (when set) re-deskews
-/// them in every iteration with the motion from `previous` (T_world at the previous sweep's end)
-/// to the current estimate; otherwise they are taken as already in the end frame.
-[[nodiscard]] IcpResult register_to_map(const std::vector<Eigen::Vector3f>& points, const std::vector<float>& times,
-                                        MapSnapshot& map, const Pose& prediction, const Pose& previous,
-                                        bool continuous_deskew, const MappingConfig& config);
+/// Sweep-to-map point-to-plane ICP: `points` (deskewed, in the sweep's end frame) against the
+/// local map, from `prediction` (T_world_end).
+[[nodiscard]] IcpResult register_to_map(const std::vector<Eigen::Vector3f>& points, const MapSnapshot& map,
+                                        const Pose& prediction, const MappingConfig& config);
 
 }  // namespace pceslam::pipeline
