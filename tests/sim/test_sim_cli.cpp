@@ -71,6 +71,20 @@ TEST_CASE("pceslam-sim: bad parameters stop it with exit code 2 and say what is 
   CHECK(r.status == 1);
   CHECK(r.out.find("duration_s") != std::string::npos);
   CHECK_FALSE(fs::exists(root / "x" / "drive.pcap"));
+  // What only the scenario's layout forbids is refused before any world is built, --print-config too.
+  r = run_command(kSim + "--scenario urban-loop --set route.length_m=300" + out);
+  CHECK(r.status == 2);
+  CHECK(r.out.find("route.length_m: urban-loop needs at least 450 m") != std::string::npos);
+  r = run_command(kSim + "--scenario tunnel --set world.tunnel_length_m=900 --print-config");
+  CHECK(r.status == 2);
+  CHECK(r.out.find("route.length_m: tunnel needs at least 1060 m") != std::string::npos);
+  CHECK(r.out.find("seed:") == std::string::npos);
+  r = run_command(kSim + "--scenario demo --set route.corner_radius_m=15 --print-config");
+  CHECK(r.status == 2);
+  CHECK(r.out.find("route.corner_radius_m: at most 12 m") != std::string::npos);
+  r = run_command(kSim + "--set start_time=2080-03-01T00:00:00Z" + out);
+  CHECK(r.status == 2);
+  CHECK(r.out.find("1980 to 2079") != std::string::npos);
   r = run_command(kSim + "--list");
   CHECK(r.status == 0);
   CHECK(r.out.find("gps.sigma_h_m") != std::string::npos);

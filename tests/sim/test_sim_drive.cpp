@@ -8,9 +8,15 @@
 #include <cmath>
 #include <fstream>
 #include <map>
+#include <numbers>
+#include <optional>
 #include <set>
 #include <sstream>
+#include <tuple>
+#include <variant>
 
+#include "pceslam/drivers/data_packet.hpp"
+#include "pceslam/drivers/nmea.hpp"
 #include "pceslam/drivers/pcap_source.hpp"
 #include "pceslam/sim/drive.hpp"
 #include "support/support.hpp"
@@ -239,7 +245,7 @@ TEST_CASE("NMEA positions match groundtruth_geo.csv within the configured noise"
     const GeographicLib::LocalCartesian enu(c.gps.origin_lat_deg, c.gps.origin_lon_deg, c.gps.origin_alt_m);
     const auto d = decode_capture(dir / "drive.pcap", {});
     REQUIRE(d.fixes.size() > 20);
-    std::size_t matched = 0;
+    std::size_t matched = 0, with_altitude = 0;
     for (const auto& f : d.fixes) {
       REQUIRE(f.utc_ns);
       const std::int64_t t = *f.utc_ns;
@@ -253,9 +259,13 @@ TEST_CASE("NMEA positions match groundtruth_geo.csv within the configured noise"
       double te = 0, tn = 0, tu = 0;
       enu.Forward(it->second[0], it->second[1], it->second[2], te, tn, tu);
       CHECK(std::hypot(e - te, n - tn) < 0.002);  // 1e-7 minutes of arc is 0.2 mm
-      if (f.altitude_m) CHECK(std::abs(u - tu) < 0.002);
+      if (f.altitude_m) {
+        ++with_altitude;
+        CHECK(std::abs(u - tu) < 0.002);
+      }
     }
     CHECK(matched > 20);
+    CHECK(with_altitude > 10);  // GGA: the altitude was compared, not skipped
   }
   SECTION("default noise: 1.5 m per axis, drifting slowly") {
     auto c = quiet_config("urban-loop", 1800.0);
@@ -330,4 +340,289 @@ TEST_CASE("configured GPS outages drop the fix, and the time stays", "[sim][gps]
     CHECK(e.rmc.rfind("$GPRMC,1000", 0) == 0);  // 10:00:00 to 10:00:12 UTC
   }
   CHECK(lost == 7);
+}
+
+namespace {
+
+/// Data packet k of a drive as the decoder's header; the packet must be well formed.
+drv::DataPacketHeader header_of(const std::array<std::uint8_t, drv::kDataPacketSize>& bytes) {
+  const auto h = drv::parse_data_packet(bytes);
+  REQUIRE(h);
+  return *h;
+}
+
+/// Distance (2 mm units) and reflectivity of block b, channel c.
+std::pair<std::uint16_t, std::uint8_t> channel_of(const std::array<std::uint8_t, drv::kDataPacketSize>& p, std::size_t b,
+                                                  std::size_t c) {
+  const std::size_t at = b * drv::kBlockSize + 4 + 3 * c;
+  return {static_cast<std::uint16_t>(p[at] | (p[at + 1] << 8)), p[at + 2]};
+}
+
+}  // namespace
+
+TEST_CASE("each decoded point is where its own laser's ray meets the world", "[sim][drive]") {
+  // The ray again from the laser's own origin (with its vertical offset) through the decoded point,
+  // cast in the world at the point's time: it must end at the decoded range.
+  auto c = quiet_config("demo", 1.0);
+  noise_off(c);
+  c.world.traffic = 0;
+  c.sensor.start_azimuth_deg = 90;
+  const sim::Drive drive(c);
+  const drv::LaserTable& table = drv::laser_table(drv::SensorModel::vlp16);
+  const drv::DataPacketDecoder decoder(drv::SensorModel::vlp16, {});
+  std::vector<drv::Point> points;
+  drv::DropCounters drops;
+  std::vector<double> err;
+  std::size_t missed = 0;
+  for (std::uint64_t k = 0; k < drive.packet_count(); k += 3) {
+    const auto bytes = drive.data_packet(k);
+    points.clear();
+    decoder.decode(header_of(bytes), bytes, drive.packet_time_ns(k), 0, drv::kBlocksPerPacket, points, drops);
+    for (std::size_t i = k % 13; i < points.size(); i += 13) {
+      const drv::Point& p = points[i];
+      const auto laser = static_cast<std::size_t>(
+          std::find(table.ring.begin(), table.ring.begin() + 16, p.ring) - table.ring.begin());
+      REQUIRE(laser < 16);
+      const Eigen::Vector3d origin(0, 0, table.vertical_offset_m[laser]);
+      const Eigen::Vector3d q(p.x, p.y, p.z);
+      const double range = (q - origin).norm();
+      const sim::Pose pose = drive.sensor_pose(static_cast<double>(p.stamp_ns - drive.start_ns()) * 1e-9);
+      const auto hit = drive.world().cast(pose.p + pose.q * origin, pose.q * ((q - origin) / range), 130.0);
+      if (!hit) {
+        ++missed;  // past an edge the decoded azimuth does not reach
+        continue;
+      }
+      err.push_back(std::abs(hit->distance - range));
+    }
+  }
+  REQUIRE(err.size() > 5000);
+  CHECK(missed < err.size() / 100);
+  std::sort(err.begin(), err.end());
+  const double median = err[err.size() / 2], p90 = err[err.size() * 9 / 10];
+  INFO("median " << median << " p90 " << p90 << " of " << err.size());
+  CHECK(median < 0.002);  // without the vertical offsets: 12.7 mm
+  CHECK(p90 < 0.005);
+}
+
+TEST_CASE("dual returns: the even block holds the last return, the odd one the other", "[sim][drive]") {
+  auto c = quiet_config("urban-loop", 0.4);
+  c.sensor.return_mode = "dual";
+  const sim::Drive drive(c);
+  std::size_t both = 0, differ = 0;
+  for (std::uint64_t k = 0; k < drive.packet_count(); ++k) {
+    const auto p = drive.data_packet(k);
+    const auto h = header_of(p);
+    REQUIRE(h.return_mode == drv::ReturnMode::dual);
+    for (std::size_t b = 0; b < drv::kBlocksPerPacket; b += 2) {
+      REQUIRE(h.azimuth_cdeg[b] == h.azimuth_cdeg[b + 1]);
+      for (std::size_t ch = 0; ch < drv::kChannelsPerBlock; ++ch) {
+        const auto [last, last_refl] = channel_of(p, b, ch);
+        const auto [other, other_refl] = channel_of(p, b + 1, ch);
+        // One return is written twice, none is written nowhere.
+        REQUIRE((last == 0) == (other == 0));
+        if (last == 0) continue;
+        ++both;
+        if (last == other) {
+          REQUIRE(last_refl == other_refl);
+        } else {
+          ++differ;
+          REQUIRE(last > other);
+        }
+      }
+    }
+  }
+  INFO(differ << " of " << both << " firings with two returns");
+  CHECK(both > 100000);
+  CHECK(differ > 100);
+}
+
+TEST_CASE("last and strongest differ only in which return they choose", "[sim][drive]") {
+  auto c = quiet_config("urban-loop", 0.4);
+  c.sensor.range_noise_m = 0;
+  c.sensor.dropout = 0;
+  c.sensor.return_mode = "last";
+  const sim::Drive last(c);
+  c.sensor.return_mode = "strongest";
+  const sim::Drive strongest(c);
+  REQUIRE(last.packet_count() == strongest.packet_count());
+  std::size_t returns = 0, differ = 0;
+  for (std::uint64_t k = 0; k < last.packet_count(); ++k) {
+    const auto pl = last.data_packet(k), ps = strongest.data_packet(k);
+    for (std::size_t b = 0; b < drv::kBlocksPerPacket; ++b) {
+      for (std::size_t ch = 0; ch < drv::kChannelsPerBlock; ++ch) {
+        const auto rl = channel_of(pl, b, ch).first, rs = channel_of(ps, b, ch).first;
+        REQUIRE((rl == 0) == (rs == 0));
+        returns += rl != 0;
+        differ += rl != rs;
+        if (rl < rs) FAIL("packet " << k << " block " << b << " channel " << ch << ": last " << rl << " < strongest " << rs);
+      }
+    }
+  }
+  CHECK(returns > 100000);
+  CHECK(differ > 50);
+}
+
+TEST_CASE("RMC speed and course are the trajectory's, and the mode letter fits the fix", "[sim][gps]") {
+  auto c = quiet_config("demo", 0.0);
+  noise_off(c);
+  c.gps.rate_hz = 5;
+  const sim::Drive drive(c);
+  std::size_t moving = 0;
+  for (const auto& e : drive.gps_epochs()) {
+    REQUIRE(e.fix);
+    const auto parsed = drv::parse_nmea(e.rmc);
+    REQUIRE(parsed);
+    const auto& rmc = std::get<drv::RmcSentence>(*parsed);
+    CHECK(rmc.mode == 'R');  // sigma_h 0: RTK fixed (GGA quality 4)
+    CHECK(e.gga.find(",4,") != std::string::npos);
+    const double t = static_cast<double>(e.utc_ns - drive.start_ns()) * 1e-9;
+    const auto [s, v] = drive.trajectory().travel(t);
+    REQUIRE(rmc.speed_mps);
+    CHECK(*rmc.speed_mps == Approx(v).margin(0.01));
+    if (v < 0.5) continue;
+    ++moving;
+    const double heading_deg = drive.trajectory().path().at(s).heading * 180.0 / std::numbers::pi;
+    REQUIRE(rmc.course_deg);
+    INFO("t " << t << " heading " << heading_deg << " course " << *rmc.course_deg);
+    CHECK(std::abs(std::remainder(*rmc.course_deg - (90.0 - heading_deg), 360.0)) < 0.1);  // clockwise from north
+  }
+  CHECK(moving > 100);
+  // Coarser receivers: differential, then autonomous; no fix is N.
+  for (const auto& [sigma, mode, quality] : {std::tuple{0.3, 'D', ",2,"}, std::tuple{1.5, 'A', ",1,"}}) {
+    auto cq = quiet_config("demo", 3.0);
+    cq.gps.sigma_h_m = sigma;
+    const auto epochs = sim::Drive(cq).gps_epochs();
+    REQUIRE(!epochs.empty());
+    const auto parsed = drv::parse_nmea(epochs.front().rmc);
+    REQUIRE(parsed);
+    CHECK(std::get<drv::RmcSentence>(*parsed).mode == mode);
+    CHECK(epochs.front().gga.find(quality) != std::string::npos);
+  }
+  auto cn = quiet_config("demo", 3.0);
+  cn.gps.outages = "0-10";
+  const auto epochs = sim::Drive(cn).gps_epochs();
+  REQUIRE(!epochs.empty());
+  const auto parsed = drv::parse_nmea(epochs.front().rmc);
+  REQUIRE(parsed);
+  CHECK(std::get<drv::RmcSentence>(*parsed).mode == 'N');
+  CHECK_FALSE(std::get<drv::RmcSentence>(*parsed).valid);
+}
+
+namespace {
+
+/// The car's body on the ground under the sensor (m).
+constexpr double kBodyLength = 4.6, kBodyWidth = 2.0, kBodyHeight = 1.6;
+
+/// Two footprints (centre, heading, length, width) overlap: none of their sides separates them.
+bool footprints_overlap(const Eigen::Vector2d& c1, double h1, double l1, double w1, const Eigen::Vector2d& c2, double h2,
+                        double l2, double w2) {
+  const Eigen::Vector2d u1(std::cos(h1), std::sin(h1)), v1(-u1.y(), u1.x());
+  const Eigen::Vector2d u2(std::cos(h2), std::sin(h2)), v2(-u2.y(), u2.x());
+  for (const Eigen::Vector2d& n : {u1, v1, u2, v2}) {
+    const double r1 = 0.5 * l1 * std::abs(u1.dot(n)) + 0.5 * w1 * std::abs(v1.dot(n));
+    const double r2 = 0.5 * l2 * std::abs(u2.dot(n)) + 0.5 * w2 * std::abs(v2.dot(n));
+    if (std::abs((c2 - c1).dot(n)) > r1 + r2) return false;
+  }
+  return true;
+}
+
+bool overlap(const sim::MoverBox& a, const sim::MoverBox& b) {
+  return footprints_overlap(a.centre.head<2>(), std::atan2(a.sin_yaw, a.cos_yaw), 2 * a.half.x(), 2 * a.half.y(),
+                            b.centre.head<2>(), std::atan2(b.sin_yaw, b.cos_yaw), 2 * b.half.x(), 2 * b.half.y());
+}
+
+/// Static geometry inside the body resting on the terrain at `st`: rays across it at three heights
+/// (trunks, poles, walls, cars) and down through it, which must reach the bare ground (kerbs, bonnets).
+std::optional<std::string> static_inside(const sim::World& w, const sim::PathState& st) {
+  const sim::Pose body = sim::pose_on_terrain(st, w.terrain(), 0.0);
+  const double hl = 0.5 * kBodyLength, hw = 0.5 * kBodyWidth;
+  std::vector<Eigen::Vector3d> across, along, down;
+  for (const double z : {0.3, 0.9, kBodyHeight - 0.05}) {
+    for (double x = -hl; x <= hl + 1e-9; x += 0.2) across.emplace_back(x, hw, z);
+    for (double y = -hw; y <= hw + 1e-9; y += 0.5) along.emplace_back(-hl, y, z);
+  }
+  for (double x = -hl; x <= hl + 1e-9; x += 0.5) {
+    for (double y = -hw; y <= hw + 1e-9; y += 0.5) down.emplace_back(x, y, kBodyHeight);
+  }
+  std::optional<std::string> found;
+  auto cast = [&](const std::vector<Eigen::Vector3d>& local, const Eigen::Vector3d& local_dir, double length, bool to_ground) {
+    std::array<Eigen::Vector3d, 16> o, d;
+    std::array<std::optional<sim::Hit>, 16> hits;
+    for (std::size_t first = 0; first < local.size() && !found; first += 16) {
+      const std::size_t n = std::min<std::size_t>(16, local.size() - first);
+      for (std::size_t i = 0; i < n; ++i) {
+        o[i] = body.p + body.q * local[first + i];
+        d[i] = body.q * local_dir;
+      }
+      w.cast16(o.data(), d.data(), n, to_ground ? length + 0.3 : length, {}, hits.data());
+      for (std::size_t i = 0; i < n && !found; ++i) {
+        std::ostringstream what;
+        const Eigen::Vector3d at = hits[i] ? Eigen::Vector3d(o[i] + hits[i]->distance * d[i]) : o[i];
+        const double above = at.z() - w.terrain().height(at.x(), at.y());
+        if (to_ground && !hits[i]) what << "no ground under";
+        else if (to_ground && above > 0.05) what << "something " << above << " m above the ground in";
+        else if (!to_ground && hits[i]) what << "a surface (material " << static_cast<int>(hits[i]->material) << ") in";
+        else continue;
+        what << " the body at (" << at.x() << ", " << at.y() << ", " << at.z() << ")";
+        found = what.str();
+      }
+    }
+  };
+  cast(across, {0, -1, 0}, kBodyWidth, false);
+  cast(along, {1, 0, 0}, kBodyLength, false);
+  cast(down, {0, 0, -1}, kBodyHeight, true);
+  return found;
+}
+
+/// Everything that gets in the way of the route of `drive` (first few, with where): static geometry
+/// in the car's body every 0.25 m, moving vehicles in it as they pass, moving vehicles in each other.
+std::vector<std::string> collisions(const sim::Drive& drive) {
+  std::vector<std::string> out;
+  const sim::Trajectory& traj = drive.trajectory();
+  const sim::World& world = drive.world();
+  for (double s = 0; s <= traj.path().length() && out.size() < 5; s += 0.25) {
+    if (auto what = static_inside(world, traj.path().at(s))) out.push_back("s = " + std::to_string(s) + " m: " + *what);
+  }
+  std::vector<sim::MoverBox> boxes;
+  for (double t = 0; t <= traj.duration() && out.size() < 10; t += 0.05) {
+    const sim::PathState st = traj.state(t);
+    world.movers_at(t, {st.position.x(), st.position.y(), 0}, 20.0, boxes);
+    for (const auto& b : boxes) {
+      if (footprints_overlap(st.position, st.heading, kBodyLength, kBodyWidth, b.centre.head<2>(),
+                             std::atan2(b.sin_yaw, b.cos_yaw), 2 * b.half.x(), 2 * b.half.y())) {
+        out.push_back("t = " + std::to_string(t) + " s: a moving vehicle in the car");
+      }
+    }
+  }
+  // The traffic among itself, for an hour (a faster vehicle would have caught up by then).
+  for (double t = 0; t <= 3600 && out.size() < 15; t += 0.25) {
+    world.movers_at(t, Eigen::Vector3d::Zero(), 1e9, boxes);
+    for (std::size_t i = 0; i < boxes.size(); ++i) {
+      for (std::size_t j = i + 1; j < boxes.size(); ++j) {
+        if (overlap(boxes[i], boxes[j])) {
+          out.push_back("t = " + std::to_string(t) + " s: moving vehicles " + std::to_string(i) + " and " + std::to_string(j) +
+                        " overlap");
+        }
+      }
+    }
+  }
+  return out;
+}
+
+}  // namespace
+
+TEST_CASE("nothing stands in the way of any scenario's route, and the traffic keeps its distance", "[sim][drive]") {
+  for (const auto& name : sim::scenario_names()) {
+    for (const std::uint64_t seed : {1ULL, 11ULL}) {
+      auto c = *sim::scenario_defaults(name);
+      c.seed = seed;
+      c.duration_s = 0;
+      const sim::Drive drive(c);
+      const auto found = collisions(drive);
+      std::string list;
+      for (const auto& f : found) list += "\n  " + f;
+      INFO(name << " seed " << seed << list);
+      CHECK(found.empty());
+    }
+  }
 }

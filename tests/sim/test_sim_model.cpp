@@ -6,10 +6,13 @@
 #include <filesystem>
 #include <fstream>
 #include <numbers>
+#include <stdexcept>
+#include <string>
 
 #include "pceslam/sim/config.hpp"
 #include "pceslam/sim/path.hpp"
 #include "pceslam/sim/random.hpp"
+#include "pceslam/sim/scenario.hpp"
 #include "pceslam/sim/terrain.hpp"
 #include "pceslam/sim/world.hpp"
 #include "support/support.hpp"
@@ -52,6 +55,70 @@ TEST_CASE("parameters are checked by type, range and choice", "[sim][config]") {
   c.gps.rate_hz = 1;
   c.start_time = "2026-02-30T00:00:00Z";
   CHECK_FALSE(sim::validate(c).empty());
+}
+
+namespace {
+
+/// The problems validate() finds, one per line, to search.
+std::string problems(const sim::SimConfig& c) {
+  std::string out;
+  for (const auto& e : sim::validate(c)) out += e + "\n";
+  return out;
+}
+
+}  // namespace
+
+TEST_CASE("start times are limited to what NMEA's two-digit years can say", "[sim][config]") {
+  sim::SimConfig c;
+  for (const char* ok : {"1980-01-01T00:00:00Z", "2079-12-31T23:00:00Z"}) {
+    c.start_time = ok;
+    INFO(ok);
+    CHECK(sim::validate(c).empty());
+  }
+  for (const char* bad : {"1979-12-31T23:59:59Z", "2080-01-01T00:00:00Z", "2150-06-01T10:00:00Z"}) {
+    c.start_time = bad;
+    INFO(bad);
+    CHECK(problems(c).find("start_time: '" + std::string(bad) + "': the drive must lie in the years 1980 to 2079") !=
+          std::string::npos);
+  }
+  // A drive that starts in 2079 but runs into 2080.
+  c.start_time = "2079-12-31T23:59:00Z";
+  c.duration_s = 120;
+  CHECK(problems(c).find("1980 to 2079") != std::string::npos);
+}
+
+TEST_CASE("route length, corner radius and traffic are checked against each scenario's layout", "[sim][config]") {
+  // The shortest route each layout takes, and the next metre down.
+  for (const auto& [name, shortest] : {std::pair{"urban-loop", 450.0}, std::pair{"demo", 270.0}, std::pair{"parking", 256.0},
+                                       std::pair{"tunnel", 660.0}, std::pair{"repeated-streets", 1360.0}}) {
+    INFO(name);
+    auto c = *sim::scenario_defaults(name);
+    c.route.length_m = shortest;
+    CHECK(sim::validate(c).empty());
+    CHECK(sim::scenario_problems(c).empty());
+    c.route.length_m = shortest - 1;
+    CHECK(problems(c).find("route.length_m: " + std::string(name) + " needs at least") != std::string::npos);
+    CHECK_THROWS_AS(sim::build_scenario(c), std::invalid_argument);  // and the builder refuses it too
+  }
+  auto tunnel = *sim::scenario_defaults("tunnel");
+  tunnel.world.tunnel_length_m = 900;  // longer than the 1000 m route allows
+  CHECK(problems(tunnel).find("route.length_m: tunnel needs at least 1060 m for a 900 m tunnel") != std::string::npos);
+  // Corners: 12 m in the streets (the lane is 5.5 m from the kerb), 10 m in the car park's aisles.
+  for (const auto& [name, widest] : {std::pair{"urban-loop", 12.0}, std::pair{"demo", 12.0}, std::pair{"tunnel", 12.0},
+                                     std::pair{"repeated-streets", 12.0}, std::pair{"parking", 10.0}}) {
+    INFO(name);
+    auto c = *sim::scenario_defaults(name);
+    c.route.corner_radius_m = widest;
+    CHECK(sim::validate(c).empty());
+    c.route.corner_radius_m = widest + 0.5;
+    CHECK(problems(c).find("route.corner_radius_m: at most") != std::string::npos);
+  }
+  // Traffic: 15 m between vehicles on one loop.
+  auto parking = *sim::scenario_defaults("parking");
+  parking.world.traffic = 200;
+  CHECK(problems(parking).find("world.traffic: 200 vehicles do not fit") != std::string::npos);
+  parking.world.traffic = 18;
+  CHECK(sim::validate(parking).empty());
 }
 
 TEST_CASE("YAML errors name the file and the line", "[sim][config]") {
@@ -157,6 +224,19 @@ TEST_CASE("terrain gradient matches its heights, and a car on it tilts with the 
   const sim::Pose up = sim::pose_on_terrain({{0, 0}, 0.0, 0}, hills, 1.9);
   const double slope_x = hills.gradient(0, 0).x();
   CHECK((up.q * Vector3d::UnitX()).z() == Approx(std::sin(std::atan(slope_x))).margin(2e-3));
+  // Rising to the left (heading across the slope): the left side is up, so the body's y axis has
+  // a positive z component; the nose stays level. Steep hills make a wrong sign plain.
+  const sim::Terrain steep(5, 12.0, 0.0);
+  const Vector2d g = steep.gradient(0, 0);
+  REQUIRE(g.norm() > 0.05);
+  const double across = std::atan2(g.y(), g.x()) - std::numbers::pi / 2;  // up-slope on the left
+  for (const double side : {1.0, -1.0}) {
+    const double heading = side > 0 ? across : across + std::numbers::pi;  // turned round: up-slope on the right
+    const sim::Pose tilted = sim::pose_on_terrain({{0, 0}, heading, 0}, steep, 1.9);
+    INFO("slope " << g.norm() << " side " << side);
+    CHECK((tilted.q * Vector3d::UnitY()).z() == Approx(side * std::sin(std::atan(g.norm()))).margin(2e-3));
+    CHECK((tilted.q * Vector3d::UnitX()).z() == Approx(0.0).margin(2e-3));
+  }
 }
 
 TEST_CASE("rays hit boxes, movers and the ground where geometry says", "[sim][world]") {

@@ -10,8 +10,13 @@
 #include <sstream>
 #include <variant>
 
+#include "pceslam/sim/scenario.hpp"
+
 namespace pceslam::sim {
 namespace {
+
+constexpr std::int64_t kNmeaFirstNs = 315'532'800'000'000'000LL;  // 1980-01-01T00:00:00Z
+constexpr std::int64_t kNmeaEndNs = 3'471'292'800'000'000'000LL;   // 2080-01-01T00:00:00Z
 
 template <class T>
 using Ref = T& (*)(SimConfig&);
@@ -33,7 +38,7 @@ const std::vector<Entry>& table() {
      +[](SimConfig& c) -> std::string& { return c.scenario; }, 0, 0, scenario_names()},
     {"seed", "seed of every random choice (world, traffic, noise); same seed, same bytes",
      +[](SimConfig& c) -> std::uint64_t& { return c.seed; }},
-    {"start_time", "UTC of the first firing, ISO 8601",
+    {"start_time", "UTC of the first firing, ISO 8601, years 1980 to 2079 (NMEA)",
      +[](SimConfig& c) -> std::string& { return c.start_time; }},
     {"duration_s", "seconds of data; 0 = one pass of the route, longer = standing at the end",
      +[](SimConfig& c) -> double& { return c.duration_s; }, 0, 86400},
@@ -47,13 +52,13 @@ const std::vector<Entry>& table() {
      +[](SimConfig& c) -> double& { return c.route.accel_mps2; }, 0.1, 5},
     {"route.decel_mps2", "braking, m/s^2",
      +[](SimConfig& c) -> double& { return c.route.decel_mps2; }, 0.1, 8},
-    {"route.corner_radius_m", "radius of the turns, m",
+    {"route.corner_radius_m", "radius of the turns, m; at most 12 in the streets, 10 in the car park",
      +[](SimConfig& c) -> double& { return c.route.corner_radius_m; }, 2, 100},
     {"route.stop_every", "stop at every n-th junction passed (0 = never)",
      +[](SimConfig& c) -> std::int64_t& { return c.route.stop_every; }, 0, 1000},
     {"route.stop_duration_s", "standing time at a stop, s",
      +[](SimConfig& c) -> double& { return c.route.stop_duration_s; }, 0, 600},
-    {"world.traffic", "moving vehicles",
+    {"world.traffic", "moving vehicles, at least 15 m apart on each road they share",
      +[](SimConfig& c) -> std::int64_t& { return c.world.traffic; }, 0, 200},
     {"world.parked_cars", "fraction of kerb places with a parked car",
      +[](SimConfig& c) -> double& { return c.world.parked_cars; }, 0, 1},
@@ -269,7 +274,13 @@ std::optional<std::string> set_parameter(SimConfig& config, std::string_view key
 std::vector<std::string> validate(const SimConfig& c) {
   std::vector<std::string> errors;
   if (!scenario_defaults(c.scenario)) errors.push_back("scenario: unknown '" + c.scenario + "'");
-  if (!parse_utc(c.start_time)) errors.push_back("start_time: '" + c.start_time + "' is not YYYY-MM-DDThh:mm:ss[.fff]Z");
+  if (const auto start = parse_utc(c.start_time); !start) {
+    errors.push_back("start_time: '" + c.start_time + "' is not YYYY-MM-DDThh:mm:ss[.fff]Z");
+  } else if (const double d = c.duration_s > 0 && c.duration_s <= 86400 ? c.duration_s : 0.0;
+             *start < kNmeaFirstNs || *start + static_cast<std::int64_t>(d * 1e9) >= kNmeaEndNs) {
+    // RMC dates have two-digit years, which decoders read as 1980-2079 (80-99 are 19xx).
+    errors.push_back("start_time: '" + c.start_time + "': the drive must lie in the years 1980 to 2079 (NMEA two-digit years)");
+  }
   if (!parse_intervals(c.gps.outages)) errors.push_back("gps.outages: '" + c.gps.outages + "' is not \"t0-t1,t2-t3\" with t0 < t1");
   const double r = c.gps.rate_hz;
   if (r != 1.0 && r != 2.0 && r != 5.0 && r != 10.0) errors.push_back("gps.rate_hz: must be 1, 2, 5 or 10");
@@ -283,6 +294,8 @@ std::vector<std::string> validate(const SimConfig& c) {
     SimConfig probe = c;
     if (auto err = set_parameter(probe, e.key, raw)) errors.push_back(*err);
   }
+  // What the scenario's layout allows (route length, corner radius, traffic).
+  for (auto& p : scenario_problems(c)) errors.push_back(std::move(p));
   return errors;
 }
 

@@ -26,6 +26,7 @@ constexpr double kSeparableRange = 1.0;     // two returns closer than this merg
 constexpr std::int64_t kSequenceNs = 55'296;
 constexpr std::int64_t kLaserNs = 2'304;
 constexpr std::uint64_t kSaltRange = 1, kSaltDrop = 2, kSaltIntensity = 3, kSaltRange2 = 4;
+constexpr std::int64_t kNmeaEndNs = 3'471'292'800'000'000'000LL;  // 2080-01-01: RMC's two-digit years end
 
 struct Return {
   double range = 0;
@@ -91,6 +92,9 @@ Drive::Drive(SimConfig config)
   period_ns_ = mode_ == drv::ReturnMode::dual ? 12 * kSequenceNs : 24 * kSequenceNs;
   duration_s_ = config_.duration_s > 0 ? config_.duration_s : trajectory_.duration();
   if (duration_s_ <= 0) throw std::invalid_argument("duration_s: must be set when the sensor stands still (route.max_speed_mps = 0)");
+  if (start_ns_ + static_cast<std::int64_t>(duration_s_ * 1e9) >= kNmeaEndNs) {
+    throw std::invalid_argument("start_time: the drive runs into 2080, which NMEA's two-digit years cannot say");
+  }
   packet_count_ = static_cast<std::uint64_t>(duration_s_ * 1e9 / static_cast<double>(period_ns_));
   start_azimuth_deg_ = config_.sensor.start_azimuth_deg >= 0 ? config_.sensor.start_azimuth_deg
                                                              : Rng::child(config_.seed, 0xa21).uniform(0.0, 360.0);
@@ -266,7 +270,10 @@ std::vector<GpsEpoch> Drive::gps_epochs() const {
   const double hdop = std::clamp(g.sigma_h_m / g.uere_m, 0.5, 50.0);
   const int sats = std::clamp(static_cast<int>(std::lround(4.0 + 8.0 / hdop)), 4, 12);
   const char quality = g.sigma_h_m < 0.05 ? '4' : g.sigma_h_m < 0.5 ? '2' : '1';
-  const char mode = quality == '1' ? 'A' : 'D';
+  // RMC mode (NMEA 4.1): R = RTK fixed (GGA 4), D = differential (GGA 2), A = autonomous.
+  const char mode = quality == '4' ? 'R' : quality == '2' ? 'D' : 'A';
+  // Doppler speed error, scaled with the position error: 0.05 m/s at the default 1.5 m, none when noise is off.
+  const double sigma_speed = 0.05 / 1.5 * g.sigma_h_m;
   const std::int64_t end_ns = start_ns_ + static_cast<std::int64_t>(packet_count_) * period_ns_;
   for (; t < end_ns; t += step_ns) {
     const double ts = static_cast<double>(t - start_ns_) * 1e-9;
@@ -279,7 +286,7 @@ std::vector<GpsEpoch> Drive::gps_epochs() const {
     const auto [s, v] = trajectory_.travel(ts);
     const PathState st = trajectory_.path().at(s);
     const double course = std::fmod(450.0 - st.heading / kDeg, 360.0);
-    const double speed_noise = std::abs(v + 0.05 * rng.normal() * (v > 0));
+    const double speed_noise = std::abs(v + sigma_speed * rng.normal() * (v > 0));
     GpsEpoch e;
     e.utc_ns = t;
     e.fix = !gps_denied(ts);

@@ -2,7 +2,9 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <functional>
+#include <limits>
 #include <numbers>
 #include <stdexcept>
 
@@ -18,6 +20,77 @@ constexpr double kRoadHalf = 8.0;   // kerb to street centre line
 constexpr double kLane = 2.5;       // lane centre to the right of the centre line
 constexpr double kPavement = 3.5;
 constexpr double kKerb = 0.15;
+constexpr double kMinPitch = 45.0;        // urban-loop and demo: smaller grids leave no room for blocks
+constexpr double kDistrictPitch = 80.0;   // repeated-streets
+constexpr double kTunnelTown = 80.0;      // tunnel: town before and after the tube
+constexpr double kMinAisle = 30.0;        // parking: the shortest rows of bays
+constexpr double kStreetRadius = 12.0;    // the lane is 5.5 m from the kerb; from about 16 m the car runs onto it
+constexpr double kAisleRadius = 10.0;     // car park: half the 20 m between aisles, the widest U-turn
+constexpr double kTrafficGap = 15.0;      // bumper to bumper between vehicles on one path
+constexpr double kMaxCarLength = 5.5;
+
+double grid_pitch(const SimConfig& c) { return c.route.length_m / (c.scenario == "demo" ? 6.0 : 10.0); }
+double district_gap(const SimConfig& c) { return (c.route.length_m - 8 * kDistrictPitch) / 2.0; }
+double tunnel_approach(const SimConfig& c) { return (c.route.length_m - c.world.tunnel_length_m) / 2.0; }
+double parking_length(const SimConfig& c) { return (c.route.length_m - 136.0) / 4.0; }
+
+/// A closed path that moving vehicles follow, and how many of them.
+struct TrafficLoop {
+  Path path;
+  std::int64_t vehicles = 0;
+  double speed_lo = 0, speed_hi = 0;
+  bool varied = false;  ///< cars and vans of random size, else the default box
+  /// Vehicles that fit with kTrafficGap between any two, whatever their random shifts and sizes.
+  [[nodiscard]] std::int64_t capacity() const {
+    return static_cast<std::int64_t>(std::floor(path.length() / (kTrafficGap + kMaxCarLength)));
+  }
+};
+
+/// Block (i, j)'s lane, clockwise: right turns only, so it never crosses the oncoming lanes.
+Path circling_path(double pitch, int i, int j, const V2& offset) {
+  const std::vector<V2> cw{offset + V2(i * pitch, j * pitch), offset + V2(i * pitch, (j + 1) * pitch),
+                           offset + V2((i + 1) * pitch, (j + 1) * pitch), offset + V2((i + 1) * pitch, j * pitch)};
+  return Path(Path::offset_right(cw, true, kLane), true, 6.0);
+}
+
+/// world.traffic dealt round-robin to the blocks.
+std::vector<TrafficLoop> block_traffic(const SimConfig& cfg, double pitch, const std::vector<std::pair<int, int>>& blocks,
+                                       const V2& offset) {
+  std::vector<TrafficLoop> loops;
+  const auto n = static_cast<std::int64_t>(blocks.size());
+  for (std::int64_t b = 0; b < n; ++b) {
+    const auto& [i, j] = blocks[static_cast<std::size_t>(b)];
+    const std::int64_t vehicles = cfg.world.traffic / n + (b < cfg.world.traffic % n ? 1 : 0);
+    loops.push_back({circling_path(pitch, i, j, offset), vehicles, 5.0, 10.0, true});
+  }
+  return loops;
+}
+
+/// Where the scenario's traffic drives; its route length must be valid.
+std::vector<TrafficLoop> traffic_loops(const SimConfig& cfg) {
+  const double L = cfg.route.length_m;
+  if (cfg.scenario == "demo") return block_traffic(cfg, grid_pitch(cfg), {{0, 0}, {1, 0}}, V2::Zero());
+  if (cfg.scenario == "urban-loop") {
+    return block_traffic(cfg, grid_pitch(cfg), {{0, 0}, {1, 1}, {2, 0}, {0, 1}, {1, 0}}, V2::Zero());
+  }
+  if (cfg.scenario == "repeated-streets") return block_traffic(cfg, kDistrictPitch, {{0, 0}, {1, 1}}, V2(district_gap(cfg), 0));
+  if (cfg.scenario == "tunnel") {
+    // Oncoming traffic in the other lane; its return leg is far out of range.
+    return {{Path({{L + 80, kLane}, {-80, kLane}, {-80, 600}, {L + 80, 600}}, true, 10.0), cfg.world.traffic, 9.0, 14.0, false}};
+  }
+  if (cfg.scenario == "parking") {
+    // Round the car park, between the aisles and the boundary walls.
+    const double lx = parking_length(cfg);
+    return {{Path({{-12, -5}, {-12, 65}, {lx + 6, 65}, {lx + 6, -5}}, true, 5.0), cfg.world.traffic, 2.0, 4.0, false}};
+  }
+  return {};
+}
+
+std::string metres(double v) {
+  char buf[32];
+  std::snprintf(buf, sizeof buf, "%.0f m", v);
+  return buf;
+}
 
 /// Everything a scenario builder fills in.
 struct Builder {
@@ -27,6 +100,7 @@ struct Builder {
   std::vector<Mover> movers;
   std::vector<V2> junctions;
   std::vector<std::function<bool(const V2&)>> roads;  // asphalt where any says so
+  std::vector<std::pair<V2, double>> keep_clear;       // no roadside tree within these circles (buildings)
 
   double ground(const V2& p) const { return terrain.height(p.x(), p.y()); }
 
@@ -66,6 +140,7 @@ struct Builder {
       }
     }
     mesh.add_box(c, yaw, length, width, lo - 1.0, hi + height, Material::facade);
+    keep_clear.emplace_back(c, 0.5 * std::hypot(length, width) + 3.0);  // a crown is up to 2.8 m wide
   }
 
   /// A city block between streets: pavement with kerbs, poles, trees, buildings along the
@@ -143,26 +218,39 @@ struct Builder {
     });
   }
 
-  /// Traffic circling block (i, j) clockwise on its lane.
-  void circling(double pitch, int i, int j, const V2& offset, Rng& rng) {
-    const std::vector<V2> cw{offset + V2(i * pitch, j * pitch), offset + V2(i * pitch, (j + 1) * pitch),
-                             offset + V2((i + 1) * pitch, (j + 1) * pitch), offset + V2((i + 1) * pitch, j * pitch)};
-    Mover m;
-    m.path = Path(Path::offset_right(cw, true, kLane), true, 6.0);
-    m.speed = rng.uniform(5.0, 10.0);
-    m.phase_m = rng.uniform(0.0, m.path.length());
-    m.length = rng.uniform(4.0, 5.5);
-    m.width = rng.uniform(1.7, 2.0);
-    m.height = rng.uniform(1.4, 2.2);
-    movers.push_back(std::move(m));
+  /// The vehicles of one loop. They share one speed, so none catches up with another, and are
+  /// spread evenly, each shifted at random by less than would bring two within kTrafficGap.
+  void convoy(const TrafficLoop& loop, Rng& rng) {
+    if (loop.vehicles <= 0) return;
+    const double len = loop.path.length();
+    const double speed = rng.uniform(loop.speed_lo, loop.speed_hi);
+    const double spacing = len / static_cast<double>(loop.vehicles);
+    const double shift = std::max(0.0, 0.5 * (spacing - kTrafficGap - kMaxCarLength));
+    const double first = rng.uniform(0.0, len);
+    for (std::int64_t k = 0; k < loop.vehicles; ++k) {
+      Mover m;
+      m.path = loop.path;
+      m.speed = speed;
+      m.phase_m = first + static_cast<double>(k) * spacing + rng.uniform(-shift, shift);
+      if (loop.varied) {
+        m.length = rng.uniform(4.0, kMaxCarLength);
+        m.width = rng.uniform(1.7, 2.0);
+        m.height = rng.uniform(1.4, 2.2);
+      }
+      movers.push_back(std::move(m));
+    }
   }
 
-  void country_trees(const V2& a, const V2& b, Rng& rng) {
+  /// Trees 10-20 m from the line a->b: on its left (side +1), its right (-1) or either (0).
+  void country_trees(const V2& a, const V2& b, int side, Rng& rng) {
     const V2 d = (b - a).normalized(), n(-d.y(), d.x());
     const double len = (b - a).norm();
     for (double s = 5; s < len - 5; s += rng.uniform(8, 25)) {
-      const double side = rng.chance(0.5) ? 1 : -1;
-      tree(a + s * d + side * rng.uniform(kRoadHalf + 2, kRoadHalf + 12) * n, rng);
+      const double sd = side != 0 ? side : (rng.chance(0.5) ? 1 : -1);
+      const V2 p = a + s * d + sd * rng.uniform(kRoadHalf + 2, kRoadHalf + 12) * n;
+      const bool clear = std::none_of(keep_clear.begin(), keep_clear.end(),
+                                      [&](const auto& c) { return (p - c.first).norm() < c.second; });
+      if (clear) tree(p, rng);
     }
   }
 
@@ -192,17 +280,56 @@ Path lane_route(const std::vector<V2>& centre_line, bool closed, double radius) 
   return Path(Path::offset_right(centre_line, closed, kLane), closed, radius);
 }
 
-void add_traffic(Builder& b, double pitch, const std::vector<std::pair<int, int>>& blocks, const V2& offset, Rng& rng) {
-  for (std::int64_t k = 0; k < b.cfg.world.traffic; ++k) {
-    const auto& [i, j] = blocks[static_cast<std::size_t>(k) % blocks.size()];
-    b.circling(pitch, i, j, offset, rng);
-  }
-}
-
 }  // namespace
 
+std::vector<std::string> scenario_problems(const SimConfig& cfg) {
+  std::vector<std::string> out;
+  const std::string& name = cfg.scenario;
+  double min_length = 0;
+  std::string why;
+  if (name == "urban-loop" || name == "demo") {
+    min_length = (name == "demo" ? 6.0 : 10.0) * kMinPitch;
+    why = "its street grid";
+  } else if (name == "repeated-streets") {
+    min_length = 16 * kDistrictPitch + 80;  // two districts and a country road between them
+    why = "two districts and the road between them";
+  } else if (name == "tunnel") {
+    min_length = cfg.world.tunnel_length_m + 2 * kTunnelTown;
+    why = "a " + metres(cfg.world.tunnel_length_m) + " tunnel (world.tunnel_length_m) and " + metres(kTunnelTown) +
+          " of town at each end";
+  } else if (name == "parking") {
+    min_length = 4 * kMinAisle + 136.0;
+    why = "three rows of bays";
+  } else {
+    return out;
+  }
+  const bool length_ok = cfg.route.length_m >= min_length;
+  if (!length_ok) out.push_back("route.length_m: " + name + " needs at least " + metres(min_length) + " for " + why);
+  const double max_radius = name == "parking" ? kAisleRadius : kStreetRadius;
+  if (cfg.route.corner_radius_m > max_radius) {
+    out.push_back("route.corner_radius_m: at most " + metres(max_radius) + " in " + name +
+                  (name == "parking" ? " (its aisles are 20 m apart)" : " (wider turns run onto the kerb)"));
+  }
+  if (length_ok) {
+    const auto loops = traffic_loops(cfg);
+    bool fits = true;
+    for (const auto& l : loops) fits = fits && l.vehicles <= l.capacity();
+    if (!fits) {
+      // Round-robin: the loops fill evenly, so the shortest one sets the limit.
+      std::int64_t per_loop = std::numeric_limits<std::int64_t>::max();
+      for (const auto& l : loops) per_loop = std::min(per_loop, l.capacity());
+      out.push_back("world.traffic: " + std::to_string(cfg.world.traffic) + " vehicles do not fit on the roads of " + name +
+                    " with " + metres(kTrafficGap) + " between them; at most " +
+                    std::to_string(per_loop * static_cast<std::int64_t>(loops.size())));
+    }
+  }
+  return out;
+}
+
 Scenario build_scenario(const SimConfig& cfg) {
-  Builder b{cfg, Terrain(cfg.seed, cfg.world.terrain_slope_m, cfg.world.terrain_bump_m), {}, {}, {}, {}};
+  // validate() has said so already; a configuration built in code may not have asked.
+  if (const auto problems = scenario_problems(cfg); !problems.empty()) throw std::invalid_argument(problems.front());
+  Builder b{cfg, Terrain(cfg.seed, cfg.world.terrain_slope_m, cfg.world.terrain_bump_m), {}, {}, {}, {}, {}};
   Rng rng = Rng::child(cfg.seed, 0x3011d);
   Rng traffic = Rng::child(cfg.seed, 0x7aff1c);
   Scenario sc;
@@ -215,37 +342,31 @@ Scenario build_scenario(const SimConfig& cfg) {
   if (cfg.scenario == "urban-loop" || cfg.scenario == "demo") {
     const bool demo = cfg.scenario == "demo";
     // urban-loop: an L-shaped loop of 10 grid pitches (left and right turns); demo: 2 x 1 blocks.
-    const double pitch = demo ? L / 6.0 : L / 10.0;
-    if (pitch < 45) throw std::invalid_argument("route.length_m: too short for this scenario's street grid");
+    const double pitch = grid_pitch(cfg);
     if (demo) {
       centre = {{0, 0}, {2 * pitch, 0}, {2 * pitch, pitch}, {0, pitch}};
       b.grid_blocks(pitch, -1, 3, -1, 2, V2::Zero(), rng);
-      add_traffic(b, pitch, {{0, 0}, {1, 0}}, V2::Zero(), traffic);
     } else {
       centre = {{0, 0}, {3 * pitch, 0}, {3 * pitch, pitch}, {2 * pitch, pitch}, {2 * pitch, 2 * pitch}, {0, 2 * pitch}};
       b.grid_blocks(pitch, -1, 4, -1, 3, V2::Zero(), rng);
-      add_traffic(b, pitch, {{0, 0}, {1, 1}, {2, 0}, {0, 1}, {1, 0}}, V2::Zero(), traffic);
     }
     sc.description = demo ? "demo: a 60 s drive around two city blocks" : "urban-loop: an L-shaped loop through a city grid";
   } else if (cfg.scenario == "repeated-streets") {
-    const double pitch = 80.0;
-    const double gap = (L - 8 * pitch) / 2.0;  // district B's offset
-    if (gap < 4 * pitch + 40) throw std::invalid_argument("route.length_m: repeated-streets needs at least 1360 m");
+    const double pitch = kDistrictPitch;
+    const double gap = district_gap(cfg);  // district B's offset
     // Two identical districts (the same random stream), a country road between them.
     for (const V2& off : {V2(0, 0), V2(gap, 0)}) {
       Rng district = Rng::child(cfg.seed, 0xd157);
       b.grid_blocks(pitch, -1, 3, -1, 3, off, district);
     }
     b.roads.emplace_back([=](const V2& p) { return (std::abs(p.y()) < kRoadHalf || std::abs(p.y() - 2 * pitch) < kRoadHalf); });
-    b.country_trees({3 * pitch + kRoadHalf, 0}, {gap - pitch - kRoadHalf, 0}, rng);
-    b.country_trees({3 * pitch + kRoadHalf, 2 * pitch}, {gap - pitch - kRoadHalf, 2 * pitch}, rng);
+    b.country_trees({3 * pitch + kRoadHalf, 0}, {gap - pitch - kRoadHalf, 0}, 0, rng);
+    b.country_trees({3 * pitch + kRoadHalf, 2 * pitch}, {gap - pitch - kRoadHalf, 2 * pitch}, 0, rng);
     centre = {{0, 0}, {gap + 2 * pitch, 0}, {gap + 2 * pitch, 2 * pitch}, {0, 2 * pitch}};
-    add_traffic(b, pitch, {{0, 0}, {1, 1}}, V2(gap, 0), traffic);
     sc.description = "repeated-streets: two identical districts joined by country roads";
   } else if (cfg.scenario == "tunnel") {
     const double tl = cfg.world.tunnel_length_m;
-    const double approach = (L - tl) / 2.0;
-    if (approach < 80) throw std::invalid_argument("route.length_m: must exceed world.tunnel_length_m by 160 m");
+    const double approach = tunnel_approach(cfg);
     const double xa = approach, xb = approach + tl;
     closed = false;
     centre = {{0, 0}, {L, 0}};
@@ -281,18 +402,9 @@ Scenario build_scenario(const SimConfig& cfg) {
       b.mesh.add_box({x + t, 0}, 0, 1.0, 2 * kHalfWidth + 0.2, g + kCrown, g + 12, Material::concrete);
     }
     sc.covered.push_back({{xa, -kHalfWidth}, {xb, kHalfWidth}});
-    // Oncoming traffic in the other lane; its return leg is far out of range.
-    for (std::int64_t k = 0; k < cfg.world.traffic; ++k) {
-      Mover m;
-      m.path = Path({{L + 80, kLane}, {-80, kLane}, {-80, 600}, {L + 80, 600}}, true, 10.0);
-      m.speed = traffic.uniform(9.0, 14.0);
-      m.phase_m = traffic.uniform(0.0, m.path.length());
-      b.movers.push_back(std::move(m));
-    }
     sc.description = "tunnel: town, a straight featureless tunnel without GPS, town";
   } else if (cfg.scenario == "parking") {
-    const double lx = (L - 136.0) / 4.0;
-    if (lx < 30) throw std::invalid_argument("route.length_m: parking needs at least 260 m");
+    const double lx = parking_length(cfg);
     ground_default = Material::asphalt;
     centre = {{-8, 0}, {lx, 0}, {lx, 20}, {0, 20}, {0, 40}, {lx, 40}, {lx, 60}, {-8, 60}};
     // Rows of perpendicular bays between the aisles, nose to nose across a low kerb.
@@ -311,6 +423,9 @@ Scenario build_scenario(const SimConfig& cfg) {
     }
     // Low boundary walls, a kiosk, trees outside.
     const double x0 = -16, x1 = lx + 10, y0 = -10, y1 = 70;
+    b.building({lx + 20, 30}, 0.2, 6, 4, 3.0);
+    b.building({-26, 55}, 0.0, 10, 8, 4.0);
+    // Counter-clockwise: the walls' right is outside.
     for (const auto& [a, z] : {std::pair{V2(x0, y0), V2(x1, y0)}, std::pair{V2(x1, y0), V2(x1, y1)},
                                std::pair{V2(x1, y1), V2(x0, y1)}, std::pair{V2(x0, y1), V2(x0, y0)}}) {
       const V2 d = z - a;
@@ -321,21 +436,13 @@ Scenario build_scenario(const SimConfig& cfg) {
         const double g = b.ground(c);
         if (rng.chance(0.9)) b.mesh.add_box(c, std::atan2(d.y(), d.x()), e, 0.3, g - 0.5, g + 1.0, Material::concrete);
       }
-      b.country_trees(a, z, rng);
-    }
-    b.building({lx + 20, 30}, 0.2, 6, 4, 3.0);
-    b.building({-26, 55}, 0.0, 10, 8, 4.0);
-    for (std::int64_t k = 0; k < cfg.world.traffic; ++k) {
-      Mover m;
-      m.path = Path({{-12, -5}, {-12, 65}, {lx + 6, 65}, {lx + 6, -5}}, true, 5.0);
-      m.speed = traffic.uniform(2.0, 4.0);
-      m.phase_m = traffic.uniform(0.0, m.path.length());
-      b.movers.push_back(std::move(m));
+      b.country_trees(a, z, -1, rng);
     }
     sc.description = "parking: a car park, slow tight turns along the aisles";
   } else {
     throw std::invalid_argument("scenario: unknown '" + cfg.scenario + "'");
   }
+  for (const TrafficLoop& loop : traffic_loops(cfg)) b.convoy(loop, traffic);
 
   // Driving on the right-hand lane; in the car park along the aisles' centre.
   sc.route = cfg.scenario == "parking" ? Path(centre, closed, radius) : lane_route(centre, closed, radius);

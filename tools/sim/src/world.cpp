@@ -140,16 +140,20 @@ World::World(MeshBuilder&& mesh, std::vector<Mover> movers, Terrain terrain, Eig
     : vertices_(std::move(mesh.vertices)), indices_(std::move(mesh.indices)), materials_(std::move(mesh.materials_)),
       movers_(std::move(movers)), terrain_(terrain), min_(std::move(min)), max_(std::move(max)),
       rt_(std::make_unique<Embree>()) {
-  const std::size_t n_vertices = vertices_.size() / 3;
-  vertices_.push_back(0.0F);  // Embree reads the last vertex with 16-byte loads
+  const std::size_t n_vertices = vertices_.size() / 3, n_triangles = indices_.size() / 3;
+  // Embree reads shared buffers with 16-byte loads: room past the last vertex and the last triangle.
+  vertices_.push_back(0.0F);
+  indices_.push_back(0U);
   rt_->device = rtcNewDevice(nullptr);
   if (!rt_->device) throw std::runtime_error("Embree: cannot create a device (error " + std::to_string(rtcGetDeviceError(nullptr)) + ")");
   rt_->scene = rtcNewScene(rt_->device);
   rtcSetSceneBuildQuality(rt_->scene, RTC_BUILD_QUALITY_HIGH);
+  // Watertight: without it a few rays slip through the shared edges of the ground's triangles.
+  rtcSetSceneFlags(rt_->scene, RTC_SCENE_FLAG_ROBUST);
   RTCGeometry g = rtcNewGeometry(rt_->device, RTC_GEOMETRY_TYPE_TRIANGLE);
   rtcSetSharedGeometryBuffer(g, RTC_BUFFER_TYPE_VERTEX, 0, RTC_FORMAT_FLOAT3, vertices_.data(), 0, 3 * sizeof(float), n_vertices);
   rtcSetSharedGeometryBuffer(g, RTC_BUFFER_TYPE_INDEX, 0, RTC_FORMAT_UINT3, indices_.data(), 0, 3 * sizeof(std::uint32_t),
-                             indices_.size() / 3);
+                             n_triangles);
   rtcCommitGeometry(g);
   rtcAttachGeometry(rt_->scene, g);
   rtcReleaseGeometry(g);

@@ -20,7 +20,7 @@ struct RouteConfig {
   double lateral_accel_mps2 = 2.5;    ///< sets the speed in curves: v = sqrt(a r)
   double accel_mps2 = 1.5;            ///< longitudinal acceleration
   double decel_mps2 = 2.0;            ///< braking
-  double corner_radius_m = 9.0;       ///< radius of the turns at junctions
+  double corner_radius_m = 9.0;       ///< radius of the turns at junctions (at most 12; parking 10)
   std::int64_t stop_every = 3;        ///< stop at every n-th junction passed (0 = never)
   double stop_duration_s = 3.0;       ///< standing time at each stop
 };
@@ -72,7 +72,7 @@ struct NetworkConfig {
 struct SimConfig {
   std::string scenario = "urban-loop";
   std::uint64_t seed = 1;
-  std::string start_time = "2026-06-01T10:00:00Z";  ///< UTC of the first firing (ISO 8601)
+  std::string start_time = "2026-06-01T10:00:00Z";  ///< UTC of the first firing (ISO 8601), 1980 to 2079
   double duration_s = 0.0;            ///< 0 = one pass of the route; else cut or extended (standing)
   RouteConfig route;
   WorldConfig world;

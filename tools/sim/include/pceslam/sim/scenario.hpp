@@ -33,4 +33,9 @@ struct Scenario {
 /// when the parameters do not make a valid world (naming the parameter).
 [[nodiscard]] Scenario build_scenario(const SimConfig& config);
 
+/// Why build_scenario would refuse `config`, from the parameters alone (no world is built): a
+/// route too short for the scenario's layout, corners wider than its streets, more traffic than
+/// its roads hold. Empty for an unknown scenario (validate() reports that).
+[[nodiscard]] std::vector<std::string> scenario_problems(const SimConfig& config);
+
 }  // namespace pceslam::sim
