@@ -48,5 +48,6 @@ target_include_directories(test_sim SYSTEM PRIVATE ${GeographicLib_INCLUDE_DIRS}
 add_dependencies(test_sim pceslam-sim)
 
 pceslam_test(test_pipeline
-  pipeline/test_pipeline_unit.cpp)
+  pipeline/test_pipeline_unit.cpp
+  pipeline/test_eval.cpp)
 target_link_libraries(test_pipeline PRIVATE pceslam::pipeline pceslam::eval pceslam::sim)
