@@ -154,15 +154,29 @@ SweepResult Odometry::process(const drivers::Sweep& sweep) {
   }
   t0 = Clock::now();
   Pose pose = prediction;
+  // The points registered: one per voxel, so dense near surfaces close by do not dominate.
+  std::vector<Eigen::Vector3f> src;
+  auto thin = [&] {
+    src.clear();
+    if (config_.mapping.source_voxel_m <= 0) {
+      src = pts;
+      return;
+    }
+    PointMap grid(config_.mapping.source_voxel_m);
+    grid.insert(pts);
+    src = grid.points();
+  };
+  thin();
   if (snap && snap->tree.size() >= 50) {
-    res.icp = register_to_map(pts, *snap, prediction, config_.mapping);
+    res.icp = register_to_map(src, *snap, prediction, config_.mapping);
     if (res.icp.correspondences >= 30 && plausible(res.icp.pose, prediction)) {
       pose = res.icp.pose;
       res.registered = true;
       if (config_.deskew == Deskew::continuous) {
         // Once more with the points deskewed by the refined motion.
         deskew_all(pose_.inverse() * pose, false);
-        const IcpResult again = register_to_map(pts, *snap, pose, config_.mapping);
+        thin();
+        const IcpResult again = register_to_map(src, *snap, pose, config_.mapping);
         if (again.correspondences >= 30 && plausible(again.pose, prediction)) {
           res.icp.iterations += again.iterations;
           res.icp.pose = again.pose;

@@ -125,7 +125,8 @@ int main(int argc, char** argv) {
   app.add_flag("--sync-map", sync_map, "search the local map on the pipeline thread (for comparison)");
   app.add_option("--voxel", voxel, "map voxel size in metres (default 0.4)");
   app.add_option("--max-sweeps", max_sweeps, "stop after this many sweeps");
-  double degeneracy = -1.0, plane_rms = -1.0;
+  double degeneracy = -1.0, plane_rms = -1.0, source_voxel = -1.0;
+  app.add_option("--source-voxel", source_voxel, "registered points: one per voxel of this size (0: all)");
   app.add_option("--plane-rms", plane_rms, "map neighbourhoods less planar than this (m) give no plane");
   app.add_option("--degeneracy", degeneracy, "ICP eigenvalue below which a direction keeps the prediction");
   app.add_flag("--quiet", quiet, "no progress line");
@@ -170,6 +171,7 @@ int main(int argc, char** argv) {
   if (voxel > 0) cfg.mapping.voxel_m = voxel;
   if (degeneracy >= 0) cfg.mapping.degeneracy_eigenvalue = degeneracy;
   if (plane_rms > 0) cfg.mapping.max_plane_rms_m = plane_rms;
+  if (source_voxel >= 0) cfg.mapping.source_voxel_m = source_voxel;
 
   std::unique_ptr<pl::Odometry> odo;
   pceslam::eval::Trajectory traj;

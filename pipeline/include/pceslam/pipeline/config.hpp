@@ -40,7 +40,8 @@ struct SweepToSweepConfig {
 
 struct MappingConfig {
   double local_radius_m = 100.0;         ///< map points within this of the vehicle form the local map
-  double voxel_m = 0.3;                  ///< map voxel filter: at most one point per voxel
+  double voxel_m = 0.5;                  ///< map voxel filter: at most one point per voxel
+  double source_voxel_m = 0.5;           ///< the sweep's points registered: at most one per voxel (0 = all)
   std::size_t downsample_every = 10;     ///< sweeps between crops of the map to the local radius
   std::size_t max_iterations = 25;       ///< ICP iterations
   double error_threshold_m = 0.001;      ///< stop when the mean absolute residual is below this
