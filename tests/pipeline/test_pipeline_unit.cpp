@@ -8,6 +8,8 @@
 #include "pceslam/pipeline/features.hpp"
 #include "pceslam/pipeline/geometry.hpp"
 #include "pceslam/pipeline/local_map.hpp"
+#include "pceslam/eval/trajectory.hpp"
+#include "pceslam/pipeline/odometry.hpp"
 #include "pceslam/pipeline/registration.hpp"
 #include "pceslam/sim/drive.hpp"
 #include "support/support.hpp"
@@ -226,4 +228,35 @@ TEST_CASE("the KD-tree finds what a brute-force search finds", "[pipeline][kdtre
     std::sort(all.begin(), all.end());
     for (int k = 0; k < 5; ++k) CHECK(d2[k] == Approx(all[static_cast<std::size_t>(k)]));
   }
+}
+
+TEST_CASE("the pipeline follows a simulated drive", "[pipeline][odometry][sim]") {
+  // 20 s of the demo drive: accelerating, a right turn, parked cars, traffic, 2 cm range noise.
+  auto c = *pceslam::sim::scenario_defaults("demo");
+  c.duration_s = 20.0;
+  const pceslam::sim::Drive drive(c);
+  const auto dir = pceslam::test::scratch_dir("pipeline-odometry");
+  drive.write(dir);
+  const auto d = pceslam::test::decode_capture(dir / "drive.pcap", {});
+  REQUIRE(d.sweeps.size() > 150);
+  pl::PipelineConfig cfg;
+  cfg.sweep_to_sweep.enabled = false;  // measured: the prediction from sweep-to-sweep is worse today
+  pl::Odometry odo(cfg, 16);
+  pceslam::eval::Trajectory est;
+  for (const auto& s : d.sweeps) {
+    const auto r = odo.process(s);
+    REQUIRE(r.pose.matrix().allFinite());
+    est.push_back({static_cast<double>(r.stamp_ns) * 1e-9, r.pose});
+  }
+  const auto ref = pceslam::eval::read_trajectory(dir / "groundtruth.tum");
+  const auto m = pceslam::eval::evaluate(pceslam::eval::associate(est, ref, false));
+  INFO("ATE " << m.ate_rmse_m << " m over " << m.length_m << " m; KITTI " << m.kitti_trans_pct << " %, "
+              << m.kitti_rot_deg_per_100m << " deg/100 m");
+  CHECK(m.poses == est.size());
+  CHECK(m.length_m > 100.0);
+  CHECK(m.ate_rmse_m < 0.05);
+  CHECK(m.kitti_trans_pct < 0.5);
+  // Segments of 11-88 m here: a tenth of a degree per segment is already 0.3 deg/100 m, so the
+  // issue's 0.3 (for urban-loop's 100-800 m) is checked on the long drive, not here.
+  CHECK(m.kitti_rot_deg_per_100m < 1.0);
 }
