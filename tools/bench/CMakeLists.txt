@@ -1,5 +1,5 @@
 add_executable(pceslam-bench main.cpp)
-target_link_libraries(pceslam-bench PRIVATE pceslam::drivers pceslam::sim TBB::tbb CLI11::CLI11)
+target_link_libraries(pceslam-bench PRIVATE pceslam::drivers pceslam::sim pceslam::pipeline pceslam::feed TBB::tbb CLI11::CLI11)
 target_compile_definitions(pceslam-bench PRIVATE
   PCESLAM_DEFAULT_CAPTURE="${PCESLAM_SHARED_DATA}/velodyne-veloview-testdata/vlp-16-test-90deg-1-50-frames.pcap")
 pceslam_warnings(pceslam-bench)

@@ -3,6 +3,7 @@
 
 #include <pcl/io/vlp_grabber.h>
 
+#include <algorithm>
 #include <atomic>
 #include <chrono>
 #include <cstdio>
@@ -13,6 +14,8 @@
 #include <tbb/global_control.h>
 
 #include "pceslam/drivers/packet_writer.hpp"
+#include "pceslam/pipeline/odometry.hpp"
+#include "pceslam/run/feed.hpp"
 #include "pceslam/sim/drive.hpp"
 
 #include "pceslam/drivers/pcap_source.hpp"
@@ -210,6 +213,79 @@ int bench_sim(const std::string& scenario, std::uint64_t seed, const std::string
   return 0;
 }
 
+/// Slam: the pipeline over a recording (default: the simulated 60 s demo drive), per stage;
+/// then the same with the local-map search on the pipeline thread, to show what the
+/// asynchronous search hides.
+double median(std::vector<double> v) {
+  if (v.empty()) return 0.0;
+  std::sort(v.begin(), v.end());
+  return v[v.size() / 2];
+}
+double p99(std::vector<double> v) {
+  if (v.empty()) return 0.0;
+  std::sort(v.begin(), v.end());
+  return v[std::min(v.size() - 1, static_cast<std::size_t>(0.99 * static_cast<double>(v.size())))];
+}
+
+struct SlamRun {
+  std::vector<double> total, decode, features, s2s, deskew, wait, s2m, update, build, batch_max, batch_sum;
+};
+
+SlamRun run_slam(const std::string& input, bool async) {
+  SlamRun r;
+  auto feed = pceslam::run::open_feed(input);
+  pceslam::pipeline::PipelineConfig cfg;
+  cfg.mapping.async_search = async;
+  if (feed->compensated()) cfg.deskew = pceslam::pipeline::Deskew::none;
+  std::unique_ptr<pceslam::pipeline::Odometry> odo;
+  drv::Sweep s;
+  double decode_ms = 0;
+  while (feed->next(s, decode_ms)) {
+    if (!odo) odo = std::make_unique<pceslam::pipeline::Odometry>(cfg, feed->rings(s));
+    const auto res = odo->process(s);
+    r.total.push_back(res.ms.total + decode_ms);
+    r.decode.push_back(decode_ms);
+    r.features.push_back(res.ms.features);
+    r.s2s.push_back(res.ms.sweep_to_sweep);
+    r.deskew.push_back(res.ms.deskew);
+    r.wait.push_back(res.ms.map_wait);
+    r.s2m.push_back(res.ms.sweep_to_map);
+    r.update.push_back(res.ms.map_update);
+    r.build.push_back(res.ms.map_build);
+    if (res.ms.batch_max > 0) {
+      r.batch_max.push_back(res.ms.batch_max);
+      r.batch_sum.push_back(res.ms.batch_sum);
+    }
+  }
+  return r;
+}
+
+int bench_slam(std::string input) {
+  std::filesystem::path tmp;
+  if (input.empty()) {
+    auto cfg = *pceslam::sim::scenario_defaults("demo");
+    tmp = std::filesystem::temp_directory_path() / "pceslam-bench-slam";
+    pceslam::sim::Drive(cfg).write(tmp);
+    input = "pcap:" + (tmp / "drive.pcap").string();
+  }
+  const SlamRun a = run_slam(input, true);
+  const SlamRun b = run_slam(input, false);
+  std::printf("input=%s\nsweeps=%zu\nmedian_ms=%.3f\np99_ms=%.3f\n", input.c_str(), a.total.size(), median(a.total), p99(a.total));
+  const std::pair<const char*, const std::vector<double>*> stages[] = {
+      {"decode", &a.decode}, {"features", &a.features}, {"sweep_to_sweep", &a.s2s}, {"deskew", &a.deskew},
+      {"map_search_wait", &a.wait}, {"sweep_to_map", &a.s2m}, {"map_update", &a.update}};
+  for (const auto& [name, v] : stages) std::printf("stage_%s_median_ms=%.3f\nstage_%s_p99_ms=%.3f\n", name, median(*v), name, p99(*v));
+  // Overlap: the search runs on its own thread for build ms; the pipeline waits only wait ms.
+  std::printf("map_search_async_median_ms=%.3f\nmap_search_hidden_pct=%.1f\n", median(a.build),
+              median(a.build) > 0 ? 100.0 * (1.0 - median(a.wait) / median(a.build)) : 0.0);
+  double overlap = 0;
+  for (std::size_t i = 0; i < a.batch_max.size(); ++i) overlap += a.batch_sum[i] / a.batch_max[i];
+  std::printf("sweep_to_sweep_batches_sum_over_max=%.2f\n", a.batch_max.empty() ? 0.0 : overlap / static_cast<double>(a.batch_max.size()));
+  std::printf("sync_map_median_ms=%.3f\nsync_map_p99_ms=%.3f\n", median(b.total), p99(b.total));
+  if (!tmp.empty()) std::filesystem::remove_all(tmp);
+  return 0;
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -230,8 +306,12 @@ int main(int argc, char** argv) {
   simc->add_option("--seed", seed, "seed");
   simc->add_option("--out", out, "keep the drive in this directory (default: a temporary one, removed)");
   simc->add_flag("--keep", keep, "keep the temporary directory");
+  auto* slam = app.add_subcommand("slam", "the pipeline per stage (default: the simulated demo drive)");
+  std::string slam_input;
+  slam->add_option("--input", slam_input, "pcap:FILE, kitti:DIR or pcd:DIR");
   CLI11_PARSE(app, argc, argv);
   try {
+    if (slam->parsed()) return bench_slam(slam_input);
     if (decode->parsed()) return bench_decode(file, seconds, pcl_copies);
     if (simc->parsed()) return bench_sim(scenario, seed, out, keep);
   } catch (const std::exception& e) {

@@ -1,4 +1,10 @@
+add_library(pceslam_feed STATIC feed.cpp)
+add_library(pceslam::feed ALIAS pceslam_feed)
+target_include_directories(pceslam_feed PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
+target_link_libraries(pceslam_feed PUBLIC pceslam::drivers)
+pceslam_warnings(pceslam_feed)
+
 add_executable(pceslam-run main.cpp)
-target_link_libraries(pceslam-run PRIVATE pceslam::pipeline pceslam::eval CLI11::CLI11)
+target_link_libraries(pceslam-run PRIVATE pceslam::pipeline pceslam::eval pceslam::feed CLI11::CLI11)
 pceslam_warnings(pceslam-run)
 install(TARGETS pceslam-run RUNTIME DESTINATION bin)

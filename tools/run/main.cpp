@@ -16,88 +16,13 @@
 #include "pceslam/drivers/sweep_source.hpp"
 #include "pceslam/eval/trajectory.hpp"
 #include "pceslam/pipeline/odometry.hpp"
+#include "pceslam/run/feed.hpp"
 
 namespace drv = pceslam::drivers;
 namespace pl = pceslam::pipeline;
 using Clock = std::chrono::steady_clock;
 
 namespace {
-
-/// Sweeps from a pcap (through our assembler), a KITTI folder or a PCD folder.
-class Feed {
- public:
-  virtual ~Feed() = default;
-  /// The next sweep and the milliseconds spent decoding it; false at the end.
-  virtual bool next(drv::Sweep& s, double& decode_ms) = 0;
-  virtual std::size_t rings(const drv::Sweep& s) const = 0;
-  virtual std::size_t expected() const { return 0; }
-};
-
-class PcapFeed final : public Feed {
- public:
-  explicit PcapFeed(const std::string& path) {
-    drv::PcapConfig pc;
-    pc.path = path;
-    src_ = std::make_unique<drv::PcapSource>(pc);
-    assembler_ = std::make_unique<drv::SweepAssembler>(drv::AssemblerConfig{}, [this](drv::Sweep&& s) { ready_.push_back(std::move(s)); });
-    batch_.resize(64);
-  }
-  bool next(drv::Sweep& s, double& decode_ms) override {
-    decode_ms = 0.0;
-    while (ready_.empty()) {
-      if (src_->at_end()) {
-        if (!finished_) {
-          assembler_->finish();
-          finished_ = true;
-          continue;
-        }
-        return false;
-      }
-      const std::size_t n = src_->read(batch_);
-      const auto t0 = Clock::now();
-      for (std::size_t i = 0; i < n; ++i) {
-        const auto& d = batch_[i];
-        if (d.stream == drv::Stream::data) assembler_->push_data(d.payload(), d.receive_ns);
-        else if (d.stream == drv::Stream::position) assembler_->push_position(d.payload(), d.receive_ns);
-      }
-      decode_ms += std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
-    }
-    s = std::move(ready_.front());
-    ready_.erase(ready_.begin());
-    return true;
-  }
-  std::size_t rings(const drv::Sweep& s) const override { return drv::laser_table(s.model).lasers; }
-  const drv::DriverStats& stats() const { return assembler_->stats(); }
-
- private:
-  std::unique_ptr<drv::PcapSource> src_;
-  std::unique_ptr<drv::SweepAssembler> assembler_;
-  std::vector<drv::Datagram> batch_;
-  std::vector<drv::Sweep> ready_;
-  bool finished_ = false;
-};
-
-class FileFeed final : public Feed {
- public:
-  FileFeed(std::unique_ptr<drv::SweepSource> src, std::size_t rings) : src_(std::move(src)), rings_(rings) {}
-  bool next(drv::Sweep& s, double& decode_ms) override {
-    const auto t0 = Clock::now();
-    const bool ok = src_->next(s);
-    decode_ms = std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
-    return ok;
-  }
-  std::size_t rings(const drv::Sweep& s) const override {
-    if (rings_ > 0) return rings_;
-    std::size_t r = 0;
-    for (const auto& p : s.points) r = std::max<std::size_t>(r, p.ring + 1U);
-    return r;
-  }
-  std::size_t expected() const override { return src_->size(); }
-
- private:
-  std::unique_ptr<drv::SweepSource> src_;
-  std::size_t rings_;
-};
 
 double percentile(std::vector<double> v, double q) {
   if (v.empty()) return 0.0;
@@ -133,30 +58,17 @@ int main(int argc, char** argv) {
   CLI11_PARSE(app, argc, argv);
 
   pl::PipelineConfig cfg;
-  std::unique_ptr<Feed> feed;
-  PcapFeed* pcap_feed = nullptr;
+  std::unique_ptr<pceslam::run::Feed> feed;
   try {
-    const auto colon = input.find(':');
-    const std::string kind = input.substr(0, colon), path = colon == std::string::npos ? "" : input.substr(colon + 1);
-    if (kind == "pcap" && !path.empty()) {
-      auto f = std::make_unique<PcapFeed>(path);
-      pcap_feed = f.get();
-      feed = std::move(f);
-    } else if (kind == "kitti" && !path.empty()) {
-      drv::SweepFileConfig fc;
-      feed = std::make_unique<FileFeed>(std::make_unique<drv::KittiSource>(path, fc), 64);
-      cfg.deskew = pl::Deskew::none;
-    } else if (kind == "pcd" && !path.empty()) {
-      drv::SweepFileConfig fc;
-      feed = std::make_unique<FileFeed>(std::make_unique<drv::PcdDirSource>(path, fc), 0);
-    } else {
-      std::cerr << "pceslam-run: --input must be pcap:FILE, kitti:DIR or pcd:DIR, not '" << input << "'\n";
-      return 2;
-    }
+    feed = pceslam::run::open_feed(input);
+  } catch (const std::invalid_argument& e) {
+    std::cerr << "pceslam-run: --" << e.what() << "\n";
+    return 2;
   } catch (const std::exception& e) {
     std::cerr << "pceslam-run: " << e.what() << "\n";
     return 1;
   }
+  if (feed->compensated()) cfg.deskew = pl::Deskew::none;
   if (!deskew.empty()) {
     if (deskew == "none") cfg.deskew = pl::Deskew::none;
     else if (deskew == "batch") cfg.deskew = pl::Deskew::batch;
@@ -277,8 +189,8 @@ int main(int argc, char** argv) {
     std::printf("stage_%s_median_ms=%.3f\nstage_%s_p99_ms=%.3f\n", name, percentile(*v, 0.5), name, percentile(*v, 0.99));
   }
   if (realtime) std::printf("missed_deadlines=%llu\n", static_cast<unsigned long long>(missed));
-  if (pcap_feed) {
-    const auto& st = pcap_feed->stats();
+  if (const auto* stp = feed->stats()) {
+    const auto& st = *stp;
     std::printf("data_packets=%llu\npackets_lost=%llu\n", static_cast<unsigned long long>(st.data_packets),
                 static_cast<unsigned long long>(st.missing_packets + st.duplicates + st.late));
   }
