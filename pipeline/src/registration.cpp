@@ -3,6 +3,7 @@
 #include <Eigen/Cholesky>
 #include <Eigen/Eigenvalues>
 #include <tbb/blocked_range.h>
+#include <tbb/parallel_for.h>
 #include <tbb/parallel_reduce.h>
 
 #include <algorithm>
@@ -239,21 +240,62 @@ IcpResult register_to_map(const std::vector<Eigen::Vector3f>& points, const MapS
   std::vector<std::pair<VoxelShape, Eigen::Vector3f>> src_shape(points.size());
   for (std::size_t i = 0; i < points.size(); ++i) src_shape[i] = own.shape_at(points[i]);
   const double cos_max = std::cos(cfg.max_normal_angle_deg * 3.14159265358979 / 180.0);
+  constexpr std::uint32_t kNone = 0xFFFFFFFFU;
+  std::vector<std::uint32_t> nearest;
   double last_error = 1e9;
   for (std::size_t it = 0; it < cfg.max_iterations; ++it) {
     const Pose pose = out.pose;
     const Eigen::Matrix3d rot = pose.linear();
     const Eigen::Vector3d centre = pose.translation();
     const double k_robust = std::max(0.05, std::min(0.3, 3.0 * (last_error < 1e8 ? last_error : 0.1)));
-    // Correspondences and the normal equations, split over the cores.
-    const Normal sum = tbb::parallel_reduce(
+    // Cached fits: the nearest map point of each point (in parallel), then the fits of the map
+    // points not seen yet (serially: the cache is shared), then the sums with those fits.
+    if (cfg.cached_fits) {
+      if (map.fits.size() != map.tree.size()) {
+        map.fits.assign(map.tree.size(), {});
+        map.fitted.assign(map.tree.size(), 0);
+      }
+      nearest.assign(points.size(), kNone);
+      tbb::parallel_for(tbb::blocked_range<std::size_t>(0, points.size(), 256), [&](const tbb::blocked_range<std::size_t>& r) {
+        for (std::size_t i = r.begin(); i < r.end(); ++i) {
+          std::size_t idx = 0;
+          float d2 = 0;
+          const Eigen::Vector3f x = (pose * points[i].cast<double>()).cast<float>();
+          if (map.tree.knn(x, 1, &idx, &d2) == 1 &&
+              static_cast<double>(d2) <= cfg.max_correspondence_m * cfg.max_correspondence_m) {
+            nearest[i] = static_cast<std::uint32_t>(idx);
+          }
+        }
+      });
+      for (const std::uint32_t m : nearest) {
+        if (m == kNone || map.fitted[m]) continue;
+        map.fitted[m] = 1;
+        VoxelShape shape = VoxelShape::unknown;
+        Eigen::Vector3d c, dir;
+        if (local_fit(map.tree, map.tree.points()[m].cast<double>(), cfg, shape, c, dir)) {
+          map.fits[m] = {static_cast<std::uint8_t>(shape), c.cast<float>(), dir.cast<float>()};
+        }
+      }
+    }
+    // Correspondences and the normal equations, split over the cores; deterministic, so a run
+    // gives the same trajectory every time (the order of floating-point sums is fixed).
+    const Normal sum = tbb::parallel_deterministic_reduce(
         tbb::blocked_range<std::size_t>(0, points.size(), 256), Normal{},
         [&](const tbb::blocked_range<std::size_t>& r, Normal acc) {
           for (std::size_t i = r.begin(); i < r.end(); ++i) {
             const Eigen::Vector3d x = pose * points[i].cast<double>();
             VoxelShape shape = VoxelShape::unknown;
             Eigen::Vector3d c, dir;
-            if (!local_fit(map.tree, x, cfg, shape, c, dir)) continue;
+            if (cfg.cached_fits) {
+              if (nearest[i] == kNone) continue;
+              const MapSnapshot::Fit& f = map.fits[nearest[i]];
+              shape = static_cast<VoxelShape>(f.shape);
+              if (shape == VoxelShape::unknown) continue;
+              c = f.centroid.cast<double>();
+              dir = f.dir.cast<double>();
+            } else if (!local_fit(map.tree, x, cfg, shape, c, dir)) {
+              continue;
+            }
             const auto& [sshape, snormal] = src_shape[i];
             Eigen::Vector3d a;
             double res = 0.0;

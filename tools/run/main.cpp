@@ -51,6 +51,8 @@ int main(int argc, char** argv) {
   app.add_option("--voxel", voxel, "map voxel size in metres (default 0.4)");
   app.add_option("--max-sweeps", max_sweeps, "stop after this many sweeps");
   double degeneracy = -1.0, plane_rms = -1.0, source_voxel = -1.0;
+  bool cached_fits = false;
+  app.add_flag("--cached-fits", cached_fits, "ICP: fit each map point's neighbourhood once per local map");
   app.add_option("--source-voxel", source_voxel, "registered points: one per voxel of this size (0: all)");
   app.add_option("--plane-rms", plane_rms, "map neighbourhoods less planar than this (m) give no plane");
   app.add_option("--degeneracy", degeneracy, "ICP eigenvalue below which a direction keeps the prediction");
@@ -84,6 +86,7 @@ int main(int argc, char** argv) {
   if (degeneracy >= 0) cfg.mapping.degeneracy_eigenvalue = degeneracy;
   if (plane_rms > 0) cfg.mapping.max_plane_rms_m = plane_rms;
   if (source_voxel >= 0) cfg.mapping.source_voxel_m = source_voxel;
+  if (cached_fits) cfg.mapping.cached_fits = true;
 
   std::unique_ptr<pl::Odometry> odo;
   pceslam::eval::Trajectory traj;

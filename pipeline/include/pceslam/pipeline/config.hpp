@@ -49,6 +49,7 @@ struct MappingConfig {
   double max_correspondence_m = 1.0;     ///< point-to-plane pairs farther apart are rejected
   double max_normal_angle_deg = 30.0;    ///< pairs whose normals differ more are rejected
   double max_plane_rms_m = 0.1;          ///< map neighbourhoods less planar than this give no normal
+  bool cached_fits = false;              ///< fit each map point's neighbourhood once per local map (1-NN pairs), not each query's
   std::size_t normal_neighbours = 5;     ///< map points per plane or line fit (at most 8)
   double degeneracy_eigenvalue = 50.0;   ///< directions of the ICP normal matrix below this keep the prediction
   bool async_search = true;              ///< search the next local map on its own thread

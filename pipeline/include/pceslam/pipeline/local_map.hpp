@@ -25,6 +25,15 @@ struct MapSnapshot {
   KdTree tree;
   Eigen::Vector3d centre = Eigen::Vector3d::Zero();
   double build_ms = 0.0;  ///< radius search + tree build
+  /// The plane or line fitted around a map point, computed the first time a registration needs it
+  /// (MappingConfig::cached_fits); one registration at a time fills it.
+  struct Fit {
+    std::uint8_t shape = 0;  ///< VoxelShape
+    Eigen::Vector3f centroid = Eigen::Vector3f::Zero();
+    Eigen::Vector3f dir = Eigen::Vector3f::UnitZ();
+  };
+  mutable std::vector<Fit> fits;
+  mutable std::vector<std::uint8_t> fitted;
 };
 
 /// Voxel statistics of a point set (moments per voxel): the shape of the points in a voxel.
