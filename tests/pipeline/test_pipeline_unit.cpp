@@ -2,6 +2,8 @@
 #include <catch2/catch.hpp>
 
 #include <algorithm>
+#include <filesystem>
+#include <memory>
 #include <cmath>
 #include <random>
 
@@ -44,6 +46,27 @@ pl::Pose make_pose(double yaw_deg, const Vector3d& t) {
   return p;
 }
 
+/// A demo drive of `duration` seconds written and decoded: noise-free and without traffic, or as
+/// the scenario has them.
+struct SimulatedDrive {
+  std::unique_ptr<pceslam::sim::Drive> drive;
+  pceslam::test::Decoded decoded;
+};
+SimulatedDrive simulate(const std::string& scratch, double duration, bool clean) {
+  auto c = *pceslam::sim::scenario_defaults("demo");
+  c.duration_s = duration;
+  if (clean) {
+    c.world.traffic = 0;
+    c.sensor.range_noise_m = 0;
+    c.sensor.dropout = 0;
+  }
+  SimulatedDrive out{std::make_unique<pceslam::sim::Drive>(c), {}};
+  const auto dir = pceslam::test::scratch_dir(scratch);
+  out.drive->write(dir);
+  out.decoded = pceslam::test::decode_capture(dir / "drive.pcap", {});
+  return out;
+}
+
 }  // namespace
 
 TEST_CASE("ICP converges from a 1 m and 5 degree offset", "[pipeline][icp]") {
@@ -68,15 +91,9 @@ TEST_CASE("ICP converges from a 1 m and 5 degree offset", "[pipeline][icp]") {
 }
 
 TEST_CASE("deskew with the true motion puts a moving sensor's points on the surfaces", "[pipeline][deskew]") {
-  auto c = *pceslam::sim::scenario_defaults("demo");
-  c.duration_s = 4.0;
-  c.world.traffic = 0;
-  c.sensor.range_noise_m = 0;
-  c.sensor.dropout = 0;
-  const pceslam::sim::Drive drive(c);
-  const auto dir = pceslam::test::scratch_dir("pipeline-deskew");
-  drive.write(dir);
-  const auto d = pceslam::test::decode_capture(dir / "drive.pcap", {});
+  const auto sim = simulate("pipeline-deskew", 4.0, true);
+  const auto& drive = *sim.drive;
+  const auto& d = sim.decoded;
   REQUIRE(d.sweeps.size() > 30);
   std::vector<double> fixed, raw;
   for (const auto& s : d.sweeps) {
@@ -106,15 +123,9 @@ TEST_CASE("deskew with the true motion puts a moving sensor's points on the surf
 }
 
 TEST_CASE("sweep-to-map ICP against a map built from the true poses", "[pipeline][icp][sim]") {
-  auto c = *pceslam::sim::scenario_defaults("demo");
-  c.duration_s = 6.0;
-  c.world.traffic = 0;
-  c.sensor.range_noise_m = 0;
-  c.sensor.dropout = 0;
-  const pceslam::sim::Drive drive(c);
-  const auto dir = pceslam::test::scratch_dir("pipeline-icp-truth");
-  drive.write(dir);
-  const auto d = pceslam::test::decode_capture(dir / "drive.pcap", {});
+  const auto sim = simulate("pipeline-icp-truth", 6.0, true);
+  const auto& drive = *sim.drive;
+  const auto& d = sim.decoded;
   auto at = [&](std::int64_t ns) { return pl::Pose(drive.sensor_pose(static_cast<double>(ns - drive.start_ns()) * 1e-9).iso()); };
   pl::PointMap map(0.3);
   pl::FeatureConfig fc;
@@ -232,12 +243,9 @@ TEST_CASE("the KD-tree finds what a brute-force search finds", "[pipeline][kdtre
 
 TEST_CASE("the pipeline follows a simulated drive", "[pipeline][odometry][sim]") {
   // 20 s of the demo drive: accelerating, a right turn, parked cars, traffic, 2 cm range noise.
-  auto c = *pceslam::sim::scenario_defaults("demo");
-  c.duration_s = 20.0;
-  const pceslam::sim::Drive drive(c);
-  const auto dir = pceslam::test::scratch_dir("pipeline-odometry");
-  drive.write(dir);
-  const auto d = pceslam::test::decode_capture(dir / "drive.pcap", {});
+  const auto sim = simulate("pipeline-odometry", 20.0, false);
+  const auto& d = sim.decoded;
+  const auto dir = std::filesystem::path(PCESLAM_BINARY_DIR) / "test-scratch" / "pipeline-odometry";
   REQUIRE(d.sweeps.size() > 150);
   pl::PipelineConfig cfg;
   cfg.sweep_to_sweep.enabled = false;  // measured: the prediction from sweep-to-sweep is worse today

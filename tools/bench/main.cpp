@@ -16,6 +16,7 @@
 #include "pceslam/drivers/packet_writer.hpp"
 #include "pceslam/pipeline/odometry.hpp"
 #include "pceslam/run/feed.hpp"
+#include "pceslam/run/stage_log.hpp"
 #include "pceslam/sim/drive.hpp"
 
 #include "pceslam/drivers/pcap_source.hpp"
@@ -181,21 +182,11 @@ int bench_sim(const std::string& scenario, std::uint64_t seed, const std::string
   }
   const double rays_per_packet = static_cast<double>(summary.rays) / static_cast<double>(summary.data_packets);
   // Read back by our decoder: packets lost must be zero.
-  drv::PcapConfig pc;
-  pc.path = dir / "drive.pcap";
-  drv::PcapSource src(pc);
+  const auto feed = pceslam::run::open_feed("pcap:" + (dir / "drive.pcap").string());
   std::uint64_t sweeps = 0;
-  drv::SweepAssembler assembler(drv::AssemblerConfig{}, [&](drv::Sweep&&) { ++sweeps; });
-  std::vector<drv::Datagram> batch(64);
-  while (!src.at_end()) {
-    const std::size_t n = src.read(batch);
-    for (std::size_t i = 0; i < n; ++i) {
-      if (batch[i].stream == drv::Stream::data) assembler.push_data(batch[i].payload(), batch[i].receive_ns);
-      else assembler.push_position(batch[i].payload(), batch[i].receive_ns);
-    }
-  }
-  assembler.finish();
-  const auto& st = assembler.stats();
+  drv::Sweep sweep;
+  for (double ms = 0; feed->next(sweep, ms);) ++sweeps;
+  const auto& st = *feed->stats();
   std::printf("scenario=%s\nseed=%llu\nthreads=%u\nsim_seconds=%.3f\nroute_length_m=%.1f\ndistance_m=%.1f\n"
               "triangles=%zu\nworld_build_seconds=%.3f\nwrite_seconds=%.3f\ntotal_seconds=%.3f\nrealtime_factor=%.2f\n"
               "data_packets=%llu\nrays=%llu\nrays_per_s=%.0f\nsingle_thread_rays_per_s=%.0f\n"
@@ -216,23 +207,8 @@ int bench_sim(const std::string& scenario, std::uint64_t seed, const std::string
 /// Slam: the pipeline over a recording (default: the simulated 60 s demo drive), per stage;
 /// then the same with the local-map search on the pipeline thread, to show what the
 /// asynchronous search hides.
-double median(std::vector<double> v) {
-  if (v.empty()) return 0.0;
-  std::sort(v.begin(), v.end());
-  return v[v.size() / 2];
-}
-double p99(std::vector<double> v) {
-  if (v.empty()) return 0.0;
-  std::sort(v.begin(), v.end());
-  return v[std::min(v.size() - 1, static_cast<std::size_t>(0.99 * static_cast<double>(v.size())))];
-}
-
-struct SlamRun {
-  std::vector<double> total, decode, features, s2s, deskew, wait, s2m, update, build, batch_max, batch_sum;
-};
-
-SlamRun run_slam(const std::string& input, bool async) {
-  SlamRun r;
+pceslam::run::StageLog run_slam(const std::string& input, bool async) {
+  pceslam::run::StageLog log;
   auto feed = pceslam::run::open_feed(input);
   pceslam::pipeline::PipelineConfig cfg;
   cfg.mapping.async_search = async;
@@ -242,22 +218,9 @@ SlamRun run_slam(const std::string& input, bool async) {
   double decode_ms = 0;
   while (feed->next(s, decode_ms)) {
     if (!odo) odo = std::make_unique<pceslam::pipeline::Odometry>(cfg, feed->rings(s));
-    const auto res = odo->process(s);
-    r.total.push_back(res.ms.total + decode_ms);
-    r.decode.push_back(decode_ms);
-    r.features.push_back(res.ms.features);
-    r.s2s.push_back(res.ms.sweep_to_sweep);
-    r.deskew.push_back(res.ms.deskew);
-    r.wait.push_back(res.ms.map_wait);
-    r.s2m.push_back(res.ms.sweep_to_map);
-    r.update.push_back(res.ms.map_update);
-    r.build.push_back(res.ms.map_build);
-    if (res.ms.batch_max > 0) {
-      r.batch_max.push_back(res.ms.batch_max);
-      r.batch_sum.push_back(res.ms.batch_sum);
-    }
+    log.add(odo->process(s), decode_ms);
   }
-  return r;
+  return log;
 }
 
 int bench_slam(std::string input) {
@@ -268,20 +231,19 @@ int bench_slam(std::string input) {
     pceslam::sim::Drive(cfg).write(tmp);
     input = "pcap:" + (tmp / "drive.pcap").string();
   }
-  const SlamRun a = run_slam(input, true);
-  const SlamRun b = run_slam(input, false);
-  std::printf("input=%s\nsweeps=%zu\nmedian_ms=%.3f\np99_ms=%.3f\n", input.c_str(), a.total.size(), median(a.total), p99(a.total));
-  const std::pair<const char*, const std::vector<double>*> stages[] = {
-      {"decode", &a.decode}, {"features", &a.features}, {"sweep_to_sweep", &a.s2s}, {"deskew", &a.deskew},
-      {"map_search_wait", &a.wait}, {"sweep_to_map", &a.s2m}, {"map_update", &a.update}};
-  for (const auto& [name, v] : stages) std::printf("stage_%s_median_ms=%.3f\nstage_%s_p99_ms=%.3f\n", name, median(*v), name, p99(*v));
+  using pceslam::run::percentile;
+  const auto a = run_slam(input, true);
+  const auto b = run_slam(input, false);
+  const auto& total = a.series("total");
+  std::printf("input=%s\nsweeps=%zu\nmedian_ms=%.3f\np99_ms=%.3f\n", input.c_str(), a.sweeps(), percentile(total, 0.5),
+              percentile(total, 0.99));
+  a.print(stdout, {"decode", "features", "sweep_to_sweep", "deskew", "map_search_wait", "sweep_to_map", "map_update"});
   // Overlap: the search runs on its own thread for build ms; the pipeline waits only wait ms.
-  std::printf("map_search_async_median_ms=%.3f\nmap_search_hidden_pct=%.1f\n", median(a.build),
-              median(a.build) > 0 ? 100.0 * (1.0 - median(a.wait) / median(a.build)) : 0.0);
-  double overlap = 0;
-  for (std::size_t i = 0; i < a.batch_max.size(); ++i) overlap += a.batch_sum[i] / a.batch_max[i];
-  std::printf("sweep_to_sweep_batches_sum_over_max=%.2f\n", a.batch_max.empty() ? 0.0 : overlap / static_cast<double>(a.batch_max.size()));
-  std::printf("sync_map_median_ms=%.3f\nsync_map_p99_ms=%.3f\n", median(b.total), p99(b.total));
+  const double build = percentile(a.series("map_search_async"), 0.5), wait = percentile(a.series("map_search_wait"), 0.5);
+  std::printf("map_search_async_median_ms=%.3f\nmap_search_hidden_pct=%.1f\n", build, build > 0 ? 100.0 * (1.0 - wait / build) : 0.0);
+  std::printf("sweep_to_sweep_batches_sum_over_max=%.2f\n", a.batch_overlap());
+  std::printf("sync_map_median_ms=%.3f\nsync_map_p99_ms=%.3f\n", percentile(b.series("total"), 0.5),
+              percentile(b.series("total"), 0.99));
   if (!tmp.empty()) std::filesystem::remove_all(tmp);
   return 0;
 }

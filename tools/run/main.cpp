@@ -17,6 +17,7 @@
 #include "pceslam/eval/trajectory.hpp"
 #include "pceslam/pipeline/odometry.hpp"
 #include "pceslam/run/feed.hpp"
+#include "pceslam/run/stage_log.hpp"
 
 namespace drv = pceslam::drivers;
 namespace pl = pceslam::pipeline;
@@ -24,12 +25,6 @@ using Clock = std::chrono::steady_clock;
 
 namespace {
 
-double percentile(std::vector<double> v, double q) {
-  if (v.empty()) return 0.0;
-  std::sort(v.begin(), v.end());
-  const auto i = static_cast<std::size_t>(std::clamp(q * static_cast<double>(v.size() - 1) + 0.5, 0.0, static_cast<double>(v.size() - 1)));
-  return v[i];
-}
 
 }  // namespace
 
@@ -97,7 +92,7 @@ int main(int argc, char** argv) {
              "deskew_ms,map_wait_ms,map_build_ms,sweep_to_map_ms,map_update_ms,total_ms,icp_iterations,icp_pairs,icp_error_m,"
              "degenerate,min_eigenvalue\n";
   }
-  std::vector<double> t_decode, t_feat, t_s2s, t_deskew, t_wait, t_s2m, t_update, t_total, t_build;
+  pceslam::run::StageLog log;
   std::uint64_t points = 0, missed = 0;
   const bool tty = isatty(STDERR_FILENO) != 0;
   const auto wall0 = Clock::now();
@@ -123,15 +118,7 @@ int main(int argc, char** argv) {
       }
       points += s.points.size();
       traj.push_back({static_cast<double>(r.stamp_ns) * 1e-9, r.pose});
-      t_decode.push_back(decode_ms);
-      t_feat.push_back(r.ms.features);
-      t_s2s.push_back(r.ms.sweep_to_sweep);
-      t_deskew.push_back(r.ms.deskew);
-      t_wait.push_back(r.ms.map_wait);
-      t_s2m.push_back(r.ms.sweep_to_map);
-      t_update.push_back(r.ms.map_update);
-      t_total.push_back(r.ms.total + decode_ms);
-      t_build.push_back(r.ms.map_build);
+      log.add(r, decode_ms);
       if (stats) {
         stats << r.index << ',' << r.stamp_ns << ',' << s.points.size() << ',' << r.edges << ',' << r.planes << ','
               << r.map_points << ',' << decode_ms << ',' << r.ms.features << ',' << r.ms.sweep_to_sweep << ','
@@ -184,13 +171,8 @@ int main(int argc, char** argv) {
   const double wall = std::chrono::duration<double>(Clock::now() - wall0).count();
   std::printf("sweeps=%zu\npoints=%llu\nwall_seconds=%.3f\nsweeps_per_s=%.1f\n", traj.size(),
               static_cast<unsigned long long>(points), wall, static_cast<double>(traj.size()) / wall);
-  const std::pair<const char*, const std::vector<double>*> stages[] = {
-      {"decode", &t_decode}, {"features", &t_feat}, {"sweep_to_sweep", &t_s2s}, {"deskew", &t_deskew},
-      {"map_search_wait", &t_wait}, {"sweep_to_map", &t_s2m}, {"map_update", &t_update}, {"total", &t_total},
-      {"map_search_async", &t_build}};
-  for (const auto& [name, v] : stages) {
-    std::printf("stage_%s_median_ms=%.3f\nstage_%s_p99_ms=%.3f\n", name, percentile(*v, 0.5), name, percentile(*v, 0.99));
-  }
+  log.print(stdout, {"decode", "features", "sweep_to_sweep", "deskew", "map_search_wait", "sweep_to_map", "map_update",
+                     "total", "map_search_async"});
   if (realtime) std::printf("missed_deadlines=%llu\n", static_cast<unsigned long long>(missed));
   if (const auto* stp = feed->stats()) {
     const auto& st = *stp;
