@@ -1,4 +1,5 @@
 add_library(pceslam_pipeline STATIC
+  src/config.cpp
   src/features.cpp
   src/geometry.cpp
   src/local_map.cpp

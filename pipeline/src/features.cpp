@@ -6,15 +6,6 @@
 
 namespace pceslam::pipeline {
 
-std::string to_string(Deskew d) {
-  switch (d) {
-    case Deskew::none: return "none";
-    case Deskew::batch: return "batch";
-    case Deskew::continuous: return "continuous";
-  }
-  return "?";
-}
-
 namespace {
 
 struct RingPoint {

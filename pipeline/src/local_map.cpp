@@ -51,6 +51,31 @@ void VoxelMap::insert(const std::vector<Eigen::Vector3f>& points) {
   }
 }
 
+std::size_t MapSnapshot::knn(const Eigen::Vector3f& q, std::size_t k, std::size_t* indices, float* sq_dists) const {
+  k = std::min<std::size_t>(k, 16);
+  if (!base || base->size() == 0) {
+    const std::size_t n = recent.knn(q, k, indices, sq_dists);
+    return n;
+  }
+  const std::size_t nb = base->size();
+  if (recent.size() == 0) return base->knn(q, k, indices, sq_dists);
+  std::size_t ia[16], ib[16];
+  float da[16], db[16];
+  const std::size_t na = base->knn(q, k, ia, da);
+  const std::size_t nr = recent.knn(q, k, ib, db);
+  std::size_t a = 0, b = 0, n = 0;
+  while (n < k && (a < na || b < nr)) {
+    if (b >= nr || (a < na && da[a] <= db[b])) {
+      indices[n] = ia[a];
+      sq_dists[n++] = da[a++];
+    } else {
+      indices[n] = nb + ib[b];
+      sq_dists[n++] = db[b++];
+    }
+  }
+  return n;
+}
+
 std::uint64_t PointMap::key(const Eigen::Vector3f& p) const {
   // 21 bits per axis: +-1M voxels (400 km at 0.4 m) around the origin.
   auto q = [&](float v) {
@@ -61,38 +86,35 @@ std::uint64_t PointMap::key(const Eigen::Vector3f& p) const {
 
 PointMap::PointMap(double voxel_m) : voxel_(voxel_m) {}
 
-std::size_t PointMap::insert(const std::vector<Eigen::Vector3f>& points) {
-  std::size_t added = 0;
+std::size_t PointMap::insert(const std::vector<Eigen::Vector3f>& points, std::vector<Eigen::Vector3f>* added) {
+  std::size_t n = 0;
   for (const auto& p : points) {
     if (!p.allFinite()) continue;
-    const auto [it, fresh] = occupied_.try_emplace(key(p), static_cast<std::uint32_t>(points_.size()));
-    if (!fresh) continue;
+    if (!occupied_.insert(key(p)).second) continue;
     points_.push_back(p);
-    ++added;
+    if (added) added->push_back(p);
+    ++n;
   }
-  return added;
+  return n;
 }
 
 std::size_t PointMap::crop(const Eigen::Vector3d& centre, double radius) {
   const Eigen::Vector3f c = centre.cast<float>();
   const auto r2 = static_cast<float>(radius * radius);
-  std::vector<Eigen::Vector3f> kept;
-  kept.reserve(points_.size());
-  for (const auto& p : points_) {
-    if ((p - c).squaredNorm() <= r2) kept.push_back(p);
+  std::size_t kept = 0;
+  for (std::size_t i = 0; i < points_.size(); ++i) {
+    if ((points_[i] - c).squaredNorm() <= r2) {
+      points_[kept++] = points_[i];
+    } else {
+      occupied_.erase(key(points_[i]));
+    }
   }
-  const std::size_t removed = points_.size() - kept.size();
-  if (removed == 0) return 0;
-  points_ = std::move(kept);
-  occupied_.clear();
-  for (std::size_t i = 0; i < points_.size(); ++i) occupied_.emplace(key(points_[i]), static_cast<std::uint32_t>(i));
+  const std::size_t removed = points_.size() - kept;
+  points_.resize(kept);
   return removed;
 }
 
-std::shared_ptr<MapSnapshot> PointMap::snapshot(const Eigen::Vector3d& centre, double radius) const {
-  const auto t0 = std::chrono::steady_clock::now();
-  auto snap = std::make_shared<MapSnapshot>();
-  snap->centre = centre;
+std::vector<Eigen::Vector3f> PointMap::within(const Eigen::Vector3d& centre, double radius) const {
   const Eigen::Vector3f c = centre.cast<float>();
   const auto r2 = static_cast<float>(radius * radius);
   std::vector<Eigen::Vector3f> pts;
@@ -100,61 +122,172 @@ std::shared_ptr<MapSnapshot> PointMap::snapshot(const Eigen::Vector3d& centre, d
   for (const auto& p : points_) {
     if ((p - c).squaredNorm() <= r2) pts.push_back(p);
   }
-  snap->tree = KdTree(std::move(pts));
-  snap->build_ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+  return pts;
+}
+
+std::shared_ptr<MapSnapshot> PointMap::snapshot(const Eigen::Vector3d& centre, double radius) const {
+  const auto t0 = std::chrono::steady_clock::now();
+  auto snap = std::make_shared<MapSnapshot>();
+  snap->centre = centre;
+  snap->base = std::make_shared<const KdTree>(within(centre, radius));
+  snap->base_id = 1;
+  snap->build_ms = snap->base_build_ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
   return snap;
 }
 
-MapSearch::MapSearch(const PointMap& map, double radius, bool async) : map_(map), radius_(radius), async_(async) {
-  if (async_) worker_ = std::jthread([this](std::stop_token st) { run(st); });
+namespace {
+/// Updates between starting a base tree and using it: fixed, so that a run gives the same
+/// trajectory whatever the threads' timing (the map thread waits for the build if it must).
+constexpr std::uint64_t kBaseLag = 3;
+/// The base tree covers the local radius plus what the vehicle can drive before the next one.
+constexpr double kBaseMargin = 1.2;
+double ms_since(std::chrono::steady_clock::time_point t0) {
+  return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
 }
+}  // namespace
 
-MapSearch::~MapSearch() {
-  if (worker_.joinable()) {
-    worker_.request_stop();
-    cv_.notify_all();
+LocalMap::LocalMap(const MappingConfig& config) : config_(config), map_(config.voxel_m) {
+  if (config_.async_search) {
+    worker_ = std::jthread([this](std::stop_token st) { run(st); });
+    builder_ = std::jthread([this](std::stop_token st) { build_bases(st); });
   }
 }
 
-void MapSearch::request(const Eigen::Vector3d& centre) {
-  if (!async_) {
-    result_ = map_.snapshot(centre, radius_);
+LocalMap::~LocalMap() {
+  worker_.request_stop();
+  builder_.request_stop();
+  cv_.notify_all();
+}
+
+void LocalMap::update(std::vector<Eigen::Vector3f> world, const Eigen::Vector3d& next_centre) {
+  if (!config_.async_search) {
+    process({std::move(world), next_centre});
     return;
   }
   {
-    const std::lock_guard lock(mutex_);
-    pending_ = centre;
+    std::unique_lock lock(mutex_);
+    cv_.wait(lock, [&] { return !busy_; });  // one update at a time (the previous is long done)
+    job_ = Job{std::move(world), next_centre};
     busy_ = true;
   }
   cv_.notify_all();
 }
 
-std::shared_ptr<MapSnapshot> MapSearch::take(double* waited_ms) {
+std::shared_ptr<MapSnapshot> LocalMap::take(double* waited_ms) {
   const auto t0 = std::chrono::steady_clock::now();
   std::shared_ptr<MapSnapshot> out;
-  if (!async_) {
-    out = result_;
-  } else {
+  {
     std::unique_lock lock(mutex_);
     cv_.wait(lock, [&] { return !busy_; });
     out = result_;
   }
-  if (waited_ms) *waited_ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+  if (waited_ms) *waited_ms = ms_since(t0);
   return out;
 }
 
-void MapSearch::run(std::stop_token stop) {
+std::vector<Eigen::Vector3f> LocalMap::points() {
   std::unique_lock lock(mutex_);
-  while (!stop.stop_requested()) {
-    cv_.wait(lock, stop, [&] { return pending_.has_value(); });
-    if (stop.stop_requested()) break;
-    const Eigen::Vector3d centre = *pending_;
-    pending_.reset();
-    lock.unlock();
-    auto snap = map_.snapshot(centre, radius_);
-    lock.lock();
+  cv_.wait(lock, [&] { return !busy_; });
+  return map_.points();
+}
+
+void LocalMap::process(Job job) {
+  const auto t0 = std::chrono::steady_clock::now();
+  const std::size_t every = std::max<std::size_t>(1, config_.downsample_every);
+  ++updates_;
+  // A base tree started kBaseLag updates ago is taken now (waiting for it if need be).
+  if (base_pending_ && updates_ >= base_started_ + kBaseLag) {
+    Base done;
+    if (config_.async_search) {
+      std::unique_lock lock(mutex_);
+      cv_.wait(lock, [&] { return base_done_.has_value(); });
+      done = std::move(*base_done_);
+      base_done_.reset();
+    } else {
+      done = std::move(base_inline_);
+    }
+    base_ = std::move(done);
+    base_.build_ms += base_search_ms_;
+    base_pending_ = false;
+    // The recent points now in the base are dropped from the recent list.
+    const auto drop = static_cast<std::size_t>(std::min<std::uint64_t>(base_.cutoff - recent_first_, recent_.size()));
+    recent_.erase(recent_.begin(), recent_.begin() + static_cast<std::ptrdiff_t>(drop));
+    recent_first_ += drop;
+  }
+  map_.insert(job.world, &recent_);
+  if (updates_ % every == 0) map_.crop(job.centre, config_.local_radius_m * 1.5);
+  // Every `every` updates (and at the start) a new base tree: the map points around the vehicle.
+  if (!base_pending_ && (updates_ == 1 || updates_ % every == 0)) {
+    const auto tb = std::chrono::steady_clock::now();
+    std::vector<Eigen::Vector3f> pts = map_.within(job.centre, config_.local_radius_m * kBaseMargin);
+    const std::uint64_t cutoff = recent_first_ + recent_.size();
+    base_search_ms_ = ms_since(tb);
+    base_pending_ = true;
+    base_started_ = updates_;
+    if (config_.async_search) {
+      {
+        const std::lock_guard lock(mutex_);
+        base_job_.emplace(std::move(pts), cutoff);
+      }
+      cv_.notify_all();
+    } else {
+      const auto tt = std::chrono::steady_clock::now();
+      base_inline_ = Base{std::make_shared<const KdTree>(std::move(pts)), next_base_id_++, cutoff, 0.0};
+      base_inline_.build_ms = ms_since(tt);
+    }
+  }
+  auto snap = std::make_shared<MapSnapshot>();
+  snap->centre = job.centre;
+  snap->base = base_.tree;
+  snap->base_id = base_.id;
+  snap->base_build_ms = base_.build_ms;
+  snap->recent = KdTree(recent_);
+  snap->build_ms = ms_since(t0);
+  if (config_.async_search) {
+    const std::lock_guard lock(mutex_);
     result_ = std::move(snap);
-    if (!pending_) busy_ = false;
+  } else {
+    result_ = std::move(snap);
+  }
+}
+
+void LocalMap::run(std::stop_token stop) {
+  while (!stop.stop_requested()) {
+    Job job;
+    {
+      std::unique_lock lock(mutex_);
+      cv_.wait(lock, stop, [&] { return job_.has_value(); });
+      if (stop.stop_requested()) break;
+      job = std::move(*job_);
+      job_.reset();
+    }
+    process(std::move(job));
+    {
+      const std::lock_guard lock(mutex_);
+      busy_ = false;
+    }
+    cv_.notify_all();
+  }
+}
+
+void LocalMap::build_bases(std::stop_token stop) {
+  while (!stop.stop_requested()) {
+    std::pair<std::vector<Eigen::Vector3f>, std::uint64_t> job;
+    {
+      std::unique_lock lock(mutex_);
+      cv_.wait(lock, stop, [&] { return base_job_.has_value(); });
+      if (stop.stop_requested()) break;
+      job = std::move(*base_job_);
+      base_job_.reset();
+    }
+    const auto t0 = std::chrono::steady_clock::now();
+    Base b{std::make_shared<const KdTree>(std::move(job.first)), 0, job.second, 0.0};
+    b.build_ms = ms_since(t0);
+    {
+      const std::lock_guard lock(mutex_);
+      b.id = next_base_id_++;
+      base_done_ = std::move(b);
+    }
     cv_.notify_all();
   }
 }

@@ -7,6 +7,8 @@
 #include <algorithm>
 #include <array>
 #include <chrono>
+#include <cmath>
+#include <unordered_set>
 
 namespace pceslam::pipeline {
 namespace {
@@ -46,8 +48,7 @@ Pose normalised(const Pose& p) {
 }  // namespace
 
 Odometry::Odometry(const PipelineConfig& config, std::size_t rings)
-    : config_(config), rings_(rings), map_(config.mapping.voxel_m),
-      search_(std::make_unique<MapSearch>(map_, config.mapping.local_radius_m, config.mapping.async_search)) {}
+    : config_(config), rings_(rings), map_(std::make_unique<LocalMap>(config.mapping)) {}
 
 Odometry::~Odometry() = default;
 
@@ -125,18 +126,14 @@ SweepResult Odometry::process(const drivers::Sweep& sweep) {
   }
   std::vector<Eigen::Vector3f> pts(raw.size());
   auto deskew_all = [&](const Pose& whole, bool per_batch) {
-    std::array<Pose, 16> ms{}, inv{};
-    for (std::size_t b = 0; b < std::min<std::size_t>(nb, 16); ++b) {
-      ms[b] = per_batch && batch_ok[b] ? batch[b].motion : whole;
-      inv[b] = ms[b].inverse();
+    if (config_.deskew == Deskew::none) {
+      pts = raw;
+      return;
     }
+    std::vector<SweepMotion> ms;
+    for (std::size_t b = 0; b < nb; ++b) ms.emplace_back(per_batch && batch_ok[b] ? batch[b].motion : whole);
     for (std::size_t i = 0; i < raw.size(); ++i) {
-      if (config_.deskew == Deskew::none) {
-        pts[i] = raw[i];
-        continue;
-      }
-      const std::size_t b = std::min<std::size_t>(batch_index[i], 15);
-      pts[i] = to_end_frame(inv[b], ms[b], times[i], raw[i].cast<double>()).cast<float>();
+      pts[i] = ms[batch_index[i]].to_end(times[i], raw[i].cast<double>()).cast<float>();
     }
   };
   deskew_all(motion, config_.deskew == Deskew::batch);
@@ -146,46 +143,41 @@ SweepResult Odometry::process(const drivers::Sweep& sweep) {
   const Pose prediction = pose_ * motion;
   t0 = Clock::now();
   double waited = 0.0;
-  const std::shared_ptr<MapSnapshot> snap = count_ > 0 ? search_->take(&waited) : nullptr;
+  const std::shared_ptr<MapSnapshot> snap = count_ > 0 ? map_->take(&waited) : nullptr;
   res.ms.map_wait = waited;
   if (snap) {
     res.ms.map_build = snap->build_ms;
-    res.map_points = snap->tree.size();
+    res.ms.map_base_build = snap->base_build_ms;
+    res.map_points = snap->size();
   }
   t0 = Clock::now();
   Pose pose = prediction;
-  // The points registered: one per voxel, so dense near surfaces close by do not dominate.
-  std::vector<Eigen::Vector3f> src;
-  auto thin = [&] {
-    src.clear();
-    if (config_.mapping.source_voxel_m <= 0) {
-      src = pts;
-      return;
+  // The points registered: one per voxel (the first), so dense near surfaces close by do not dominate.
+  std::vector<Eigen::Vector3f> src, src_raw;
+  std::vector<float> src_times;
+  {
+    const double v = config_.mapping.source_voxel_m;
+    std::unordered_set<std::uint64_t> seen;
+    seen.reserve(pts.size());
+    for (std::size_t i = 0; i < pts.size(); ++i) {
+      if (v > 0) {
+        auto q = [&](float c) { return static_cast<std::uint64_t>(static_cast<std::int64_t>(std::floor(static_cast<double>(c) / v)) + (1 << 20)) & 0x1FFFFFU; };
+        if (!seen.insert((q(pts[i].x()) << 42) | (q(pts[i].y()) << 21) | q(pts[i].z())).second) continue;
+      }
+      src.push_back(pts[i]);
+      src_raw.push_back(raw[i]);
+      src_times.push_back(times[i]);
     }
-    PointMap grid(config_.mapping.source_voxel_m);
-    grid.insert(pts);
-    src = grid.points();
-  };
-  thin();
-  if (snap && snap->tree.size() >= 50) {
-    res.icp = register_to_map(src, *snap, prediction, config_.mapping);
+  }
+  if (snap && snap->size() >= 50) {
+    // Continuous deskew: the points re-deskewed with the motion to the current estimate at every
+    // association; otherwise as deskewed above.
+    const IcpDeskew continuous{src_times, pose_};
+    const bool redeskew = config_.deskew == Deskew::continuous;
+    res.icp = register_to_map(redeskew ? src_raw : src, *snap, prediction, config_.mapping, redeskew ? &continuous : nullptr);
     if (res.icp.correspondences >= 30 && plausible(res.icp.pose, prediction)) {
       pose = res.icp.pose;
       res.registered = true;
-      if (config_.deskew == Deskew::continuous) {
-        // Once more with the points deskewed by the refined motion.
-        deskew_all(pose_.inverse() * pose, false);
-        thin();
-        const IcpResult again = register_to_map(src, *snap, pose, config_.mapping);
-        if (again.correspondences >= 30 && plausible(again.pose, prediction)) {
-          res.icp.iterations += again.iterations;
-          res.icp.pose = again.pose;
-          res.icp.mean_error = again.mean_error;
-          res.icp.degenerate = again.degenerate;
-          res.icp.eigenvalues = again.eigenvalues;
-          pose = again.pose;
-        }
-      }
     }
   }
   res.ms.sweep_to_map = ms_since(t0);
@@ -194,21 +186,20 @@ SweepResult Odometry::process(const drivers::Sweep& sweep) {
   t0 = Clock::now();
   const Pose m = pose_.inverse() * pose;
   if (config_.deskew == Deskew::continuous) deskew_all(m, false);
-  // The previous-sweep model for the next sweep-to-sweep: this sweep's features in its end frame.
-  std::vector<Eigen::Vector3f> model_edges(pts.begin(), pts.begin() + static_cast<std::ptrdiff_t>(f.map_edges.size()));
-  std::vector<Eigen::Vector3f> model_planes(pts.begin() + static_cast<std::ptrdiff_t>(f.map_edges.size()), pts.end());
   std::vector<Eigen::Vector3f> world(pts.size());
   const Eigen::Matrix3f r = pose.linear().cast<float>();
   const Eigen::Vector3f t = pose.translation().cast<float>();
   for (std::size_t i = 0; i < pts.size(); ++i) world[i] = r * pts[i] + t;
-  map_.insert(world);
-  if ((count_ + 1) % std::max<std::size_t>(1, config_.mapping.downsample_every) == 0) {
-    map_.crop(pose.translation(), config_.mapping.local_radius_m * 1.5);
-  }
   velocity_ = m.matrix().allFinite() ? normalised(m) : Pose::Identity();
   pose_ = normalised(pose);
-  search_->request((pose * velocity_).translation());
-  previous_ = make_sweep_model(model_edges, model_planes);
+  // The map thread inserts the points and prepares the local map around the next sweep's
+  // predicted position while this thread goes on.
+  map_->update(std::move(world), (pose * velocity_).translation());
+  if (config_.sweep_to_sweep.enabled) {
+    // The previous-sweep model for the next sweep-to-sweep: this sweep's features in its end frame.
+    const auto split = pts.begin() + static_cast<std::ptrdiff_t>(f.map_edges.size());
+    previous_ = make_sweep_model({pts.begin(), split}, {split, pts.end()});
+  }
   res.ms.map_update = ms_since(t0);
 
   res.pose = pose;

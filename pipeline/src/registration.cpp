@@ -185,7 +185,7 @@ MotionEstimate estimate_sweep_motion(const std::vector<FeaturePoint>& edges, con
 namespace {
 
 /// The plane (or steep line) of the k map points nearest to x (LOAM's mapping step).
-bool local_fit(const KdTree& tree, const Eigen::Vector3d& x, const MappingConfig& cfg, VoxelShape& shape,
+bool local_fit(const MapSnapshot& tree, const Eigen::Vector3d& x, const MappingConfig& cfg, VoxelShape& shape,
                Eigen::Vector3d& c, Eigen::Vector3d& dir) {
   std::size_t idx[8];
   float d2[8];
@@ -193,11 +193,11 @@ bool local_fit(const KdTree& tree, const Eigen::Vector3d& x, const MappingConfig
   const std::size_t k = tree.knn(x.cast<float>(), std::min<std::size_t>(cfg.normal_neighbours, 8), idx, d2);
   if (k < 4 || static_cast<double>(d2[0]) > lim || static_cast<double>(d2[k - 1]) > 4.0 * lim) return false;
   c.setZero();
-  for (std::size_t q = 0; q < k; ++q) c += tree.points()[idx[q]].cast<double>();
+  for (std::size_t q = 0; q < k; ++q) c += tree.point(idx[q]).cast<double>();
   c /= static_cast<double>(k);
   Eigen::Matrix3d cov = Eigen::Matrix3d::Zero();
   for (std::size_t q = 0; q < k; ++q) {
-    const Eigen::Vector3d dq = tree.points()[idx[q]].cast<double>() - c;
+    const Eigen::Vector3d dq = tree.point(idx[q]).cast<double>() - c;
     cov += dq * dq.transpose();
   }
   Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> es;
@@ -230,87 +230,130 @@ struct Normal {
 }  // namespace
 
 IcpResult register_to_map(const std::vector<Eigen::Vector3f>& points, const MapSnapshot& map, const Pose& prediction,
-                          const MappingConfig& cfg) {
+                          const MappingConfig& cfg, const IcpDeskew* deskew) {
   IcpResult out;
   out.pose = prediction;
-  if (map.tree.size() == 0 || points.empty()) return out;
+  if (map.size() == 0 || points.empty()) return out;
+  if (deskew && deskew->times.size() != points.size()) return out;
+  const std::size_t n = points.size();
   // Source normals from the sweep's own voxels (for the normal-angle test).
   VoxelMap own(cfg.voxel_m);
   own.insert(points);
-  std::vector<std::pair<VoxelShape, Eigen::Vector3f>> src_shape(points.size());
-  for (std::size_t i = 0; i < points.size(); ++i) src_shape[i] = own.shape_at(points[i]);
+  std::vector<std::pair<VoxelShape, Eigen::Vector3f>> src_shape(n);
+  for (std::size_t i = 0; i < n; ++i) src_shape[i] = own.shape_at(points[i]);
   const double cos_max = std::cos(cfg.max_normal_angle_deg * 3.14159265358979 / 180.0);
+  const double reassoc_rad = cfg.reassociate_deg * 3.14159265358979 / 180.0;
   constexpr std::uint32_t kNone = 0xFFFFFFFFU;
+  // The association of each point: the map's plane or line near it, found at `assoc_pose` and
+  // kept while the estimate stays within reassociate_m / reassociate_deg of that pose.
+  struct Assoc {
+    VoxelShape shape = VoxelShape::unknown;
+    Eigen::Vector3d c = Eigen::Vector3d::Zero();
+    Eigen::Vector3d dir = Eigen::Vector3d::UnitZ();
+  };
+  std::vector<Assoc> assoc(n);
+  std::vector<Eigen::Vector3f> pts = points;  // in the end frame (re-deskewed at each association)
   std::vector<std::uint32_t> nearest;
+  Pose assoc_pose = prediction;
+  bool need_assoc = true;
   double last_error = 1e9;
-  for (std::size_t it = 0; it < cfg.max_iterations; ++it) {
-    const Pose pose = out.pose;
-    const Eigen::Matrix3d rot = pose.linear();
-    const Eigen::Vector3d centre = pose.translation();
-    const double k_robust = std::max(0.05, std::min(0.3, 3.0 * (last_error < 1e8 ? last_error : 0.1)));
-    // Cached fits: the nearest map point of each point (in parallel), then the fits of the map
-    // points not seen yet (serially: the cache is shared), then the sums with those fits.
+  bool settled_once = false;
+  std::size_t deskews = 0;
+  auto associate = [&](const Pose& pose, bool redeskew) {
+    if (deskew && redeskew) {
+      ++deskews;
+      const SweepMotion motion(deskew->start.inverse() * pose);
+      tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, 512), [&](const tbb::blocked_range<std::size_t>& r) {
+        for (std::size_t i = r.begin(); i < r.end(); ++i) {
+          pts[i] = motion.to_end(deskew->times[i], points[i].cast<double>()).cast<float>();
+        }
+      });
+    }
     if (cfg.cached_fits) {
-      if (map.fits.size() != map.tree.size()) {
-        map.fits.assign(map.tree.size(), {});
-        map.fitted.assign(map.tree.size(), 0);
+      // The nearest map point of each point (in parallel), then the fits of the map points not
+      // seen yet (serially: the cache is shared by the registrations of one local map).
+      if (map.fits.size() != map.size()) {
+        map.fits.assign(map.size(), {});
+        map.fitted.assign(map.size(), 0);
       }
-      nearest.assign(points.size(), kNone);
-      tbb::parallel_for(tbb::blocked_range<std::size_t>(0, points.size(), 256), [&](const tbb::blocked_range<std::size_t>& r) {
+      nearest.assign(n, kNone);
+      tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, 256), [&](const tbb::blocked_range<std::size_t>& r) {
         for (std::size_t i = r.begin(); i < r.end(); ++i) {
           std::size_t idx = 0;
           float d2 = 0;
-          const Eigen::Vector3f x = (pose * points[i].cast<double>()).cast<float>();
-          if (map.tree.knn(x, 1, &idx, &d2) == 1 &&
+          const Eigen::Vector3f x = (pose * pts[i].cast<double>()).cast<float>();
+          if (map.knn(x, 1, &idx, &d2) == 1 &&
               static_cast<double>(d2) <= cfg.max_correspondence_m * cfg.max_correspondence_m) {
             nearest[i] = static_cast<std::uint32_t>(idx);
           }
         }
       });
-      for (const std::uint32_t m : nearest) {
-        if (m == kNone || map.fitted[m]) continue;
-        map.fitted[m] = 1;
-        VoxelShape shape = VoxelShape::unknown;
-        Eigen::Vector3d c, dir;
-        if (local_fit(map.tree, map.tree.points()[m].cast<double>(), cfg, shape, c, dir)) {
-          map.fits[m] = {static_cast<std::uint8_t>(shape), c.cast<float>(), dir.cast<float>()};
+      for (std::size_t i = 0; i < n; ++i) {
+        const std::uint32_t m = nearest[i];
+        assoc[i] = {};
+        if (m == kNone) continue;
+        if (!map.fitted[m]) {
+          map.fitted[m] = 1;
+          VoxelShape shape = VoxelShape::unknown;
+          Eigen::Vector3d c, dir;
+          if (local_fit(map, map.point(m).cast<double>(), cfg, shape, c, dir)) {
+            map.fits[m] = {static_cast<std::uint8_t>(shape), c.cast<float>(), dir.cast<float>()};
+          }
         }
+        const MapSnapshot::Fit& f = map.fits[m];
+        assoc[i] = {static_cast<VoxelShape>(f.shape), f.centroid.cast<double>(), f.dir.cast<double>()};
       }
+      return;
     }
-    // Correspondences and the normal equations, split over the cores; deterministic, so a run
-    // gives the same trajectory every time (the order of floating-point sums is fixed).
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, 128), [&](const tbb::blocked_range<std::size_t>& r) {
+      for (std::size_t i = r.begin(); i < r.end(); ++i) {
+        Assoc a;
+        if (!local_fit(map, pose * pts[i].cast<double>(), cfg, a.shape, a.c, a.dir)) a.shape = VoxelShape::unknown;
+        assoc[i] = a;
+      }
+    });
+  };
+  for (std::size_t it = 0; it < cfg.max_iterations; ++it) {
+    const bool fresh = need_assoc;
+    if (need_assoc) {
+      // The points are deskewed again only at the first association and once the estimate has
+      // settled (up to deskew_passes): the fixed point of deskewing with the motion from the
+      // previous pose carries that pose's error into this one with the opposite sign.
+      associate(out.pose, it == 0 || (settled_once && deskews < cfg.deskew_passes));
+      settled_once = false;
+      assoc_pose = out.pose;
+      need_assoc = false;
+      ++out.associations;
+    }
+    const Pose pose = out.pose;
+    const Eigen::Matrix3d rot = pose.linear();
+    const Eigen::Vector3d centre = pose.translation();
+    const double k_robust = std::max(0.05, std::min(0.3, 3.0 * (last_error < 1e8 ? last_error : 0.1)));
+    // The normal equations, split over the cores; deterministic, so a run gives the same
+    // trajectory every time (the order of floating-point sums is fixed).
     const Normal sum = tbb::parallel_deterministic_reduce(
-        tbb::blocked_range<std::size_t>(0, points.size(), 256), Normal{},
+        tbb::blocked_range<std::size_t>(0, n, 256), Normal{},
         [&](const tbb::blocked_range<std::size_t>& r, Normal acc) {
           for (std::size_t i = r.begin(); i < r.end(); ++i) {
-            const Eigen::Vector3d x = pose * points[i].cast<double>();
-            VoxelShape shape = VoxelShape::unknown;
-            Eigen::Vector3d c, dir;
-            if (cfg.cached_fits) {
-              if (nearest[i] == kNone) continue;
-              const MapSnapshot::Fit& f = map.fits[nearest[i]];
-              shape = static_cast<VoxelShape>(f.shape);
-              if (shape == VoxelShape::unknown) continue;
-              c = f.centroid.cast<double>();
-              dir = f.dir.cast<double>();
-            } else if (!local_fit(map.tree, x, cfg, shape, c, dir)) {
-              continue;
-            }
+            const Assoc& m = assoc[i];
+            if (m.shape == VoxelShape::unknown) continue;
+            const Eigen::Vector3d x = pose * pts[i].cast<double>();
             const auto& [sshape, snormal] = src_shape[i];
             Eigen::Vector3d a;
             double res = 0.0;
-            if (shape == VoxelShape::plane) {
-              if (sshape == VoxelShape::plane && std::abs((rot * snormal.cast<double>()).dot(dir)) < cos_max) continue;
-              a = dir;
-              res = a.dot(x - c);
+            if (m.shape == VoxelShape::plane) {
+              if (sshape == VoxelShape::plane && std::abs((rot * snormal.cast<double>()).dot(m.dir)) < cos_max) continue;
+              a = m.dir;
+              res = a.dot(x - m.c);
             } else {
               if (sshape == VoxelShape::plane) continue;  // a plane point does not match a line
-              const Eigen::Vector3d y = x - c;
-              const Eigen::Vector3d perp = y - dir * dir.dot(y);
+              const Eigen::Vector3d y = x - m.c;
+              const Eigen::Vector3d perp = y - m.dir * m.dir.dot(y);
               res = perp.norm();
               if (res < 1e-9) continue;
               a = perp / res;
             }
+            if (std::abs(res) > cfg.max_correspondence_m) continue;
             // Rotation about the sensor, not the world origin: H stays well conditioned far
             // from the origin, and its eigenvalues mean the same everywhere (degeneracy test).
             Eigen::Matrix<double, 1, 6> j;
@@ -340,13 +383,27 @@ IcpResult register_to_map(const std::vector<Eigen::Vector3f>& points, const MapS
     out.iterations = it + 1;
     const double mean = sum.err / static_cast<double>(sum.n);
     out.mean_error = mean;
-    // Converged: small enough, or no longer changing (relative), or the step itself is negligible.
+    // Converged: small enough, or no longer changing (relative), or the step itself is
+    // negligible; with reused associations this only holds once confirmed by fresh ones.
     const bool tiny_step = delta.head<3>().norm() < 1e-6 && delta.tail<3>().norm() < 1e-5;
-    if (mean < cfg.error_threshold_m || std::abs(last_error - mean) < cfg.min_error_change * mean || tiny_step) {
-      out.converged = true;
-      break;
-    }
+    const bool settled = mean < cfg.error_threshold_m || std::abs(last_error - mean) < cfg.min_error_change * mean || tiny_step;
     last_error = mean;
+    const Pose moved = assoc_pose.inverse() * out.pose;
+    const double moved_m = moved.translation().norm(), moved_rad = Eigen::AngleAxisd(moved.linear()).angle();
+    if (settled) {
+      settled_once = true;
+      const bool deskewed = !deskew || deskews >= cfg.deskew_passes;
+      // Settled on associations made within a fifth of the re-association distance: a new
+      // search would find the same neighbourhoods.
+      const bool near = moved_m < 0.2 * cfg.reassociate_m && moved_rad < 0.2 * reassoc_rad;
+      if (deskewed && (fresh || near)) {
+        out.converged = true;
+        break;
+      }
+      need_assoc = true;
+      continue;
+    }
+    if (moved_m > cfg.reassociate_m || moved_rad > reassoc_rad) need_assoc = true;
   }
   return out;
 }

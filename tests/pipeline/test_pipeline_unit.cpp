@@ -74,7 +74,7 @@ TEST_CASE("ICP converges from a 1 m and 5 degree offset", "[pipeline][icp]") {
   pl::PointMap map(0.1);
   map.insert(room(0.1, rng, 0.005));
   const auto snap = map.snapshot(Vector3d::Zero(), 100);
-  REQUIRE(snap->tree.size() > 1000);
+  REQUIRE(snap->size() > 1000);
   // The sensor's points: the room seen from a pose `truth`, expressed in the sensor frame.
   const pl::Pose truth = make_pose(3, {0.4, -0.2, 1.5});
   const auto world = room(0.2, rng, 0.005);

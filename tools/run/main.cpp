@@ -33,8 +33,7 @@ int main(int argc, char** argv) {
   std::string input, out_tum, out_kitti, out_map, out_stats, deskew;
   bool realtime = false, quiet = false, no_s2s = false, sync_map = false;
   std::size_t max_sweeps = 0;
-  double voxel = 0.0;
-  app.add_option("--input", input, "pcap:FILE, kitti:DIR (a sequence or velodyne/ folder) or pcd:DIR")->required();
+  app.add_option("--input", input, "pcap:FILE, kitti:DIR (a sequence or velodyne/ folder) or pcd:DIR");
   app.add_option("--out", out_tum, "trajectory, TUM format (T_world_sensor at each sweep's end)");
   app.add_option("--kitti-poses", out_kitti, "trajectory, KITTI format (3x4 per line)");
   app.add_option("--map", out_map, "the map's voxel centroids as an ASCII PCD");
@@ -43,18 +42,28 @@ int main(int argc, char** argv) {
   app.add_option("--deskew", deskew, "none, batch or continuous (default: continuous; none for kitti:)");
   app.add_flag("--no-sweep-to-sweep", no_s2s, "constant-velocity prediction only");
   app.add_flag("--sync-map", sync_map, "search the local map on the pipeline thread (for comparison)");
-  app.add_option("--voxel", voxel, "map voxel size in metres (default 0.4)");
   app.add_option("--max-sweeps", max_sweeps, "stop after this many sweeps");
-  double degeneracy = -1.0, plane_rms = -1.0, source_voxel = -1.0;
-  bool cached_fits = false;
-  app.add_flag("--cached-fits", cached_fits, "ICP: fit each map point's neighbourhood once per local map");
-  app.add_option("--source-voxel", source_voxel, "registered points: one per voxel of this size (0: all)");
-  app.add_option("--plane-rms", plane_rms, "map neighbourhoods less planar than this (m) give no plane");
-  app.add_option("--degeneracy", degeneracy, "ICP eigenvalue below which a direction keeps the prediction");
+  std::vector<std::string> sets;
+  bool list = false;
+  app.add_option("--set", sets, "KEY=VALUE: any pipeline parameter (repeatable; --list-params shows them)");
+  app.add_flag("--list-params", list, "print every pipeline parameter with its default, unit and range");
   app.add_flag("--quiet", quiet, "no progress line");
+  app.footer("The input's own compensation decides the default deskew (kitti: none); --set deskew=... overrides it.");
   CLI11_PARSE(app, argc, argv);
 
   pl::PipelineConfig cfg;
+  if (list) {
+    for (const auto& p : pl::parameters()) {
+      std::cout << p.key << '=' << pl::get_parameter(cfg, p.key) << "  (" << p.type << (p.unit.empty() ? "" : ", " + p.unit);
+      if (p.type == "real" || p.type == "count") std::cout << ", " << p.min << ".." << p.max;
+      std::cout << ")  " << p.description << '\n';
+    }
+    return 0;
+  }
+  if (input.empty()) {
+    std::cerr << "pceslam-run: --input is required\n";
+    return 2;
+  }
   std::unique_ptr<pceslam::run::Feed> feed;
   try {
     feed = pceslam::run::open_feed(input);
@@ -66,22 +75,19 @@ int main(int argc, char** argv) {
     return 1;
   }
   if (feed->compensated()) cfg.deskew = pl::Deskew::none;
-  if (!deskew.empty()) {
-    if (deskew == "none") cfg.deskew = pl::Deskew::none;
-    else if (deskew == "batch") cfg.deskew = pl::Deskew::batch;
-    else if (deskew == "continuous") cfg.deskew = pl::Deskew::continuous;
-    else {
-      std::cerr << "pceslam-run: --deskew must be none, batch or continuous\n";
-      return 2;
+  try {
+    if (!deskew.empty()) pl::set_parameter(cfg, "deskew", deskew);
+    if (no_s2s) cfg.sweep_to_sweep.enabled = false;
+    if (sync_map) cfg.mapping.async_search = false;
+    for (const auto& kv : sets) {
+      const auto eq = kv.find('=');
+      if (eq == std::string::npos) throw std::invalid_argument(kv + ": expected KEY=VALUE");
+      pl::set_parameter(cfg, kv.substr(0, eq), kv.substr(eq + 1));
     }
+  } catch (const std::invalid_argument& e) {
+    std::cerr << "pceslam-run: --set " << e.what() << "\n";
+    return 2;
   }
-  if (no_s2s) cfg.sweep_to_sweep.enabled = false;
-  if (sync_map) cfg.mapping.async_search = false;
-  if (voxel > 0) cfg.mapping.voxel_m = voxel;
-  if (degeneracy >= 0) cfg.mapping.degeneracy_eigenvalue = degeneracy;
-  if (plane_rms > 0) cfg.mapping.max_plane_rms_m = plane_rms;
-  if (source_voxel >= 0) cfg.mapping.source_voxel_m = source_voxel;
-  if (cached_fits) cfg.mapping.cached_fits = true;
 
   std::unique_ptr<pl::Odometry> odo;
   pceslam::eval::Trajectory traj;
@@ -89,7 +95,7 @@ int main(int argc, char** argv) {
   if (!out_stats.empty()) {
     stats.open(out_stats);
     stats << "sweep,stamp_ns,points,edges,planes,map_points,decode_ms,features_ms,sweep_to_sweep_ms,batch_max_ms,batch_sum_ms,"
-             "deskew_ms,map_wait_ms,map_build_ms,sweep_to_map_ms,map_update_ms,total_ms,icp_iterations,icp_pairs,icp_error_m,"
+             "deskew_ms,map_wait_ms,map_build_ms,map_base_build_ms,sweep_to_map_ms,map_update_ms,total_ms,icp_iterations,icp_associations,icp_pairs,icp_error_m,"
              "degenerate,min_eigenvalue\n";
   }
   pceslam::run::StageLog log;
@@ -123,8 +129,8 @@ int main(int argc, char** argv) {
         stats << r.index << ',' << r.stamp_ns << ',' << s.points.size() << ',' << r.edges << ',' << r.planes << ','
               << r.map_points << ',' << decode_ms << ',' << r.ms.features << ',' << r.ms.sweep_to_sweep << ','
               << r.ms.batch_max << ',' << r.ms.batch_sum << ',' << r.ms.deskew << ',' << r.ms.map_wait << ','
-              << r.ms.map_build << ',' << r.ms.sweep_to_map << ',' << r.ms.map_update << ',' << r.ms.total + decode_ms << ','
-              << r.icp.iterations << ',' << r.icp.correspondences << ',' << r.icp.mean_error << ',' << r.icp.degenerate << ','
+              << r.ms.map_build << ',' << r.ms.map_base_build << ',' << r.ms.sweep_to_map << ',' << r.ms.map_update << ',' << r.ms.total + decode_ms << ','
+              << r.icp.iterations << ',' << r.icp.associations << ',' << r.icp.correspondences << ',' << r.icp.mean_error << ',' << r.icp.degenerate << ','
               << r.icp.eigenvalues(0) << '\n';
       }
       if (!quiet && (tty || traj.size() % 100 == 0)) {
@@ -157,7 +163,7 @@ int main(int argc, char** argv) {
       pceslam::eval::write_kitti(out_kitti, rel);
     }
     if (!out_map.empty() && odo) {
-      const auto& pts = odo->map().points();
+      const auto pts = odo->map_points();
       std::ofstream m(out_map);
       m << "# .PCD v0.7 - pceslam map voxel centroids\nVERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\nWIDTH "
         << pts.size() << "\nHEIGHT 1\nVIEWPOINT 0 0 0 1 0 0 0\nPOINTS " << pts.size() << "\nDATA ascii\n";
@@ -172,7 +178,7 @@ int main(int argc, char** argv) {
   std::printf("sweeps=%zu\npoints=%llu\nwall_seconds=%.3f\nsweeps_per_s=%.1f\n", traj.size(),
               static_cast<unsigned long long>(points), wall, static_cast<double>(traj.size()) / wall);
   log.print(stdout, {"decode", "features", "sweep_to_sweep", "deskew", "map_search_wait", "sweep_to_map", "map_update",
-                     "total", "map_search_async"});
+                     "total", "map_search_async", "map_base_build"});
   if (realtime) std::printf("missed_deadlines=%llu\n", static_cast<unsigned long long>(missed));
   if (const auto* stp = feed->stats()) {
     const auto& st = *stp;

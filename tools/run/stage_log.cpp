@@ -16,7 +16,7 @@ double percentile(std::vector<double> v, double q) {
 void StageLog::add(const pipeline::SweepResult& r, double decode_ms) {
   const auto& m = r.ms;
   const std::array<double, kStages.size()> v{decode_ms,      m.features,     m.sweep_to_sweep, m.deskew,   m.map_wait,
-                                             m.sweep_to_map, m.map_update,   m.total + decode_ms, m.map_build};
+                                             m.sweep_to_map, m.map_update,   m.total + decode_ms, m.map_build, m.map_base_build};
   for (std::size_t i = 0; i < v.size(); ++i) series_[i].push_back(v[i]);
   if (m.batch_max > 0) batch_ratio_.push_back(m.batch_sum / m.batch_max);
 }

@@ -2,6 +2,7 @@
 /// Every parameter of the SLAM pipeline in one place, with its default and unit.
 #include <cstddef>
 #include <string>
+#include <vector>
 
 namespace pceslam::pipeline {
 
@@ -24,7 +25,7 @@ struct FeatureConfig {
   double edge_threshold = 0.002;         ///< smoothness above which a point is an edge
   double plane_threshold = 0.001;        ///< smoothness below which a point is planar
   double min_range_m = 1.0;              ///< closer points are ignored (the car itself)
-  double max_range_m = 100.0;
+  double max_range_m = 100.0;             ///< farther points are ignored
   double occlusion_ratio = 0.1;          ///< depth jump (relative) that marks an occluded edge
   double parallel_ratio = 0.02;          ///< gap to a neighbour (relative to range) that marks a grazing beam
 };
@@ -47,6 +48,9 @@ struct MappingConfig {
   double error_threshold_m = 0.001;      ///< stop when the mean absolute residual is below this
   double min_error_change = 0.001;       ///< stop when the mean residual changes by less than this fraction
   double max_correspondence_m = 1.0;     ///< point-to-plane pairs farther apart are rejected
+  double reassociate_m = 0.05;           ///< ICP searches the map again once the estimate moved this far ...
+  double reassociate_deg = 0.25;         ///< ... or turned this much since the last search
+  std::size_t deskew_passes = 2;         ///< continuous deskew: times the points are deskewed (prediction, then each settled estimate)
   double max_normal_angle_deg = 30.0;    ///< pairs whose normals differ more are rejected
   double max_plane_rms_m = 0.1;          ///< map neighbourhoods less planar than this give no normal
   bool cached_fits = false;              ///< fit each map point's neighbourhood once per local map (1-NN pairs), not each query's
@@ -63,5 +67,20 @@ struct PipelineConfig {
 };
 
 [[nodiscard]] std::string to_string(Deskew d);
+
+/// One parameter of PipelineConfig by name ("mapping.voxel_m"), for command lines and YAML.
+struct ParameterInfo {
+  std::string key;
+  std::string type;         ///< "real", "count", "flag" or "deskew"
+  std::string unit;         ///< "m", "deg", "" ...
+  std::string description;
+  double min = 0, max = 0;  ///< the accepted range (real and count)
+};
+[[nodiscard]] const std::vector<ParameterInfo>& parameters();
+/// Sets `key` from its text form; std::invalid_argument naming the key and the reason when the
+/// key is unknown, the value does not parse or is out of range.
+void set_parameter(PipelineConfig& config, const std::string& key, const std::string& value);
+/// The value of `key` as text.
+[[nodiscard]] std::string get_parameter(const PipelineConfig& config, const std::string& key);
 
 }  // namespace pceslam::pipeline

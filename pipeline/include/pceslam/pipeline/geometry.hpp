@@ -20,6 +20,20 @@ using Pose = Eigen::Isometry3d;
 /// constant-velocity interpolation LOAM uses for points inside a sweep.
 [[nodiscard]] Pose scale_motion(const Pose& m, double s);
 
+/// A motion over a sweep prepared for interpolation at many sweep fractions (the rotation's
+/// logarithm taken once): to_end() puts a point measured at fraction s into the end frame.
+class SweepMotion {
+ public:
+  explicit SweepMotion(const Pose& m) : w_(log_so3(m.linear())), t_(m.translation()), inv_(m.inverse()) {}
+  [[nodiscard]] Eigen::Vector3d to_end(double s, const Eigen::Vector3d& p) const {
+    return inv_ * (exp_so3(s * w_) * p + s * t_);
+  }
+
+ private:
+  Eigen::Vector3d w_, t_;
+  Pose inv_;
+};
+
 /// A KD-tree (nanoflann) over a fixed set of float points; radius and k-nearest queries.
 class KdTree {
  public:

@@ -1,7 +1,7 @@
 #pragma once
-/// The local map: a voxel map in the world frame holding each voxel's point moments (so every
-/// voxel keeps its centroid and the plane or line its points span), and the snapshot of the voxels
-/// within the local radius in a KD-tree, built asynchronously on its own thread.
+/// The local map: the voxel-filtered map points in the world frame, the snapshot of those near the
+/// vehicle in KD-trees, prepared on the map's own thread; and voxel statistics of a point set (the
+/// plane or line of the points in a voxel).
 #include <condition_variable>
 #include <cstdint>
 #include <memory>
@@ -9,10 +9,12 @@
 #include <optional>
 #include <thread>
 #include <unordered_map>
+#include <unordered_set>
 #include <vector>
 
 #include <Eigen/Core>
 
+#include "pceslam/pipeline/config.hpp"
 #include "pceslam/pipeline/geometry.hpp"
 
 namespace pceslam::pipeline {
@@ -20,11 +22,25 @@ namespace pceslam::pipeline {
 /// What a map point's neighbourhood looks like.
 enum class VoxelShape : std::uint8_t { unknown, plane, line };
 
-/// The local map for one registration: the map points near the vehicle in a KD-tree.
+/// The local map for one registration: the map points near the vehicle in two KD-trees, a base
+/// tree rebuilt every few sweeps (MappingConfig::downsample_every) and a small tree of the
+/// points added since; queries see both as one point set (indices: base first, then recent).
 struct MapSnapshot {
-  KdTree tree;
+  std::shared_ptr<const KdTree> base;
+  KdTree recent;
   Eigen::Vector3d centre = Eigen::Vector3d::Zero();
-  double build_ms = 0.0;  ///< radius search + tree build
+  double build_ms = 0.0;       ///< this snapshot's work on the map thread (insert, recent tree)
+  double base_build_ms = 0.0;  ///< the radius search and build of the base tree in use
+  std::uint64_t base_id = 0;   ///< which base tree (0: none)
+
+  [[nodiscard]] std::size_t size() const noexcept { return (base ? base->size() : 0) + recent.size(); }
+  [[nodiscard]] const Eigen::Vector3f& point(std::size_t i) const {
+    const std::size_t nb = base ? base->size() : 0;
+    return i < nb ? base->points()[i] : recent.points()[i - nb];
+  }
+  /// Up to k (at most 16) nearest over both trees, nearest first.
+  std::size_t knn(const Eigen::Vector3f& q, std::size_t k, std::size_t* indices, float* sq_dists) const;
+
   /// The plane or line fitted around a map point, computed the first time a registration needs it
   /// (MappingConfig::cached_fits); one registration at a time fills it.
   struct Fit {
@@ -69,12 +85,14 @@ class VoxelMap {
 class PointMap {
  public:
   explicit PointMap(double voxel_m);
-  /// Adds world points whose voxel is still empty; returns how many were added.
-  std::size_t insert(const std::vector<Eigen::Vector3f>& points);
+  /// Adds world points whose voxel is still empty; returns how many were added (appended to
+  /// `added` when given).
+  std::size_t insert(const std::vector<Eigen::Vector3f>& points, std::vector<Eigen::Vector3f>* added = nullptr);
   /// Drops points farther than `radius` from `centre`.
   std::size_t crop(const Eigen::Vector3d& centre, double radius);
-  /// Points within `radius` of `centre` in a KD-tree.
+  /// Points within `radius` of `centre` (the base tree of a snapshot, no recent points).
   [[nodiscard]] std::shared_ptr<MapSnapshot> snapshot(const Eigen::Vector3d& centre, double radius) const;
+  [[nodiscard]] std::vector<Eigen::Vector3f> within(const Eigen::Vector3d& centre, double radius) const;
   [[nodiscard]] std::size_t size() const noexcept { return points_.size(); }
   [[nodiscard]] const std::vector<Eigen::Vector3f>& points() const noexcept { return points_; }
 
@@ -85,32 +103,64 @@ class PointMap {
   [[nodiscard]] std::uint64_t key(const Eigen::Vector3f& p) const;
   double voxel_;
   std::vector<Eigen::Vector3f> points_;
-  std::unordered_map<std::uint64_t, std::uint32_t, KeyHash> occupied_;
+  std::unordered_set<std::uint64_t, KeyHash> occupied_;
 };
 
-/// The asynchronous local-map search: request() hands the worker a centre; take() returns the
-/// snapshot, waiting only if the worker is not done yet. One requester.
-class MapSearch {
+/// The local map's own thread (PCE-SLAM: the map search runs asynchronously). It owns the map:
+/// update() hands it a sweep's registered world points and the next sweep's predicted position,
+/// and returns at once; the thread inserts the points, crops the map every downsample_every
+/// sweeps, and prepares the next snapshot: the latest base tree plus a tree of the points added
+/// since it. A new base tree (the points within the local radius) is built every
+/// downsample_every sweeps on a second thread, so no sweep waits for it; until it is ready the
+/// previous base and a longer recent list serve. take() waits only if the thread is not done.
+class LocalMap {
  public:
-  MapSearch(const PointMap& map, double radius, bool async);
-  ~MapSearch();
-  MapSearch(const MapSearch&) = delete;
-  MapSearch& operator=(const MapSearch&) = delete;
-  void request(const Eigen::Vector3d& centre);
-  /// The snapshot of the last request (nullptr if none); `waited_ms` how long this call blocked.
+  LocalMap(const MappingConfig& config);
+  ~LocalMap();
+  LocalMap(const LocalMap&) = delete;
+  LocalMap& operator=(const LocalMap&) = delete;
+  void update(std::vector<Eigen::Vector3f> world, const Eigen::Vector3d& next_centre);
+  /// The snapshot for the next registration (nullptr before the first update); `waited_ms` how
+  /// long this call blocked.
   std::shared_ptr<MapSnapshot> take(double* waited_ms = nullptr);
+  /// A copy of the whole map (waits for the thread).
+  [[nodiscard]] std::vector<Eigen::Vector3f> points();
 
  private:
+  struct Job {
+    std::vector<Eigen::Vector3f> world;
+    Eigen::Vector3d centre;
+  };
+  struct Base {
+    std::shared_ptr<const KdTree> tree;
+    std::uint64_t id = 0;
+    std::uint64_t cutoff = 0;  ///< recent points from this sequence number on are not in it
+    double build_ms = 0.0;
+  };
   void run(std::stop_token stop);
-  const PointMap& map_;
-  double radius_;
-  bool async_;
+  void build_bases(std::stop_token stop);
+  void process(Job job);  ///< the map thread's work for one update
+  MappingConfig config_;
+  PointMap map_;
+  std::vector<Eigen::Vector3f> recent_;  ///< points added, in order; recent_[0] has sequence number recent_first_
+  std::uint64_t recent_first_ = 0;
+  std::uint64_t updates_ = 0;
+  Base base_;
+  bool base_pending_ = false;
+  std::uint64_t base_started_ = 0;
+  double base_search_ms_ = 0.0;
+  Base base_inline_;  ///< without the threads: the base built in process()
+  std::uint64_t next_base_id_ = 1;
+
   std::mutex mutex_;
   std::condition_variable_any cv_;
-  std::optional<Eigen::Vector3d> pending_;
-  std::shared_ptr<MapSnapshot> result_;
+  std::optional<Job> job_;
   bool busy_ = false;
-  std::jthread worker_;
+  std::shared_ptr<MapSnapshot> result_;
+  // The base builder: one request at a time.
+  std::optional<std::pair<std::vector<Eigen::Vector3f>, std::uint64_t>> base_job_;
+  std::optional<Base> base_done_;
+  std::jthread worker_, builder_;
 };
 
 }  // namespace pceslam::pipeline

@@ -18,7 +18,8 @@ namespace pceslam::pipeline {
 /// Milliseconds per stage of one sweep.
 struct StageTimes {
   double features = 0, sweep_to_sweep = 0, deskew = 0, map_wait = 0, sweep_to_map = 0, map_update = 0, total = 0;
-  double map_build = 0;  ///< the local-map search and tree build on its own thread (not in total)
+  double map_build = 0;       ///< the map thread's work for this sweep's local map (not in total)
+  double map_base_build = 0;  ///< the radius search and build of the base tree in use (not in total)
   double batch_max = 0, batch_sum = 0;  ///< the slowest batch and the sum of all (overlap = sum / max)
 };
 
@@ -43,14 +44,14 @@ class Odometry {
   Odometry& operator=(const Odometry&) = delete;
 
   SweepResult process(const drivers::Sweep& sweep);
-  [[nodiscard]] const PointMap& map() const noexcept { return map_; }
+  /// A copy of the map's points (waits for the map thread).
+  [[nodiscard]] std::vector<Eigen::Vector3f> map_points() const { return map_->points(); }
   [[nodiscard]] const PipelineConfig& config() const noexcept { return config_; }
 
  private:
   PipelineConfig config_;
   std::size_t rings_;
-  PointMap map_;
-  std::unique_ptr<MapSearch> search_;
+  std::unique_ptr<LocalMap> map_;
   std::optional<SweepModel> previous_;
   Pose pose_ = Pose::Identity();
   Pose velocity_ = Pose::Identity();  ///< last sweep's motion: the constant-velocity prediction

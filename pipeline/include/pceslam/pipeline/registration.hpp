@@ -50,11 +50,23 @@ struct IcpResult {
   int degenerate = 0;             ///< directions kept from the prediction
   Eigen::Matrix<double, 6, 1> eigenvalues = Eigen::Matrix<double, 6, 1>::Zero();
   bool converged = false;
+  std::size_t associations = 0;   ///< how many times the map neighbourhoods were searched
 };
 
-/// Sweep-to-map point-to-plane ICP: `points` (deskewed, in the sweep's end frame) against the
-/// local map, from `prediction` (T_world_end).
+/// Continuous-time deskew inside ICP: the points were measured at sweep fractions `times`, and
+/// at every association they are put in the end frame with the motion from `start` (T_world at
+/// the sweep's start) to the current estimate.
+struct IcpDeskew {
+  const std::vector<float>& times;
+  Pose start;
+};
+
+/// Sweep-to-map point-to-plane ICP: `points` (in the sweep's end frame, or as measured with
+/// `deskew`) against the local map, from `prediction` (T_world_end). Each point's map plane or
+/// line is searched at one estimate and reused while the estimate moves less than
+/// MappingConfig::reassociate_m / reassociate_deg from it; convergence is confirmed on fresh ones.
 [[nodiscard]] IcpResult register_to_map(const std::vector<Eigen::Vector3f>& points, const MapSnapshot& map,
-                                        const Pose& prediction, const MappingConfig& config);
+                                        const Pose& prediction, const MappingConfig& config,
+                                        const IcpDeskew* deskew = nullptr);
 
 }  // namespace pceslam::pipeline

@@ -17,9 +17,9 @@ class StageLog {
  public:
   /// The stages, in the order they are printed; "total" includes decode, "map_search_async" is
   /// the search on its own thread (not in total).
-  static constexpr std::array<std::string_view, 9> kStages{"decode",          "features",     "sweep_to_sweep",
+  static constexpr std::array<std::string_view, 10> kStages{"decode",          "features",     "sweep_to_sweep",
                                                            "deskew",          "map_search_wait", "sweep_to_map",
-                                                           "map_update",      "total",        "map_search_async"};
+                                                           "map_update",      "total",        "map_search_async", "map_base_build"};
   void add(const pipeline::SweepResult& r, double decode_ms);
   [[nodiscard]] std::size_t sweeps() const noexcept { return series_[0].size(); }
   [[nodiscard]] const std::vector<double>& series(std::string_view stage) const;

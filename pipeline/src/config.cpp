@@ -1,0 +1,150 @@
+#include "pceslam/pipeline/config.hpp"
+
+#include <charconv>
+#include <cmath>
+#include <functional>
+#include <limits>
+#include <sstream>
+#include <stdexcept>
+#include <variant>
+
+namespace pceslam::pipeline {
+
+std::string to_string(Deskew d) {
+  switch (d) {
+    case Deskew::none: return "none";
+    case Deskew::batch: return "batch";
+    case Deskew::continuous: return "continuous";
+  }
+  return "?";
+}
+
+namespace {
+
+using Field = std::variant<double*, std::size_t*, bool*, Deskew*>;
+
+struct Entry {
+  ParameterInfo info;
+  std::function<Field(PipelineConfig&)> field;
+};
+
+constexpr double kInf = std::numeric_limits<double>::infinity();
+
+const std::vector<Entry>& table() {
+  static const std::vector<Entry> entries = [] {
+    std::vector<Entry> t;
+    auto real = [&](std::string key, std::string unit, double lo, double hi, std::string what, auto get) {
+      t.push_back({{std::move(key), "real", std::move(unit), std::move(what), lo, hi}, [get](PipelineConfig& c) -> Field { return get(c); }});
+    };
+    auto count = [&](std::string key, double lo, double hi, std::string what, auto get) {
+      t.push_back({{std::move(key), "count", "", std::move(what), lo, hi}, [get](PipelineConfig& c) -> Field { return get(c); }});
+    };
+    auto flag = [&](std::string key, std::string what, auto get) {
+      t.push_back({{std::move(key), "flag", "", std::move(what), 0, 1}, [get](PipelineConfig& c) -> Field { return get(c); }});
+    };
+    t.push_back({{"deskew", "deskew", "", "none, batch or continuous: motion correction of the mapping features", 0, 0},
+                 [](PipelineConfig& c) -> Field { return &c.deskew; }});
+    count("features.neighbours", 1, 20, "points either side for the smoothness (LOAM)", [](PipelineConfig& c) { return &c.features.neighbours; });
+    count("features.sub_regions", 1, 64, "sub-regions per ring", [](PipelineConfig& c) { return &c.features.sub_regions; });
+    count("features.edges_per_region", 0, 1000, "sweep-to-sweep: sharpest edges per sub-region", [](PipelineConfig& c) { return &c.features.edges_per_region; });
+    count("features.planes_per_region", 0, 1000, "sweep-to-sweep: flattest planes per sub-region", [](PipelineConfig& c) { return &c.features.planes_per_region; });
+    count("features.map_factor", 1, 100, "sweep-to-map takes this many times more features", [](PipelineConfig& c) { return &c.features.map_factor; });
+    real("features.edge_threshold", "", 0, 10, "smoothness above which a point is an edge", [](PipelineConfig& c) { return &c.features.edge_threshold; });
+    real("features.plane_threshold", "", 0, 10, "smoothness below which a point is planar", [](PipelineConfig& c) { return &c.features.plane_threshold; });
+    real("features.min_range_m", "m", 0, 1000, "closer points are ignored (the vehicle itself)", [](PipelineConfig& c) { return &c.features.min_range_m; });
+    real("features.max_range_m", "m", 0, 1000, "farther points are ignored", [](PipelineConfig& c) { return &c.features.max_range_m; });
+    real("features.occlusion_ratio", "", 0, 10, "relative depth jump that marks an occluded edge", [](PipelineConfig& c) { return &c.features.occlusion_ratio; });
+    real("features.parallel_ratio", "", 0, 10, "gap to a neighbour (relative to range) that marks a grazing beam", [](PipelineConfig& c) { return &c.features.parallel_ratio; });
+    flag("sweep_to_sweep.enabled", "estimate the motion sweep to sweep (else constant velocity)", [](PipelineConfig& c) { return &c.sweep_to_sweep.enabled; });
+    count("sweep_to_sweep.batches", 1, 16, "ring batches, solved in parallel", [](PipelineConfig& c) { return &c.sweep_to_sweep.batches; });
+    count("sweep_to_sweep.max_iterations", 1, 100, "Levenberg-Marquardt iterations per batch", [](PipelineConfig& c) { return &c.sweep_to_sweep.max_iterations; });
+    real("sweep_to_sweep.max_correspondence_m", "m", 0.01, 100, "nearest-neighbour distance limit", [](PipelineConfig& c) { return &c.sweep_to_sweep.max_correspondence_m; });
+    real("sweep_to_sweep.lambda0", "", 0, 1e6, "initial LM damping (relative to the diagonal)", [](PipelineConfig& c) { return &c.sweep_to_sweep.lambda0; });
+    real("sweep_to_sweep.degeneracy_eigenvalue", "", 0, kInf, "normal-matrix eigenvalue below which a direction keeps the initial guess", [](PipelineConfig& c) { return &c.sweep_to_sweep.degeneracy_eigenvalue; });
+    real("mapping.local_radius_m", "m", 1, 10000, "map points within this of the vehicle form the local map", [](PipelineConfig& c) { return &c.mapping.local_radius_m; });
+    real("mapping.voxel_m", "m", 0.01, 100, "map voxel filter: at most one point per voxel", [](PipelineConfig& c) { return &c.mapping.voxel_m; });
+    real("mapping.source_voxel_m", "m", 0, 100, "registered points: at most one per voxel (0 = all)", [](PipelineConfig& c) { return &c.mapping.source_voxel_m; });
+    count("mapping.downsample_every", 1, 100000, "sweeps between crops of the map to the local radius", [](PipelineConfig& c) { return &c.mapping.downsample_every; });
+    count("mapping.max_iterations", 1, 1000, "ICP iterations", [](PipelineConfig& c) { return &c.mapping.max_iterations; });
+    real("mapping.error_threshold_m", "m", 0, 10, "ICP stops when the mean absolute residual is below this", [](PipelineConfig& c) { return &c.mapping.error_threshold_m; });
+    real("mapping.min_error_change", "", 0, 1, "ICP stops when the mean residual changes by less than this fraction", [](PipelineConfig& c) { return &c.mapping.min_error_change; });
+    real("mapping.max_correspondence_m", "m", 0.01, 100, "point-to-plane pairs farther apart are rejected", [](PipelineConfig& c) { return &c.mapping.max_correspondence_m; });
+    real("mapping.reassociate_m", "m", 0, 100, "ICP searches the map again once the estimate moved this far", [](PipelineConfig& c) { return &c.mapping.reassociate_m; });
+    real("mapping.reassociate_deg", "deg", 0, 180, "... or turned this much since the last search", [](PipelineConfig& c) { return &c.mapping.reassociate_deg; });
+    count("mapping.deskew_passes", 1, 10, "continuous deskew: times the points are deskewed within ICP", [](PipelineConfig& c) { return &c.mapping.deskew_passes; });
+    real("mapping.max_normal_angle_deg", "deg", 0, 180, "pairs whose normals differ more are rejected", [](PipelineConfig& c) { return &c.mapping.max_normal_angle_deg; });
+    real("mapping.max_plane_rms_m", "m", 0, 10, "map neighbourhoods less planar than this give no plane", [](PipelineConfig& c) { return &c.mapping.max_plane_rms_m; });
+    flag("mapping.cached_fits", "fit each map point's neighbourhood once per local map (1-NN pairs)", [](PipelineConfig& c) { return &c.mapping.cached_fits; });
+    count("mapping.normal_neighbours", 4, 8, "map points per plane or line fit", [](PipelineConfig& c) { return &c.mapping.normal_neighbours; });
+    real("mapping.degeneracy_eigenvalue", "", 0, kInf, "ICP normal-matrix eigenvalue below which a direction keeps the prediction", [](PipelineConfig& c) { return &c.mapping.degeneracy_eigenvalue; });
+    flag("mapping.async_search", "search the next local map on its own thread", [](PipelineConfig& c) { return &c.mapping.async_search; });
+    return t;
+  }();
+  return entries;
+}
+
+const Entry& find(const std::string& key) {
+  for (const auto& e : table()) {
+    if (e.info.key == key) return e;
+  }
+  throw std::invalid_argument("unknown pipeline parameter '" + key + "'");
+}
+
+std::string format(double v) {
+  std::ostringstream o;
+  o.precision(10);
+  o << v;
+  return o.str();
+}
+
+}  // namespace
+
+const std::vector<ParameterInfo>& parameters() {
+  static const std::vector<ParameterInfo> infos = [] {
+    std::vector<ParameterInfo> out;
+    for (const auto& e : table()) out.push_back(e.info);
+    return out;
+  }();
+  return infos;
+}
+
+void set_parameter(PipelineConfig& config, const std::string& key, const std::string& value) {
+  const Entry& e = find(key);
+  auto bad = [&](const std::string& why) { return std::invalid_argument(key + "=" + value + ": " + why); };
+  const Field f = e.field(config);
+  if (auto* d = std::get_if<Deskew*>(&f)) {
+    if (value == "none") **d = Deskew::none;
+    else if (value == "batch") **d = Deskew::batch;
+    else if (value == "continuous") **d = Deskew::continuous;
+    else throw bad("must be none, batch or continuous");
+    return;
+  }
+  if (auto* b = std::get_if<bool*>(&f)) {
+    if (value == "true" || value == "1" || value == "on") **b = true;
+    else if (value == "false" || value == "0" || value == "off") **b = false;
+    else throw bad("must be true or false");
+    return;
+  }
+  double v = 0;
+  const auto [end, ec] = std::from_chars(value.data(), value.data() + value.size(), v);
+  if (ec != std::errc() || end != value.data() + value.size() || !std::isfinite(v)) throw bad("not a number");
+  if (v < e.info.min || v > e.info.max) throw bad("out of range [" + format(e.info.min) + ", " + format(e.info.max) + "]");
+  if (auto* n = std::get_if<std::size_t*>(&f)) {
+    if (v != std::floor(v)) throw bad("must be a whole number");
+    **n = static_cast<std::size_t>(v);
+    return;
+  }
+  *std::get<double*>(f) = v;
+}
+
+std::string get_parameter(const PipelineConfig& config, const std::string& key) {
+  const Entry& e = find(key);
+  PipelineConfig copy = config;
+  const Field f = e.field(copy);
+  if (auto* d = std::get_if<Deskew*>(&f)) return to_string(**d);
+  if (auto* b = std::get_if<bool*>(&f)) return **b ? "true" : "false";
+  if (auto* n = std::get_if<std::size_t*>(&f)) return std::to_string(**n);
+  return format(*std::get<double*>(f));
+}
+
+}  // namespace pceslam::pipeline
