@@ -109,6 +109,21 @@ bool KittiSource::next(Sweep& out) {
     p.return_type = static_cast<std::uint8_t>(ReturnFlag::strongest);
     out.points.push_back(p);
   }
+  if (config_.kitti_elevation_correction_deg != 0.0) {
+    // Rotating p by angle a about (p x z) / |p x z| raises its elevation by a, keeping range and azimuth.
+    const double a = config_.kitti_elevation_correction_deg * 3.14159265358979323846 / 180.0;
+    for (auto& p : out.points) {
+      const double x = p.x, y = p.y, z = p.z;
+      const double h = std::hypot(x, y);
+      if (h < 1e-6) continue;
+      const double r = std::hypot(h, z);
+      const double el = std::atan2(z, h) + a;
+      const double hn = r * std::cos(el);
+      p.x = static_cast<float>(x / h * hn);
+      p.y = static_cast<float>(y / h * hn);
+      p.z = static_cast<float>(r * std::sin(el));
+    }
+  }
   assign_rings_by_elevation(out.points, config_.rings);
   assign_times_by_azimuth(out.points, out.start_ns, config_.sweep_period_s, config_.start_yaw_deg, config_.clockwise);
   std::stable_sort(out.points.begin(), out.points.end(),

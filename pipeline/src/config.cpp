@@ -69,6 +69,7 @@ const std::vector<Entry>& table() {
     real("mapping.error_threshold_m", "m", 0, 10, "ICP stops when the mean absolute residual is below this", [](PipelineConfig& c) { return &c.mapping.error_threshold_m; });
     real("mapping.min_error_change", "", 0, 1, "ICP stops when the mean residual changes by less than this fraction", [](PipelineConfig& c) { return &c.mapping.min_error_change; });
     real("mapping.max_correspondence_m", "m", 0.01, 100, "point-to-plane pairs farther apart are rejected", [](PipelineConfig& c) { return &c.mapping.max_correspondence_m; });
+    real("mapping.initial_prediction_sigma_m", "m", 0, 100, "how wrong the first prediction (standing still) may be", [](PipelineConfig& c) { return &c.mapping.initial_prediction_sigma_m; });
     real("mapping.reassociate_m", "m", 0, 100, "ICP searches the map again once the estimate moved this far", [](PipelineConfig& c) { return &c.mapping.reassociate_m; });
     real("mapping.reassociate_deg", "deg", 0, 180, "... or turned this much since the last search", [](PipelineConfig& c) { return &c.mapping.reassociate_deg; });
     count("mapping.deskew_passes", 1, 10, "continuous deskew: times the points are deskewed within ICP", [](PipelineConfig& c) { return &c.mapping.deskew_passes; });

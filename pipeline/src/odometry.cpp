@@ -141,6 +141,7 @@ SweepResult Odometry::process(const drivers::Sweep& sweep) {
 
   // 4. Sweep-to-map: wait for the local map searched since the last sweep, then ICP.
   const Pose prediction = pose_ * motion;
+  res.prediction_motion = motion;
   t0 = Clock::now();
   double waited = 0.0;
   const std::shared_ptr<MapSnapshot> snap = count_ > 0 ? map_->take(&waited) : nullptr;
@@ -174,10 +175,18 @@ SweepResult Odometry::process(const drivers::Sweep& sweep) {
     // association; otherwise as deskewed above.
     const IcpDeskew continuous{src_times, pose_};
     const bool redeskew = config_.deskew == Deskew::continuous;
-    res.icp = register_to_map(redeskew ? src_raw : src, *snap, prediction, config_.mapping, redeskew ? &continuous : nullptr);
+    // How wrong the prediction may be: the first registration starts from standing still.
+    const double sigma = registrations_ == 0 ? config_.mapping.initial_prediction_sigma_m : std::sqrt(prediction_dev2_);
+    res.icp = register_to_map(redeskew ? src_raw : src, *snap, prediction, config_.mapping, redeskew ? &continuous : nullptr,
+                              sigma);
     if (res.icp.correspondences >= 30 && plausible(res.icp.pose, prediction)) {
       pose = res.icp.pose;
       res.registered = true;
+      // The prediction's error: translation plus rotation as the displacement at 20 m.
+      const Pose d = prediction.inverse() * pose;
+      const double dev = d.translation().norm() + 20.0 * Eigen::AngleAxisd(d.linear()).angle();
+      prediction_dev2_ = registrations_ == 0 ? dev * dev : 0.7 * prediction_dev2_ + 0.3 * dev * dev;
+      ++registrations_;
     }
   }
   res.ms.sweep_to_map = ms_since(t0);

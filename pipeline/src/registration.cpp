@@ -185,13 +185,15 @@ MotionEstimate estimate_sweep_motion(const std::vector<FeaturePoint>& edges, con
 namespace {
 
 /// The plane (or steep line) of the k map points nearest to x (LOAM's mapping step).
-bool local_fit(const MapSnapshot& tree, const Eigen::Vector3d& x, const MappingConfig& cfg, VoxelShape& shape,
+bool local_fit(const MapSnapshot& tree, const Eigen::Vector3d& x, const MappingConfig& cfg, double reach, VoxelShape& shape,
                Eigen::Vector3d& c, Eigen::Vector3d& dir) {
   std::size_t idx[8];
   float d2[8];
-  const double lim = cfg.max_correspondence_m * cfg.max_correspondence_m;
+  // The nearest map point within `reach`; the farthest neighbour within twice the correspondence
+  // limit (plus the widening while the prediction is uncertain): a compact neighbourhood.
   const std::size_t k = tree.knn(x.cast<float>(), std::min<std::size_t>(cfg.normal_neighbours, 8), idx, d2);
-  if (k < 4 || static_cast<double>(d2[0]) > lim || static_cast<double>(d2[k - 1]) > 4.0 * lim) return false;
+  const double far = 2.0 * cfg.max_correspondence_m + std::max(0.0, reach - cfg.max_correspondence_m);
+  if (k < 4 || static_cast<double>(d2[0]) > reach * reach || static_cast<double>(d2[k - 1]) > far * far) return false;
   c.setZero();
   for (std::size_t q = 0; q < k; ++q) c += tree.point(idx[q]).cast<double>();
   c /= static_cast<double>(k);
@@ -230,12 +232,14 @@ struct Normal {
 }  // namespace
 
 IcpResult register_to_map(const std::vector<Eigen::Vector3f>& points, const MapSnapshot& map, const Pose& prediction,
-                          const MappingConfig& cfg, const IcpDeskew* deskew) {
+                          const MappingConfig& cfg, const IcpDeskew* deskew, double prediction_sigma_m) {
   IcpResult out;
   out.pose = prediction;
   if (map.size() == 0 || points.empty()) return out;
   if (deskew && deskew->times.size() != points.size()) return out;
   const std::size_t n = points.size();
+  // How far a map neighbourhood may be: wider when the prediction is uncertain (the first sweeps).
+  const double reach = std::max(cfg.max_correspondence_m, 3.0 * prediction_sigma_m);
   // Source normals from the sweep's own voxels (for the normal-angle test).
   VoxelMap own(cfg.voxel_m);
   own.insert(points);
@@ -283,7 +287,7 @@ IcpResult register_to_map(const std::vector<Eigen::Vector3f>& points, const MapS
           float d2 = 0;
           const Eigen::Vector3f x = (pose * pts[i].cast<double>()).cast<float>();
           if (map.knn(x, 1, &idx, &d2) == 1 &&
-              static_cast<double>(d2) <= cfg.max_correspondence_m * cfg.max_correspondence_m) {
+              static_cast<double>(d2) <= reach * reach) {
             nearest[i] = static_cast<std::uint32_t>(idx);
           }
         }
@@ -296,7 +300,7 @@ IcpResult register_to_map(const std::vector<Eigen::Vector3f>& points, const MapS
           map.fitted[m] = 1;
           VoxelShape shape = VoxelShape::unknown;
           Eigen::Vector3d c, dir;
-          if (local_fit(map, map.point(m).cast<double>(), cfg, shape, c, dir)) {
+          if (local_fit(map, map.point(m).cast<double>(), cfg, cfg.max_correspondence_m, shape, c, dir)) {
             map.fits[m] = {static_cast<std::uint8_t>(shape), c.cast<float>(), dir.cast<float>()};
           }
         }
@@ -308,7 +312,7 @@ IcpResult register_to_map(const std::vector<Eigen::Vector3f>& points, const MapS
     tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, 128), [&](const tbb::blocked_range<std::size_t>& r) {
       for (std::size_t i = r.begin(); i < r.end(); ++i) {
         Assoc a;
-        if (!local_fit(map, pose * pts[i].cast<double>(), cfg, a.shape, a.c, a.dir)) a.shape = VoxelShape::unknown;
+        if (!local_fit(map, pose * pts[i].cast<double>(), cfg, reach, a.shape, a.c, a.dir)) a.shape = VoxelShape::unknown;
         assoc[i] = a;
       }
     });
@@ -328,7 +332,11 @@ IcpResult register_to_map(const std::vector<Eigen::Vector3f>& points, const MapS
     const Pose pose = out.pose;
     const Eigen::Matrix3d rot = pose.linear();
     const Eigen::Vector3d centre = pose.translation();
-    const double k_robust = std::max(0.05, std::min(0.3, 3.0 * (last_error < 1e8 ? last_error : 0.1)));
+    // The robust kernel's scale: three times the mean residual, within [5 cm, 30 cm]; while the
+    // prediction is more uncertain than that (the first sweeps), as wide as its uncertainty at
+    // first, so that the points saying where the prediction is wrong keep their weight.
+    const double k_robust = std::clamp(3.0 * (last_error < 1e8 ? last_error : std::max(0.1, prediction_sigma_m / 3.0)), 0.05,
+                                       std::max(0.3, std::min(prediction_sigma_m, reach)));
     // The normal equations, split over the cores; deterministic, so a run gives the same
     // trajectory every time (the order of floating-point sums is fixed).
     const Normal sum = tbb::parallel_deterministic_reduce(
@@ -353,7 +361,7 @@ IcpResult register_to_map(const std::vector<Eigen::Vector3f>& points, const MapS
               if (res < 1e-9) continue;
               a = perp / res;
             }
-            if (std::abs(res) > cfg.max_correspondence_m) continue;
+            if (std::abs(res) > reach) continue;
             // Rotation about the sensor, not the world origin: H stays well conditioned far
             // from the origin, and its eigenvalues mean the same everywhere (degeneracy test).
             Eigen::Matrix<double, 1, 6> j;

@@ -30,6 +30,12 @@ struct SweepFileConfig {
   double start_yaw_deg = 0.0;
   bool clockwise = true;               ///< Velodyne heads spin clockwise seen from above
   std::int64_t first_stamp_ns = 0;     ///< time of sweep 0 when there is no times file
+  /// KITTI only: the published HDL-64E scans carry a vertical-angle calibration error that makes
+  /// the ground a shallow cone and odometry under-estimate forward motion; each point is raised
+  /// by this angle about the horizontal axis perpendicular to its azimuth (Deschaud, IMLS-SLAM,
+  /// ICRA 2018, and CT-ICP use 0.205 degrees). 0 (the default) reads the scans as published: on
+  /// the five 10-frame KITTI snippets 0.205 changed no ATE by more than 2 mm either way.
+  double kitti_elevation_correction_deg = 0.0;
 };
 
 /// Ring from elevation: the span of elevations in the sweep cut into `rings` equal bins.

@@ -47,7 +47,8 @@ struct MappingConfig {
   std::size_t max_iterations = 25;       ///< ICP iterations
   double error_threshold_m = 0.001;      ///< stop when the mean absolute residual is below this
   double min_error_change = 0.001;       ///< stop when the mean residual changes by less than this fraction
-  double max_correspondence_m = 1.0;     ///< point-to-plane pairs farther apart are rejected
+  double max_correspondence_m = 1.0;     ///< point-to-plane pairs farther apart are rejected (wider while the prediction is uncertain)
+  double initial_prediction_sigma_m = 1.0;  ///< how wrong the first prediction (standing still) may be
   double reassociate_m = 0.05;           ///< ICP searches the map again once the estimate moved this far ...
   double reassociate_deg = 0.25;         ///< ... or turned this much since the last search
   std::size_t deskew_passes = 2;         ///< continuous deskew: times the points are deskewed (prediction, then each settled estimate)

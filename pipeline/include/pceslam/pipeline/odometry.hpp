@@ -31,6 +31,7 @@ struct SweepResult {
   std::size_t edges = 0, planes = 0, map_points = 0;
   IcpResult icp;
   int s2s_degenerate = 0;
+  Pose prediction_motion = Pose::Identity();  ///< the motion ICP started from (sweep-to-sweep, or constant velocity)
   bool registered = false;        ///< ICP ran against a map (false for the first sweep)
   StageTimes ms;
 };
@@ -56,6 +57,8 @@ class Odometry {
   Pose pose_ = Pose::Identity();
   Pose velocity_ = Pose::Identity();  ///< last sweep's motion: the constant-velocity prediction
   std::uint64_t count_ = 0;
+  std::uint64_t registrations_ = 0;
+  double prediction_dev2_ = 0.0;  ///< running mean square of the prediction's error (m^2)
 };
 
 }  // namespace pceslam::pipeline

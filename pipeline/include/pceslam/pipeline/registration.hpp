@@ -65,8 +65,10 @@ struct IcpDeskew {
 /// `deskew`) against the local map, from `prediction` (T_world_end). Each point's map plane or
 /// line is searched at one estimate and reused while the estimate moves less than
 /// MappingConfig::reassociate_m / reassociate_deg from it; convergence is confirmed on fresh ones.
+/// `prediction_sigma_m`: how wrong the prediction may be (m); pairs are searched up to three
+/// times as far and the robust kernel is at least this wide.
 [[nodiscard]] IcpResult register_to_map(const std::vector<Eigen::Vector3f>& points, const MapSnapshot& map,
                                         const Pose& prediction, const MappingConfig& config,
-                                        const IcpDeskew* deskew = nullptr);
+                                        const IcpDeskew* deskew = nullptr, double prediction_sigma_m = 0.0);
 
 }  // namespace pceslam::pipeline
