@@ -51,3 +51,6 @@ pceslam_test(test_pipeline
   pipeline/test_pipeline_unit.cpp
   pipeline/test_eval.cpp)
 target_link_libraries(test_pipeline PRIVATE pceslam::pipeline pceslam::eval pceslam::sim)
+pceslam_test(test_pipeline_accuracy
+  pipeline/test_pipeline_accuracy.cpp)
+target_link_libraries(test_pipeline_accuracy PRIVATE pceslam::pipeline pceslam::eval pceslam::sim pceslam::feed)

@@ -248,7 +248,6 @@ TEST_CASE("the pipeline follows a simulated drive", "[pipeline][odometry][sim]")
   const auto dir = std::filesystem::path(PCESLAM_BINARY_DIR) / "test-scratch" / "pipeline-odometry";
   REQUIRE(d.sweeps.size() > 150);
   pl::PipelineConfig cfg;
-  cfg.sweep_to_sweep.enabled = false;  // measured: the prediction from sweep-to-sweep is worse today
   pl::Odometry odo(cfg, 16);
   pceslam::eval::Trajectory est;
   for (const auto& s : d.sweeps) {

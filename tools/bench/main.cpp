@@ -207,11 +207,12 @@ int bench_sim(const std::string& scenario, std::uint64_t seed, const std::string
 /// Slam: the pipeline over a recording (default: the simulated 60 s demo drive), per stage;
 /// then the same with the local-map search on the pipeline thread, to show what the
 /// asynchronous search hides.
-pceslam::run::StageLog run_slam(const std::string& input, bool async) {
+pceslam::run::StageLog run_slam(const std::string& input, bool async, bool sweep_to_sweep = false) {
   pceslam::run::StageLog log;
   auto feed = pceslam::run::open_feed(input);
   pceslam::pipeline::PipelineConfig cfg;
   cfg.mapping.async_search = async;
+  cfg.sweep_to_sweep.enabled = sweep_to_sweep;
   if (feed->compensated()) cfg.deskew = pceslam::pipeline::Deskew::none;
   std::unique_ptr<pceslam::pipeline::Odometry> odo;
   drv::Sweep s;
@@ -234,6 +235,7 @@ int bench_slam(std::string input) {
   using pceslam::run::percentile;
   const auto a = run_slam(input, true);
   const auto b = run_slam(input, false);
+  const auto c = run_slam(input, true, true);
   const auto& total = a.series("total");
   std::printf("input=%s\nsweeps=%zu\nmedian_ms=%.3f\np99_ms=%.3f\n", input.c_str(), a.sweeps(), percentile(total, 0.5),
               percentile(total, 0.99));
@@ -241,7 +243,10 @@ int bench_slam(std::string input) {
   // Overlap: the search runs on its own thread for build ms; the pipeline waits only wait ms.
   const double build = percentile(a.series("map_search_async"), 0.5), wait = percentile(a.series("map_search_wait"), 0.5);
   std::printf("map_search_async_median_ms=%.3f\nmap_search_hidden_pct=%.1f\n", build, build > 0 ? 100.0 * (1.0 - wait / build) : 0.0);
-  std::printf("sweep_to_sweep_batches_sum_over_max=%.2f\n", a.batch_overlap());
+  // Sweep-to-sweep (off by default): its cost, and how much its four batches overlap on the cores.
+  std::printf("s2s_median_ms=%.3f\ns2s_p99_ms=%.3f\ns2s_stage_median_ms=%.3f\ns2s_batches_sum_over_max=%.2f\n",
+              percentile(c.series("total"), 0.5), percentile(c.series("total"), 0.99),
+              percentile(c.series("sweep_to_sweep"), 0.5), c.batch_overlap());
   std::printf("sync_map_median_ms=%.3f\nsync_map_p99_ms=%.3f\n", percentile(b.series("total"), 0.5),
               percentile(b.series("total"), 0.99));
   if (!tmp.empty()) std::filesystem::remove_all(tmp);

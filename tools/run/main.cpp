@@ -31,7 +31,7 @@ namespace {
 int main(int argc, char** argv) {
   CLI::App app{"pceslam-run: LiDAR odometry and mapping over a recording (PCE-SLAM)."};
   std::string input, out_tum, out_kitti, out_map, out_stats, deskew;
-  bool realtime = false, quiet = false, no_s2s = false, sync_map = false;
+  bool realtime = false, quiet = false, s2s = false, sync_map = false;
   std::size_t max_sweeps = 0;
   app.add_option("--input", input, "pcap:FILE, kitti:DIR (a sequence or velodyne/ folder) or pcd:DIR");
   app.add_option("--out", out_tum, "trajectory, TUM format (T_world_sensor at each sweep's end)");
@@ -40,7 +40,7 @@ int main(int argc, char** argv) {
   app.add_option("--stats", out_stats, "per-sweep CSV: stage milliseconds, features, ICP iterations");
   app.add_flag("--realtime", realtime, "pace the input as recorded and report sweeps that missed their deadline");
   app.add_option("--deskew", deskew, "none, batch or continuous (default: continuous; none for kitti:)");
-  app.add_flag("--no-sweep-to-sweep", no_s2s, "constant-velocity prediction only");
+  app.add_flag("--sweep-to-sweep", s2s, "predict with the sweep-to-sweep estimate (default: constant velocity, measured better)");
   app.add_flag("--sync-map", sync_map, "search the local map on the pipeline thread (for comparison)");
   app.add_option("--max-sweeps", max_sweeps, "stop after this many sweeps");
   std::vector<std::string> sets;
@@ -77,7 +77,7 @@ int main(int argc, char** argv) {
   if (feed->compensated()) cfg.deskew = pl::Deskew::none;
   try {
     if (!deskew.empty()) pl::set_parameter(cfg, "deskew", deskew);
-    if (no_s2s) cfg.sweep_to_sweep.enabled = false;
+    if (s2s) cfg.sweep_to_sweep.enabled = true;
     if (sync_map) cfg.mapping.async_search = false;
     for (const auto& kv : sets) {
       const auto eq = kv.find('=');

@@ -3,12 +3,45 @@
 
 #include <cstdio>
 #include <exception>
+#include <fstream>
+#include <sstream>
+#include <vector>
 #include <iostream>
 
 #include "pceslam/eval/trajectory.hpp"
 #include "pceslam/plot/image.hpp"
 
 namespace ev = pceslam::eval;
+
+namespace {
+
+/// The x y z of an ASCII PCD file (as pceslam-run --map writes it); throws naming the line.
+std::vector<Eigen::Vector3d> read_pcd_xyz(const std::string& path) {
+  std::ifstream in(path);
+  if (!in) throw std::runtime_error(path + ": cannot be read");
+  std::string line;
+  std::size_t n = 0;
+  bool data = false;
+  std::vector<Eigen::Vector3d> out;
+  while (std::getline(in, line)) {
+    ++n;
+    if (!data) {
+      if (line.rfind("DATA", 0) == 0) {
+        if (line.find("ascii") == std::string::npos) throw std::runtime_error(path + ":" + std::to_string(n) + ": only ASCII PCD is read");
+        data = true;
+      }
+      continue;
+    }
+    std::istringstream ss(line);
+    Eigen::Vector3d p;
+    if (!(ss >> p.x() >> p.y() >> p.z())) throw std::runtime_error(path + ":" + std::to_string(n) + ": expected x y z");
+    out.push_back(p);
+  }
+  if (!data) throw std::runtime_error(path + ": no DATA line (not a PCD file)");
+  return out;
+}
+
+}  // namespace
 
 int main(int argc, char** argv) {
   CLI::App app{"pceslam-eval EST REF: ATE after SE(3) alignment, relative pose error per metre and the KITTI\n"
@@ -25,6 +58,9 @@ int main(int argc, char** argv) {
   std::string per_pose;
   app.add_option("--per-pose", per_pose, "CSV: per matched pose, the relative motion error since the previous one");
   app.add_option("--plot", plot, "PNG: both trajectories from above (reference black, estimate red, aligned)");
+  std::string map_path;
+  app.add_option("--map", map_path, "with --plot: draw this map (pceslam-run --map, the estimate's frame) beneath")
+      ->check(CLI::ExistingFile);
   CLI11_PARSE(app, argc, argv);
   try {
     const ev::Trajectory est = ev::read_trajectory(est_path);
@@ -75,8 +111,30 @@ int main(int argc, char** argv) {
           y1 = std::max(y1, p.y());
         }
       }
+      // The map around the trajectories, 20 m beyond them, aligned like the estimate.
+      std::vector<Eigen::Vector3d> map_points;
+      if (!map_path.empty()) {
+        for (const auto& p : read_pcd_xyz(map_path)) map_points.push_back(a * p);
+        x0 -= 20;
+        y0 -= 20;
+        x1 += 20;
+        y1 += 20;
+      }
       const pceslam::plot::View view(x0, y0, x1, y1, 1000, 30);
       pceslam::plot::Image img(view.width(), view.height());
+      if (!map_points.empty()) {
+        double z0 = 1e18, z1 = -1e18;
+        for (const auto& p : map_points) {
+          z0 = std::min(z0, p.z());
+          z1 = std::max(z1, p.z());
+        }
+        // Height as colour, light, so that the trajectories stay readable.
+        for (const auto& p : map_points) {
+          if (p.x() < x0 || p.x() > x1 || p.y() < y0 || p.y() > y1) continue;
+          const auto c = pceslam::plot::colormap((p.z() - z0) / std::max(1e-6, z1 - z0));
+          img.blend(static_cast<int>(view.px(p.x())), static_cast<int>(view.py(p.y())), c, 0.35);
+        }
+      }
       for (const auto* t : {&m.ref, &m.est}) {
         const auto colour = t == &m.est ? pceslam::plot::kRed : pceslam::plot::kBlack;
         for (std::size_t i = 1; i < t->size(); ++i) {

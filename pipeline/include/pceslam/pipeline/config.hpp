@@ -31,7 +31,9 @@ struct FeatureConfig {
 };
 
 struct SweepToSweepConfig {
-  bool enabled = true;
+  /// Off by default: measured today, its prediction is worse than constant velocity (demo drive:
+  /// 0.14 against 0.03 degrees median error per sweep) and it jumps on a static indoor capture.
+  bool enabled = false;
   std::size_t batches = 4;               ///< ring batches, solved in parallel
   std::size_t max_iterations = 12;       ///< Levenberg-Marquardt iterations per batch
   double max_correspondence_m = 1.5;     ///< nearest-neighbour distance limit

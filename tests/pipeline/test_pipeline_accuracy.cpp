@@ -1,0 +1,135 @@
+// The pipeline on real data and on the long simulated drive: accuracy against ground truth, and
+// every real capture run through without an exception, a NaN or a jump the vehicle cannot make.
+#include <catch2/catch.hpp>
+
+#include <cmath>
+#include <filesystem>
+#include <string>
+
+#include "pceslam/eval/trajectory.hpp"
+#include "pceslam/pipeline/odometry.hpp"
+#include "pceslam/run/feed.hpp"
+#include "pceslam/sim/drive.hpp"
+#include "support/support.hpp"
+
+namespace pl = pceslam::pipeline;
+namespace ev = pceslam::eval;
+using pceslam::test::require_pinned;
+using pceslam::test::shared_data;
+
+namespace {
+
+struct Run {
+  ev::Trajectory trajectory;
+  double worst_step_m = 0.0, worst_turn_deg = 0.0;  ///< per second of input time
+  std::size_t sweeps = 0;
+};
+
+/// The pipeline over `input` (a feed spec) with its default configuration for that input.
+Run run_pipeline(const std::string& input) {
+  auto feed = pceslam::run::open_feed(input);
+  pl::PipelineConfig cfg;
+  if (feed->compensated()) cfg.deskew = pl::Deskew::none;
+  std::unique_ptr<pl::Odometry> odo;
+  Run out;
+  pceslam::drivers::Sweep s;
+  double decode_ms = 0;
+  while (feed->next(s, decode_ms)) {
+    if (!odo) odo = std::make_unique<pl::Odometry>(cfg, feed->rings(s));
+    const auto r = odo->process(s);
+    REQUIRE(r.pose.matrix().allFinite());
+    const double t = static_cast<double>(r.stamp_ns) * 1e-9;
+    if (!out.trajectory.empty()) {
+      const auto& prev = out.trajectory.back();
+      const double dt = std::max(t - prev.t, 0.05);
+      const pl::Pose d = prev.pose.inverse() * r.pose;
+      out.worst_step_m = std::max(out.worst_step_m, d.translation().norm() / dt);
+      out.worst_turn_deg = std::max(out.worst_turn_deg, Eigen::AngleAxisd(d.linear()).angle() * 180.0 / M_PI / dt);
+    }
+    out.trajectory.push_back({t, r.pose});
+    ++out.sweeps;
+  }
+  return out;
+}
+
+}  // namespace
+
+TEST_CASE("KITTI snippets: ATE against the official ground truth", "[pipeline][regression][kitti]") {
+  const auto root = shared_data("kitti-odometry-frames");
+  const auto calib = shared_data("kitti-odometry-groundtruth") / "velo_to_cam_Tr.txt";
+  require_pinned(root / "MANIFEST.txt", "570860dda66219500a6b12c70c39b8ff2feba9f7c21a6eb51403105149f393da");
+  require_pinned(calib, "de4dcbadeaeeeaf1d7b4abc8fd0fbcb7f3949fe2ea3b142c8cf5520689186196");
+  struct Case {
+    const char* seq;
+    const char* gt_sha256;
+    double max_ate_m;  ///< measured (BENCHMARK.md) plus a margin
+  };
+  // 00: the first frames' scans align best with 0.69 (point-to-plane) to 0.8 (point-to-point) of
+  // the ground truth's 0.86 m per frame, so every pipeline measured here under-estimates; 0.34 m
+  // today, the target is 0.10 m (BENCHMARK.md).
+  const Case cases[] = {{"00", "c87759fb364817f484fce3435208f47ac2c0e166a892ecdf08d28e343bd40a70", 0.40}, {"01", "f562cd84177032fff49d9beaf3a3e522ddd64ff01df18cad1391152ddefd44ab", 0.04}, {"04", "eda75b15e052aef486467c0d160c731e9e6d92356152c56dfcaf8f4ecf60f000", 0.045},
+                        {"07", "43d5fc2c1c371284aff2053ef95e744effcb3e5e37fe41ae3e043b2e0879c5db", 0.012}, {"10", "16d84a98f552c15232c3ceef8ea01e694de201e3145c592a91096724495a6131", 0.025}};
+  double sum_others = 0;
+  for (const auto& c : cases) {
+    const auto dir = root / "sequences" / c.seq;
+    require_pinned(dir / "poses_gt_first10.txt", c.gt_sha256);
+    const auto run = run_pipeline("kitti:" + dir.string());
+    REQUIRE(run.sweeps == 10);
+    // Ground truth in the camera frame, one pose per scan; ours at each scan's end.
+    auto ref = ev::camera_to_velodyne(ev::read_trajectory(dir / "poses_gt_first10.txt"), ev::read_kitti_calib(calib, c.seq));
+    ev::Trajectory est = run.trajectory;
+    for (std::size_t i = 0; i < est.size(); ++i) est[i].t = static_cast<double>(i);
+    for (std::size_t i = 0; i < ref.size(); ++i) ref[i].t = static_cast<double>(i);
+    const auto m = ev::evaluate(ev::associate(est, ref, false));
+    INFO("KITTI " << c.seq << ": ATE " << m.ate_rmse_m << " m over " << m.length_m << " m");
+    CHECK(m.poses == 10);
+    CHECK(m.ate_rmse_m < c.max_ate_m);
+    if (std::string(c.seq) != "00") sum_others += m.ate_rmse_m;
+  }
+  CHECK(sum_others / 4.0 < 0.03);
+}
+
+TEST_CASE("every real VLP-16 and HDL-32E capture runs through the pipeline", "[pipeline][regression][captures]") {
+  struct Capture {
+    const char* path;
+    const char* sha256;
+  };
+  const Capture captures[] = {
+      {"velodyne-mrpt-testdata/sample_velodyne_vlp16_gps.pcap", "d5fbb7373aba06181e9085698598c3f05a376dbacc53a68f829feb68a0209a6a"},
+      {"velodyne-mrpt-testdata/sample_velodyne_hdl32.pcap", "53f747b324450961fc7107883b6747933b269d24bc3bdbcf8f238d164a83b242"},
+      {"velodyne-opendavinci-vlp16-downtown/sampleShort.pcap", "8450c1c62d9a8bd7b97f3a42a59d0b4287bafafe7efba16ac0a065eb47412397"},
+      {"velodyne-opendavinci-vlp16-downtown/sampleShort.trimmed.pcap", "bd0c2e148ce35e918d2ef1cc4f5f7572af14197ad3d4fe7a9e7af1212a7aee8d"},
+      {"velodyne-rust-lidar-utils/velodyne_vlp16.pcap", "285e6408802ff628cf60fcfe17f05357519a7c84e68c94b9c292ee1251071916"},
+      {"velodyne-rust-lidar-utils/velodyne_example.pcap", "34632486672291e45052c9e89a4fea880d09f29e6ef8cabc455cc4bdacdf87ff"},
+      {"velodyne-rust-lidar-utils/hdl32_example.pcap", "5a64aff7ed6981b530cc86f5e847f0c2b8a4a680d44784b4a591a964ee07a93e"},
+      {"velodyne-rust-lidar-utils/velodyne_vlp32__actually_hdl32e.pcap", "1ecbd133a86f266bf0678e0d8aa557fcf082af56e5453457b36d5b6b965c45b8"},
+      {"velodyne-veloview-testdata/vlp-16-test-90deg-1-50-frames.pcap", "a38739e33308fb6e5344a29cb117552dbd1477127a773e9010910b53d2645d8b"},
+      {"velodyne-veloview-testdata/monterey-first-100-packets.pcap", "65fd6d3d282aa9c1eb13f04e58133b5137479bf0449277aae29cda9287f08a12"},
+      {"velodyne-nebula-vlp16-dual/vlp16_dual_from_db3.pcap", "b6316db3da5bef9ede229d397a66d9a54ebfa00f816b91536b071fbcb6aefee0"},
+  };
+  for (const auto& c : captures) {
+    const auto path = shared_data(c.path);
+    INFO(c.path);
+    require_pinned(path, c.sha256);
+    Run run;
+    REQUIRE_NOTHROW(run = run_pipeline("pcap:" + path.string()));
+    INFO("sweeps " << run.sweeps << ", worst " << run.worst_step_m << " m/s, " << run.worst_turn_deg << " deg/s");
+    // A road vehicle: at most 50 m/s and 180 deg/s (these captures are parked or slow).
+    CHECK(run.worst_step_m < 50.0);
+    CHECK(run.worst_turn_deg < 180.0);
+  }
+}
+
+TEST_CASE("urban-loop: 1 km without loop closure within the KITTI-metric targets", "[pipeline][sim][accuracy]") {
+  const auto dir = pceslam::test::scratch_dir("pipeline-urban-loop");
+  pceslam::sim::Drive(*pceslam::sim::scenario_defaults("urban-loop")).write(dir);
+  const auto run = run_pipeline("pcap:" + (dir / "drive.pcap").string());
+  const auto m = ev::evaluate(ev::associate(run.trajectory, ev::read_trajectory(dir / "groundtruth.tum"), false));
+  INFO("ATE " << m.ate_rmse_m << " m over " << m.length_m << " m; KITTI " << m.kitti_trans_pct << " %, "
+              << m.kitti_rot_deg_per_100m << " deg/100 m over " << m.kitti_segments << " segments");
+  CHECK(m.length_m > 900.0);
+  CHECK(m.kitti_segments > 100);
+  CHECK(m.kitti_trans_pct < 0.5);
+  CHECK(m.kitti_rot_deg_per_100m < 0.3);
+  CHECK(m.ate_rmse_m < 0.5);
+}
