@@ -1,5 +1,8 @@
 #include "pceslam/pipeline/features.hpp"
 
+#include <tbb/blocked_range.h>
+#include <tbb/parallel_for.h>
+
 #include <algorithm>
 #include <cmath>
 #include <numeric>
@@ -34,14 +37,18 @@ FeatureSet extract_features(const drivers::Sweep& sweep, std::size_t rings, cons
   const auto k = static_cast<std::ptrdiff_t>(cfg.neighbours);
   const std::size_t map_edges = cfg.edges_per_region * cfg.map_factor;
   const std::size_t map_planes = cfg.planes_per_region * cfg.map_factor;
+  // Rings are independent: one task each, gathered in ring order (the same output every time).
+  std::vector<FeatureSet> per_ring(rings);
+  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, rings, 1), [&](const tbb::blocked_range<std::size_t>& range) {
   std::vector<float> curv;
   std::vector<std::uint8_t> blocked, picked;
   std::vector<std::size_t> order;
-  for (std::size_t ring = 0; ring < rings; ++ring) {
+  for (std::size_t ring = range.begin(); ring < range.end(); ++ring) {
     auto& pts = by_ring[ring];
+    FeatureSet& fs = per_ring[ring];
     std::stable_sort(pts.begin(), pts.end(), [](const RingPoint& a, const RingPoint& b) { return a.stamp < b.stamp; });
     const auto n = static_cast<std::ptrdiff_t>(pts.size());
-    out.points += pts.size();
+    fs.points += pts.size();
     if (n < 2 * k + 2) continue;
     curv.assign(pts.size(), 0.0F);
     blocked.assign(pts.size(), 0);
@@ -111,11 +118,11 @@ FeatureSet extract_features(const drivers::Sweep& sweep, std::size_t rings, cons
         if (edges >= map_edges || static_cast<double>(curv[i]) <= cfg.edge_threshold) break;
         if (blocked[i]) continue;
         if (s2s_edges < cfg.edges_per_region && !picked[i]) {
-          emit(out.edges, static_cast<std::ptrdiff_t>(i));
+          emit(fs.edges, static_cast<std::ptrdiff_t>(i));
           take(static_cast<std::ptrdiff_t>(i));
           ++s2s_edges;
         }
-        emit(out.map_edges, static_cast<std::ptrdiff_t>(i));
+        emit(fs.map_edges, static_cast<std::ptrdiff_t>(i));
         ++edges;
       }
       std::size_t planes = 0, s2s_planes = 0;
@@ -124,13 +131,21 @@ FeatureSet extract_features(const drivers::Sweep& sweep, std::size_t rings, cons
         if (planes >= map_planes || static_cast<double>(curv[i]) >= cfg.plane_threshold) break;
         if (blocked[i]) continue;
         if (s2s_planes < cfg.planes_per_region && !picked[i]) {
-          emit(out.planes, static_cast<std::ptrdiff_t>(i));
+          emit(fs.planes, static_cast<std::ptrdiff_t>(i));
           take(static_cast<std::ptrdiff_t>(i));
           ++s2s_planes;
         }
-        emit(out.map_planes, static_cast<std::ptrdiff_t>(i));
+        emit(fs.map_planes, static_cast<std::ptrdiff_t>(i));
         ++planes;
       }
+    }
+  }
+  });
+  for (auto& r : per_ring) {
+    out.points += r.points;
+    for (auto [dst, src] : {std::pair{&out.edges, &r.edges}, {&out.planes, &r.planes}, {&out.map_edges, &r.map_edges},
+                            {&out.map_planes, &r.map_planes}}) {
+      dst->insert(dst->end(), src->begin(), src->end());
     }
   }
   return out;
