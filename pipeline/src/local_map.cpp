@@ -271,12 +271,13 @@ void LocalMap::run(std::stop_token stop) {
 }
 
 void LocalMap::build_bases(std::stop_token stop) {
-  while (!stop.stop_requested()) {
+  for (;;) {
     std::pair<std::vector<Eigen::Vector3f>, std::uint64_t> job;
     {
       std::unique_lock lock(mutex_);
       cv_.wait(lock, stop, [&] { return base_job_.has_value(); });
-      if (stop.stop_requested()) break;
+      // A posted job is always built, even when stopping: the map thread may be waiting for it.
+      if (!base_job_) break;
       job = std::move(*base_job_);
       base_job_.reset();
     }

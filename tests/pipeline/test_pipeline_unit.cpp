@@ -241,6 +241,44 @@ TEST_CASE("the KD-tree finds what a brute-force search finds", "[pipeline][kdtre
   }
 }
 
+TEST_CASE("the local map's two trees answer as one brute-force search over the map", "[pipeline][kdtree][map]") {
+  // Points arrive as a vehicle driving along x would add them: 25 updates, so the snapshot holds
+  // a base tree (rebuilt every 10 updates on the builder thread) and the points added since.
+  for (const bool async : {true, false}) {
+    pl::MappingConfig mc;
+    mc.async_search = async;
+    mc.voxel_m = 0.2;
+    pl::LocalMap map(mc);
+    pl::PointMap mirror(mc.voxel_m);
+    std::mt19937 rng(7);
+    std::uniform_real_distribution<float> u(-15, 15);
+    for (int k = 0; k < 25; ++k) {
+      std::vector<Vector3f> pts(400);
+      for (auto& p : pts) p = Vector3f(2.0F * static_cast<float>(k) + u(rng), u(rng), u(rng) / 5);
+      mirror.insert(pts);
+      map.update(pts, Vector3d(2.0 * k, 0, 0));
+      const auto snap = map.take();
+      REQUIRE(snap);
+      CHECK(snap->size() == mirror.size());  // nothing cropped within 150 m
+      if (k == 24) CHECK(snap->base_id > 1);   // a rebuilt base is in use
+      for (int q = 0; q < 20; ++q) {
+        const Vector3f c(2.0F * static_cast<float>(k) + u(rng), u(rng), 0);
+        std::size_t idx[8];
+        float d2[8];
+        REQUIRE(snap->knn(c, 8, idx, d2) == 8);
+        std::vector<float> all;
+        for (const auto& p : mirror.points()) all.push_back((p - c).squaredNorm());
+        std::sort(all.begin(), all.end());
+        for (std::size_t i = 0; i < 8; ++i) {
+          CHECK(d2[i] == Approx(all[i]));
+          CHECK((snap->point(idx[i]) - c).squaredNorm() == Approx(d2[i]));
+        }
+      }
+    }
+    CHECK(map.points().size() == mirror.size());
+  }
+}
+
 TEST_CASE("the pipeline follows a simulated drive", "[pipeline][odometry][sim]") {
   // 20 s of the demo drive: accelerating, a right turn, parked cars, traffic, 2 cm range noise.
   const auto sim = simulate("pipeline-odometry", 20.0, false);
