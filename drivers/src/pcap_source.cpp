@@ -3,6 +3,8 @@
 #include <pcap/pcap.h>
 
 #include <algorithm>
+#include <cstdio>
+#include <filesystem>
 #include <stdexcept>
 #include <thread>
 
@@ -188,6 +190,18 @@ void PcapSource::open() {
   if (handle_ == nullptr) throw std::runtime_error("cannot open capture '" + config_.path + "': " + err.data());
   dlt_ = pcap_datalink(handle_);
   at_end_ = false;
+  std::error_code ec;
+  const auto size = std::filesystem::file_size(config_.path, ec);
+  file_bytes_ = ec ? 0.0 : static_cast<double>(size);
+}
+
+double PcapSource::progress() const {
+  if (at_end_) return 1.0;
+  if (handle_ == nullptr || file_bytes_ <= 0.0) return -1.0;
+  std::FILE* f = pcap_file(handle_);
+  if (f == nullptr) return -1.0;
+  const auto at = ftello(f);
+  return at < 0 ? -1.0 : std::min(1.0, static_cast<double>(at) / file_bytes_);
 }
 
 void PcapSource::pace(std::int64_t capture_ns) {

@@ -182,3 +182,29 @@ TEST_CASE("pcap: pacing at N times the recorded speed", "[pcap]") {
   CHECK(n == 11);
   CHECK(s >= 0.19);  // never faster than asked; the upper side depends on the machine
 }
+
+TEST_CASE("pcap: progress runs from the start to 1 by bytes read", "[pcap]") {
+  const fs::path p = temp_file("progress.pcap");
+  {
+    PcapWriter w(p);
+    const std::vector<std::uint8_t> payload(1206, 0);
+    for (int i = 0; i < 20000; ++i) w.write_udp(static_cast<std::int64_t>(i) * 1'327'104, 2368, payload);  // 25 MB
+  }
+  PcapConfig c;
+  c.path = p.string();
+  PcapSource src(c);
+  CHECK(src.progress() >= 0.0);
+  CHECK(src.progress() < 0.01);
+  std::vector<Datagram> batch(64);
+  double last = 0.0;
+  bool middle = false;
+  while (!src.at_end()) {
+    src.read(batch);
+    const double now = src.progress();
+    CHECK(now >= last);
+    if (now > 0.3 && now < 0.7) middle = true;
+    last = now;
+  }
+  CHECK(middle);
+  CHECK(src.progress() == 1.0);
+}

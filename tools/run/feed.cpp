@@ -46,6 +46,7 @@ class PcapFeed final : public Feed {
   }
   std::size_t rings(const drv::Sweep& s) const override { return drv::laser_table(s.model).lasers; }
   const drv::DriverStats* stats() const override { return &assembler_->stats(); }
+  double progress() const override { return src_->progress(); }
 
  private:
   std::unique_ptr<drv::PcapSource> src_;

@@ -139,11 +139,14 @@ int main(int argc, char** argv) {
       if (!quiet && (tty || traj.size() % 100 == 0)) {
         const double wall = std::chrono::duration<double>(Clock::now() - wall0).count();
         const double rate = static_cast<double>(traj.size()) / std::max(wall, 1e-9);
+        // ETA from the sweep count when known (KITTI, PCD folders), else from the bytes read (pcap).
         const std::size_t total = feed->expected();
+        const double done = feed->progress();
+        std::string eta;
+        if (total > 0) eta = "ETA " + std::to_string(static_cast<int>(static_cast<double>(total - traj.size()) / rate)) + " s";
+        else if (done > 0.0) eta = std::to_string(static_cast<int>(100.0 * done)) + " %  ETA " + std::to_string(static_cast<int>(wall * (1.0 - done) / done)) + " s";
         std::fprintf(stderr, "%ssweep %6zu%s  %6.1f sweeps/s  %s%s", tty ? "\r" : "", traj.size(),
-                     total ? (" / " + std::to_string(total)).c_str() : "", rate,
-                     total ? ("ETA " + std::to_string(static_cast<int>(static_cast<double>(total - traj.size()) / rate)) + " s").c_str() : "",
-                     tty ? "   " : "\n");
+                     total ? (" / " + std::to_string(total)).c_str() : "", rate, eta.c_str(), tty ? "   " : "\n");
       }
       if (max_sweeps > 0 && traj.size() >= max_sweeps) break;
     }

@@ -31,6 +31,8 @@ class PcapSource final : public PacketSource {
   [[nodiscard]] bool at_end() const override { return at_end_; }
   void stop() override { stopped_ = true; }
   [[nodiscard]] SourceStats stats() const override { return stats_; }
+  /// How far through the file reading is, 0 to 1 (by bytes; -1 if unknown).
+  [[nodiscard]] double progress() const;
 
   /// Parses one captured frame of link type `dlt` into `out`; false (with `reason`) when it
   /// holds no UDP datagram. Public for tests and fuzzing.
@@ -44,6 +46,7 @@ class PcapSource final : public PacketSource {
   PcapConfig config_;
   pcap* handle_ = nullptr;
   int dlt_ = 0;
+  double file_bytes_ = 0.0;
   bool at_end_ = false;
   std::atomic<bool> stopped_{false};
   SourceStats stats_;

@@ -20,6 +20,8 @@ class Feed {
   [[nodiscard]] virtual std::size_t rings(const drivers::Sweep& s) const = 0;
   /// Sweeps in all when known (0 otherwise).
   [[nodiscard]] virtual std::size_t expected() const { return 0; }
+  /// How far through the input, 0 to 1, when the sweep count is not known beforehand (-1: unknown).
+  [[nodiscard]] virtual double progress() const { return -1.0; }
   /// Packet statistics (pcap input only).
   [[nodiscard]] virtual const drivers::DriverStats* stats() const { return nullptr; }
   /// True for inputs whose points are already motion-compensated (KITTI).
