@@ -38,6 +38,22 @@ std::pair<VoxelShape, Eigen::Vector3f> VoxelMap::shape_at(const Eigen::Vector3f&
   return {shape, dir.cast<float>()};
 }
 
+std::vector<std::pair<VoxelShape, Eigen::Vector3f>> VoxelMap::shapes_at(const std::vector<Eigen::Vector3f>& points) const {
+  std::vector<std::pair<VoxelShape, Eigen::Vector3f>> out(points.size(), {VoxelShape::unknown, Eigen::Vector3f::UnitZ()});
+  std::unordered_map<const Moments*, std::pair<VoxelShape, Eigen::Vector3f>> done;
+  for (std::size_t i = 0; i < points.size(); ++i) {
+    const auto it = voxels_.find(key(points[i].cast<double>()));
+    if (it == voxels_.end()) continue;
+    auto [d, fresh] = done.try_emplace(&it->second);
+    if (fresh) {
+      const auto [shape, dir] = classify(it->second);
+      d->second = {shape, dir.cast<float>()};
+    }
+    out[i] = d->second;
+  }
+  return out;
+}
+
 void VoxelMap::insert(const std::vector<Eigen::Vector3f>& points) {
   for (const auto& pf : points) {
     const Eigen::Vector3d p = pf.cast<double>();
@@ -76,10 +92,9 @@ std::size_t MapSnapshot::knn(const Eigen::Vector3f& q, std::size_t k, std::size_
   return n;
 }
 
-std::uint64_t PointMap::key(const Eigen::Vector3f& p) const {
-  // 21 bits per axis: +-1M voxels (400 km at 0.4 m) around the origin.
+std::uint64_t voxel_key(const Eigen::Vector3f& p, double voxel_m) noexcept {
   auto q = [&](float v) {
-    return static_cast<std::uint64_t>(static_cast<std::int64_t>(std::floor(static_cast<double>(v) / voxel_)) + (1 << 20)) & 0x1FFFFFU;
+    return static_cast<std::uint64_t>(static_cast<std::int64_t>(std::floor(static_cast<double>(v) / voxel_m)) + (1 << 20)) & 0x1FFFFFU;
   };
   return (q(p.x()) << 42) | (q(p.y()) << 21) | q(p.z());
 }
@@ -90,7 +105,7 @@ std::size_t PointMap::insert(const std::vector<Eigen::Vector3f>& points, std::ve
   std::size_t n = 0;
   for (const auto& p : points) {
     if (!p.allFinite()) continue;
-    if (!occupied_.insert(key(p)).second) continue;
+    if (!occupied_.insert(voxel_key(p, voxel_)).second) continue;
     points_.push_back(p);
     if (added) added->push_back(p);
     ++n;
@@ -106,7 +121,7 @@ std::size_t PointMap::crop(const Eigen::Vector3d& centre, double radius) {
     if ((points_[i] - c).squaredNorm() <= r2) {
       points_[kept++] = points_[i];
     } else {
-      occupied_.erase(key(points_[i]));
+      occupied_.erase(voxel_key(points_[i], voxel_));
     }
   }
   const std::size_t removed = points_.size() - kept;

@@ -161,10 +161,7 @@ SweepResult Odometry::process(const drivers::Sweep& sweep) {
     std::unordered_set<std::uint64_t> seen;
     seen.reserve(pts.size());
     for (std::size_t i = 0; i < pts.size(); ++i) {
-      if (v > 0) {
-        auto q = [&](float c) { return static_cast<std::uint64_t>(static_cast<std::int64_t>(std::floor(static_cast<double>(c) / v)) + (1 << 20)) & 0x1FFFFFU; };
-        if (!seen.insert((q(pts[i].x()) << 42) | (q(pts[i].y()) << 21) | q(pts[i].z())).second) continue;
-      }
+      if (v > 0 && !seen.insert(voxel_key(pts[i], v)).second) continue;
       src.push_back(pts[i]);
       src_raw.push_back(raw[i]);
       src_times.push_back(times[i]);

@@ -243,8 +243,7 @@ IcpResult register_to_map(const std::vector<Eigen::Vector3f>& points, const MapS
   // Source normals from the sweep's own voxels (for the normal-angle test).
   VoxelMap own(cfg.voxel_m);
   own.insert(points);
-  std::vector<std::pair<VoxelShape, Eigen::Vector3f>> src_shape(n);
-  for (std::size_t i = 0; i < n; ++i) src_shape[i] = own.shape_at(points[i]);
+  const auto src_shape = own.shapes_at(points);
   const double cos_max = std::cos(cfg.max_normal_angle_deg * 3.14159265358979 / 180.0);
   const double reassoc_rad = cfg.reassociate_deg * 3.14159265358979 / 180.0;
   constexpr std::uint32_t kNone = 0xFFFFFFFFU;

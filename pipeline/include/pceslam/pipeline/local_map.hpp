@@ -19,6 +19,9 @@
 
 namespace pceslam::pipeline {
 
+/// The key of the voxel of edge `voxel_m` holding `p`: 21 bits per axis, +-1M voxels around the origin.
+[[nodiscard]] std::uint64_t voxel_key(const Eigen::Vector3f& p, double voxel_m) noexcept;
+
 /// What a map point's neighbourhood looks like.
 enum class VoxelShape : std::uint8_t { unknown, plane, line };
 
@@ -59,6 +62,8 @@ class VoxelMap {
   void insert(const std::vector<Eigen::Vector3f>& points);
   /// The shape of the voxel holding `p` and its normal (plane) or direction (line).
   [[nodiscard]] std::pair<VoxelShape, Eigen::Vector3f> shape_at(const Eigen::Vector3f& p) const;
+  /// shape_at() of every point, each voxel classified once.
+  [[nodiscard]] std::vector<std::pair<VoxelShape, Eigen::Vector3f>> shapes_at(const std::vector<Eigen::Vector3f>& points) const;
 
  private:
   struct Moments {
@@ -100,7 +105,6 @@ class PointMap {
   struct KeyHash {
     std::size_t operator()(std::uint64_t k) const noexcept { return static_cast<std::size_t>(k * 0x9E3779B97F4A7C15ULL >> 7); }
   };
-  [[nodiscard]] std::uint64_t key(const Eigen::Vector3f& p) const;
   double voxel_;
   std::vector<Eigen::Vector3f> points_;
   std::unordered_set<std::uint64_t, KeyHash> occupied_;
