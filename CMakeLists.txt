@@ -34,6 +34,7 @@ find_package(CycloneDDS REQUIRED)
 pkg_check_modules(SYSTEMD REQUIRED IMPORTED_TARGET libsystemd)
 list(APPEND CMAKE_MODULE_PATH /usr/share/cmake/geographiclib)
 find_package(GeographicLib REQUIRED)
+find_package(OpenSSL REQUIRED)
 
 add_subdirectory(drivers)
 add_subdirectory(pipeline)

@@ -54,14 +54,16 @@ add_subdirectory(fuzz)
 pceslam_test(test_sim
   sim/test_sim_model.cpp
   sim/test_sim_drive.cpp
-  sim/test_sim_cli.cpp)
+  sim/test_sim_cli.cpp
+  sim/test_sim_world_seed.cpp)
 target_link_libraries(test_sim PRIVATE pceslam::sim ${GeographicLib_LIBRARIES})
 target_include_directories(test_sim SYSTEM PRIVATE ${GeographicLib_INCLUDE_DIRS})
 add_dependencies(test_sim pceslam-sim)
 
 pceslam_test(test_pipeline
   pipeline/test_pipeline_unit.cpp
-  pipeline/test_eval.cpp)
+  pipeline/test_eval.cpp
+  pipeline/test_tiles.cpp)
 target_link_libraries(test_pipeline PRIVATE pceslam::pipeline pceslam::eval pceslam::sim)
 pceslam_test(test_pipeline_accuracy
   pipeline/test_pipeline_accuracy.cpp)

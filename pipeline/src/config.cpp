@@ -79,6 +79,8 @@ const std::vector<Entry>& table() {
     count("mapping.normal_neighbours", 4, 8, "map points per plane or line fit", [](PipelineConfig& c) { return &c.mapping.normal_neighbours; });
     real("mapping.degeneracy_eigenvalue", "", 0, kInf, "ICP normal-matrix eigenvalue below which a direction keeps the prediction", [](PipelineConfig& c) { return &c.mapping.degeneracy_eigenvalue; });
     flag("mapping.async_search", "search the next local map on its own thread", [](PipelineConfig& c) { return &c.mapping.async_search; });
+    real("mapping.tile_m", "m", 1, 600, "edge of the map's tiles (a fixed world grid)", [](PipelineConfig& c) { return &c.mapping.tile_m; });
+    real("mapping.ram_radius_m", "m", 1, 100000, "tiles farther than this leave RAM (at least 1.2 local radii)", [](PipelineConfig& c) { return &c.mapping.ram_radius_m; });
     return t;
   }();
   return entries;

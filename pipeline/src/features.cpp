@@ -16,6 +16,7 @@ struct RingPoint {
   float range;
   float time;
   std::int64_t stamp;
+  std::uint8_t intensity;
 };
 
 }  // namespace
@@ -39,7 +40,7 @@ FeatureSet extract_features(const drivers::Sweep& sweep, std::size_t rings, cons
     const float r = p.norm();
     if (!std::isfinite(r) || static_cast<double>(r) < cfg.min_range_m || static_cast<double>(r) > cfg.max_range_m) continue;
     const float t = static_cast<float>(std::clamp(static_cast<double>(pt.stamp_ns - sweep.start_ns) / span, 0.0, 1.0));
-    by_ring[pt.ring].push_back({p, r, t, pt.stamp_ns});
+    by_ring[pt.ring].push_back({p, r, t, pt.stamp_ns, pt.intensity});
   }
   const auto k = static_cast<std::ptrdiff_t>(cfg.neighbours);
   const std::size_t map_edges = cfg.edges_per_region * cfg.map_factor;
@@ -112,7 +113,7 @@ FeatureSet extract_features(const drivers::Sweep& sweep, std::size_t rings, cons
     };
     auto emit = [&](std::vector<FeaturePoint>& dst, std::ptrdiff_t i) {
       const auto& p = pts[static_cast<std::size_t>(i)];
-      dst.push_back({p.p, p.time, static_cast<std::uint16_t>(ring), curv[static_cast<std::size_t>(i)]});
+      dst.push_back({p.p, p.time, static_cast<std::uint16_t>(ring), curv[static_cast<std::size_t>(i)], p.intensity});
     };
     const std::ptrdiff_t usable = n - 2 * k;
     for (std::size_t r = 0; r < cfg.sub_regions; ++r) {

@@ -4,6 +4,8 @@
 
 #include <chrono>
 #include <cmath>
+#include <stdexcept>
+#include <string>
 
 namespace pceslam::pipeline {
 
@@ -99,57 +101,6 @@ std::uint64_t voxel_key(const Eigen::Vector3f& p, double voxel_m) noexcept {
   return (q(p.x()) << 42) | (q(p.y()) << 21) | q(p.z());
 }
 
-PointMap::PointMap(double voxel_m) : voxel_(voxel_m) {}
-
-std::size_t PointMap::insert(const std::vector<Eigen::Vector3f>& points, std::vector<Eigen::Vector3f>* added) {
-  std::size_t n = 0;
-  for (const auto& p : points) {
-    if (!p.allFinite()) continue;
-    if (!occupied_.insert(voxel_key(p, voxel_)).second) continue;
-    points_.push_back(p);
-    if (added) added->push_back(p);
-    ++n;
-  }
-  return n;
-}
-
-std::size_t PointMap::crop(const Eigen::Vector3d& centre, double radius) {
-  const Eigen::Vector3f c = centre.cast<float>();
-  const auto r2 = static_cast<float>(radius * radius);
-  std::size_t kept = 0;
-  for (std::size_t i = 0; i < points_.size(); ++i) {
-    if ((points_[i] - c).squaredNorm() <= r2) {
-      points_[kept++] = points_[i];
-    } else {
-      occupied_.erase(voxel_key(points_[i], voxel_));
-    }
-  }
-  const std::size_t removed = points_.size() - kept;
-  points_.resize(kept);
-  return removed;
-}
-
-std::vector<Eigen::Vector3f> PointMap::within(const Eigen::Vector3d& centre, double radius) const {
-  const Eigen::Vector3f c = centre.cast<float>();
-  const auto r2 = static_cast<float>(radius * radius);
-  std::vector<Eigen::Vector3f> pts;
-  pts.reserve(points_.size());
-  for (const auto& p : points_) {
-    if ((p - c).squaredNorm() <= r2) pts.push_back(p);
-  }
-  return pts;
-}
-
-std::shared_ptr<MapSnapshot> PointMap::snapshot(const Eigen::Vector3d& centre, double radius) const {
-  const auto t0 = std::chrono::steady_clock::now();
-  auto snap = std::make_shared<MapSnapshot>();
-  snap->centre = centre;
-  snap->base = std::make_shared<const KdTree>(within(centre, radius));
-  snap->base_id = 1;
-  snap->build_ms = snap->base_build_ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
-  return snap;
-}
-
 namespace {
 /// Updates between starting a base tree and using it: fixed, so that a run gives the same
 /// trajectory whatever the threads' timing (the map thread waits for the build if it must).
@@ -161,7 +112,13 @@ double ms_since(std::chrono::steady_clock::time_point t0) {
 }
 }  // namespace
 
-LocalMap::LocalMap(const MappingConfig& config) : config_(config), map_(config.voxel_m) {
+LocalMap::LocalMap(const MappingConfig& config, TileBackend* backend)
+    : config_(config), backend_(backend), map_(config.voxel_m, config.tile_m) {
+  if (config_.ram_radius_m < config_.local_radius_m * kBaseMargin) {
+    throw std::invalid_argument("mapping.ram_radius_m (" + std::to_string(config_.ram_radius_m) + " m) must be at least " +
+                                std::to_string(kBaseMargin) + " times mapping.local_radius_m (" +
+                                std::to_string(config_.local_radius_m) + " m)");
+  }
   if (config_.async_search) {
     worker_ = std::jthread([this](std::stop_token st) { run(st); });
     builder_ = std::jthread([this](std::stop_token st) { build_bases(st); });
@@ -174,15 +131,15 @@ LocalMap::~LocalMap() {
   cv_.notify_all();
 }
 
-void LocalMap::update(std::vector<Eigen::Vector3f> world, const Eigen::Vector3d& next_centre) {
+void LocalMap::update(std::vector<Eigen::Vector3f> world, const Eigen::Vector3d& next_centre, std::vector<std::uint8_t> intensity) {
   if (!config_.async_search) {
-    process({std::move(world), next_centre});
+    process({std::move(world), next_centre, std::move(intensity)});
     return;
   }
   {
     std::unique_lock lock(mutex_);
     cv_.wait(lock, [&] { return !busy_; });  // one update at a time (the previous is long done)
-    job_ = Job{std::move(world), next_centre};
+    job_ = Job{std::move(world), next_centre, std::move(intensity)};
     busy_ = true;
     snapshot_ready_ = false;
   }
@@ -205,6 +162,19 @@ std::vector<Eigen::Vector3f> LocalMap::points() {
   std::unique_lock lock(mutex_);
   cv_.wait(lock, [&] { return !busy_; });
   return map_.points();
+}
+
+std::optional<Tile> LocalMap::tile(TileKey key) {
+  std::unique_lock lock(mutex_);
+  cv_.wait(lock, [&] { return !busy_; });
+  const Tile* t = map_.find(key);
+  return t ? std::optional<Tile>(*t) : std::nullopt;
+}
+
+std::vector<TileKey> LocalMap::tile_keys() {
+  std::unique_lock lock(mutex_);
+  cv_.wait(lock, [&] { return !busy_; });
+  return map_.keys();
 }
 
 void LocalMap::process(Job job) {
@@ -230,7 +200,7 @@ void LocalMap::process(Job job) {
     recent_.erase(recent_.begin(), recent_.begin() + static_cast<std::ptrdiff_t>(drop));
     recent_first_ += drop;
   }
-  map_.insert(job.world, &recent_);
+  if (config_.update_map) map_.insert(job.world, job.intensity, &recent_);
   auto snap = std::make_shared<MapSnapshot>();
   snap->centre = job.centre;
   snap->base = base_.tree;
@@ -248,29 +218,82 @@ void LocalMap::process(Job job) {
   } else {
     result_ = std::move(snap);
   }
-  // After the snapshot is out (the next registration need not wait for these): the crop and
-  // the next base tree's points. The snapshot holds neither, so it is the same either way.
-  if (updates_ % every == 0) map_.crop(job.centre, config_.local_radius_m * 1.5);
+  // After the snapshot is out (the next registration need not wait for these): the tiles'
+  // exchange with the backend and the next base tree's points. The snapshot holds neither, so
+  // it is the same either way.
+  if (updates_ % every == 0) exchange_tiles(job.centre);
   // Every `every` updates (and at the start) a new base tree: the map points around the vehicle.
-  if (!base_pending_ && (updates_ == 1 || updates_ % every == 0)) {
-    const auto tb = std::chrono::steady_clock::now();
-    std::vector<Eigen::Vector3f> pts = map_.within(job.centre, config_.local_radius_m * kBaseMargin);
-    const std::uint64_t cutoff = recent_first_ + recent_.size();
-    base_search_ms_ = ms_since(tb);
-    base_pending_ = true;
-    base_started_ = updates_;
-    if (config_.async_search) {
-      {
-        const std::lock_guard lock(mutex_);
-        base_job_.emplace(std::move(pts), cutoff);
-      }
-      cv_.notify_all();
-    } else {
-      const auto tt = std::chrono::steady_clock::now();
-      base_inline_ = Base{std::make_shared<const KdTree>(std::move(pts)), next_base_id_++, cutoff, 0.0};
-      base_inline_.build_ms = ms_since(tt);
+  if (!base_pending_ && (updates_ == 1 || updates_ % every == 0)) start_base(job.centre);
+}
+
+void LocalMap::exchange_tiles(const Eigen::Vector3d& centre) {
+  std::vector<std::shared_ptr<const Tile>> handed;
+  std::vector<TileKey> gone;
+  for (auto& e : map_.evict(centre, config_.ram_radius_m)) {
+    gone.push_back(e.tile->key);
+    if (e.changed) handed.push_back(std::move(e.tile));
+  }
+  if (backend_ == nullptr) return;
+  for (auto& t : map_.take_changed()) handed.push_back(std::move(t));
+  if (!handed.empty() || !gone.empty()) backend_->changed(std::move(handed), std::move(gone));
+  // Stored tiles entering the RAM radius come back, at least 1.2 local radii away from the
+  // vehicle's position (at most 150 - 100 m), so the next base tree holds them before they are needed.
+  for (const TileKey& k : tiles_within(centre.x(), centre.y(), config_.ram_radius_m, config_.tile_m)) {
+    if (map_.find(k) != nullptr || !backend_->has(k)) continue;
+    if (auto t = backend_->fetch(k)) map_.merge(*t);
+  }
+}
+
+void LocalMap::start_base(const Eigen::Vector3d& centre) {
+  const auto tb = std::chrono::steady_clock::now();
+  std::vector<Eigen::Vector3f> pts = map_.within(centre, config_.local_radius_m * kBaseMargin);
+  const std::uint64_t cutoff = recent_first_ + recent_.size();
+  base_search_ms_ = ms_since(tb);
+  base_pending_ = true;
+  base_started_ = updates_;
+  if (config_.async_search) {
+    {
+      const std::lock_guard lock(mutex_);
+      base_job_.emplace(std::move(pts), cutoff);
+    }
+    cv_.notify_all();
+  } else {
+    const auto tt = std::chrono::steady_clock::now();
+    base_inline_ = Base{std::make_shared<const KdTree>(std::move(pts)), next_base_id_++, cutoff, 0.0};
+    base_inline_.build_ms = ms_since(tt);
+  }
+}
+
+void LocalMap::seed(const Eigen::Vector3d& centre) {
+  std::unique_lock lock(mutex_);
+  cv_.wait(lock, [&] { return !busy_; });
+  if (backend_ != nullptr) {
+    for (const TileKey& k : tiles_within(centre.x(), centre.y(), config_.ram_radius_m, config_.tile_m)) {
+      if (map_.find(k) != nullptr || !backend_->has(k)) continue;
+      if (auto t = backend_->fetch(k)) map_.merge(*t);
     }
   }
+  // The first registration's map: a base tree built here, at once.
+  const auto t0 = std::chrono::steady_clock::now();
+  Base b{std::make_shared<const KdTree>(map_.within(centre, config_.local_radius_m * kBaseMargin)), next_base_id_++,
+         recent_first_ + recent_.size(), 0.0};
+  b.build_ms = ms_since(t0);
+  base_ = b;
+  auto snap = std::make_shared<MapSnapshot>();
+  snap->centre = centre;
+  snap->base = base_.tree;
+  snap->base_id = base_.id;
+  snap->base_build_ms = snap->build_ms = b.build_ms;
+  snap->recent = KdTree(recent_);
+  result_ = std::move(snap);
+}
+
+void LocalMap::flush() {
+  std::unique_lock lock(mutex_);
+  cv_.wait(lock, [&] { return !busy_; });
+  if (backend_ == nullptr) return;
+  auto changed = map_.take_changed();
+  if (!changed.empty()) backend_->changed(std::move(changed), {});
 }
 
 void LocalMap::run(std::stop_token stop) {

@@ -8,6 +8,7 @@
 #include <array>
 #include <chrono>
 #include <cmath>
+#include <stdexcept>
 #include <unordered_set>
 
 namespace pceslam::pipeline {
@@ -47,8 +48,15 @@ Pose normalised(const Pose& p) {
 
 }  // namespace
 
-Odometry::Odometry(const PipelineConfig& config, std::size_t rings)
-    : config_(config), rings_(rings), map_(std::make_unique<LocalMap>(config.mapping)) {}
+Odometry::Odometry(const PipelineConfig& config, std::size_t rings, TileBackend* tiles)
+    : config_(config), rings_(rings), map_(std::make_unique<LocalMap>(config.mapping, tiles)) {}
+
+void Odometry::start_at(const Pose& T_world_sensor) {
+  if (count_ > 0) throw std::logic_error("Odometry::start_at after the first sweep");
+  pose_ = normalised(T_world_sensor);
+  map_->seed(pose_.translation());
+  seeded_ = true;
+}
 
 Odometry::~Odometry() = default;
 
@@ -116,10 +124,12 @@ SweepResult Odometry::process(const drivers::Sweep& sweep) {
   std::vector<Eigen::Vector3f> raw;
   std::vector<float> times;
   std::vector<std::size_t> batch_index;
+  std::vector<std::uint8_t> intensity;
   raw.reserve(f.map_edges.size() + f.map_planes.size());
   for (const auto* v : {&f.map_edges, &f.map_planes}) {
     for (const auto& p : *v) {
       raw.push_back(p.p);
+      intensity.push_back(p.intensity);
       times.push_back(p.time);
       batch_index.push_back(std::min(nb - 1, static_cast<std::size_t>(p.ring) * nb / rings_));
     }
@@ -144,7 +154,7 @@ SweepResult Odometry::process(const drivers::Sweep& sweep) {
   res.prediction_motion = motion;
   t0 = Clock::now();
   double waited = 0.0;
-  const std::shared_ptr<MapSnapshot> snap = count_ > 0 ? map_->take(&waited) : nullptr;
+  const std::shared_ptr<MapSnapshot> snap = count_ > 0 || seeded_ ? map_->take(&waited) : nullptr;
   res.ms.map_wait = waited;
   if (snap) {
     res.ms.map_build = snap->build_ms;
@@ -200,7 +210,7 @@ SweepResult Odometry::process(const drivers::Sweep& sweep) {
   pose_ = normalised(pose);
   // The map thread inserts the points and prepares the local map around the next sweep's
   // predicted position while this thread goes on.
-  map_->update(std::move(world), (pose * velocity_).translation());
+  map_->update(std::move(world), (pose * velocity_).translation(), std::move(intensity));
   if (config_.sweep_to_sweep.enabled) {
     // The previous-sweep model for the next sweep-to-sweep: this sweep's features in its end frame.
     const auto split = pts.begin() + static_cast<std::ptrdiff_t>(f.map_edges.size());

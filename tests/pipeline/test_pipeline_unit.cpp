@@ -71,7 +71,7 @@ SimulatedDrive simulate(const std::string& scratch, double duration, bool clean)
 
 TEST_CASE("ICP converges from a 1 m and 5 degree offset", "[pipeline][icp]") {
   std::mt19937 rng(1);
-  pl::PointMap map(0.1);
+  pl::TiledMap map(0.1);
   map.insert(room(0.1, rng, 0.005));
   const auto snap = map.snapshot(Vector3d::Zero(), 100);
   REQUIRE(snap->size() > 1000);
@@ -127,7 +127,7 @@ TEST_CASE("sweep-to-map ICP against a map built from the true poses", "[pipeline
   const auto& drive = *sim.drive;
   const auto& d = sim.decoded;
   auto at = [&](std::int64_t ns) { return pl::Pose(drive.sensor_pose(static_cast<double>(ns - drive.start_ns()) * 1e-9).iso()); };
-  pl::PointMap map(0.3);
+  pl::TiledMap map(0.3);
   pl::FeatureConfig fc;
   pl::MappingConfig mc;
   double worst_t = 0, worst_r = 0;
@@ -249,7 +249,7 @@ TEST_CASE("the local map's two trees answer as one brute-force search over the m
     mc.async_search = async;
     mc.voxel_m = 0.2;
     pl::LocalMap map(mc);
-    pl::PointMap mirror(mc.voxel_m);
+    pl::TiledMap mirror(mc.voxel_m);
     std::mt19937 rng(7);
     std::uniform_real_distribution<float> u(-15, 15);
     for (int k = 0; k < 25; ++k) {

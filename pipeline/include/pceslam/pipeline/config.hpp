@@ -62,6 +62,9 @@ struct MappingConfig {
   std::size_t normal_neighbours = 5;     ///< map points per plane or line fit (at most 8)
   double degeneracy_eigenvalue = 50.0;   ///< directions of the ICP normal matrix below this keep the prediction
   bool async_search = true;              ///< search the next local map on its own thread
+  double tile_m = 50.0;                  ///< edge of the map's tiles (a fixed world grid)
+  double ram_radius_m = 150.0;           ///< tiles farther than this leave RAM (at least 1.2 local radii)
+  bool update_map = true;                ///< add each sweep's points to the map (false: localise in it)
 };
 
 struct PipelineConfig {

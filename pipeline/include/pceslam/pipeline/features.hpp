@@ -16,6 +16,7 @@ struct FeaturePoint {
   float time = 0.0F;                            ///< fraction of the sweep, 0 at its start, 1 at its end
   std::uint16_t ring = 0;
   float curvature = 0.0F;
+  std::uint8_t intensity = 0;                   ///< the sensor's calibrated reflectivity
 };
 
 struct FeatureSet {

@@ -16,6 +16,7 @@
 
 #include "pceslam/pipeline/config.hpp"
 #include "pceslam/pipeline/geometry.hpp"
+#include "pceslam/pipeline/tiled_map.hpp"
 
 namespace pceslam::pipeline {
 
@@ -85,31 +86,6 @@ class VoxelMap {
   std::unordered_map<std::array<std::int32_t, 3>, Moments, KeyHash> voxels_;
 };
 
-/// The map: world points, voxel-filtered (one point per voxel of `voxel_m`), cropped to the
-/// vehicle's surroundings.
-class PointMap {
- public:
-  explicit PointMap(double voxel_m);
-  /// Adds world points whose voxel is still empty; returns how many were added (appended to
-  /// `added` when given).
-  std::size_t insert(const std::vector<Eigen::Vector3f>& points, std::vector<Eigen::Vector3f>* added = nullptr);
-  /// Drops points farther than `radius` from `centre`.
-  std::size_t crop(const Eigen::Vector3d& centre, double radius);
-  /// Points within `radius` of `centre` (the base tree of a snapshot, no recent points).
-  [[nodiscard]] std::shared_ptr<MapSnapshot> snapshot(const Eigen::Vector3d& centre, double radius) const;
-  [[nodiscard]] std::vector<Eigen::Vector3f> within(const Eigen::Vector3d& centre, double radius) const;
-  [[nodiscard]] std::size_t size() const noexcept { return points_.size(); }
-  [[nodiscard]] const std::vector<Eigen::Vector3f>& points() const noexcept { return points_; }
-
- private:
-  struct KeyHash {
-    std::size_t operator()(std::uint64_t k) const noexcept { return static_cast<std::size_t>(k * 0x9E3779B97F4A7C15ULL >> 7); }
-  };
-  double voxel_;
-  std::vector<Eigen::Vector3f> points_;
-  std::unordered_set<std::uint64_t, KeyHash> occupied_;
-};
-
 /// The local map's own thread (PCE-SLAM: the map search runs asynchronously). It owns the map:
 /// update() hands it a sweep's registered world points and the next sweep's predicted position,
 /// and returns at once; the thread inserts the points, crops the map every downsample_every
@@ -117,23 +93,39 @@ class PointMap {
 /// since it. A new base tree (the points within the local radius) is built every
 /// downsample_every sweeps on a second thread, so no sweep waits for it; until it is ready the
 /// previous base and a longer recent list serve. take() waits only if the thread is not done.
+/// The map is tiled (TiledMap): tiles beyond MappingConfig::ram_radius_m leave RAM for the
+/// backend, stored tiles within it come back from it, and every downsample_every sweeps the
+/// tiles that changed are handed to it.
 class LocalMap {
  public:
-  LocalMap(const MappingConfig& config);
+  /// `backend` (may be null: tiles that leave RAM are dropped) must outlive the map.
+  explicit LocalMap(const MappingConfig& config, TileBackend* backend = nullptr);
   ~LocalMap();
   LocalMap(const LocalMap&) = delete;
   LocalMap& operator=(const LocalMap&) = delete;
-  void update(std::vector<Eigen::Vector3f> world, const Eigen::Vector3d& next_centre);
+  /// A sweep's registered world points (with their intensity; may be empty) and where the next
+  /// sweep is expected. With MappingConfig::update_map false the points are not added.
+  void update(std::vector<Eigen::Vector3f> world, const Eigen::Vector3d& next_centre, std::vector<std::uint8_t> intensity = {});
+  /// Before the first update: loads the stored tiles around `centre` and prepares the snapshot
+  /// for the first registration (localising in a saved map, or continuing it).
+  void seed(const Eigen::Vector3d& centre);
+  /// Hands every changed tile to the backend now (waits for the thread); for shutdown.
+  void flush();
   /// The snapshot for the next registration (nullptr before the first update); `waited_ms` how
   /// long this call blocked.
   std::shared_ptr<MapSnapshot> take(double* waited_ms = nullptr);
-  /// A copy of the whole map (waits for the thread).
+  /// A copy of the whole map in RAM (waits for the thread).
   [[nodiscard]] std::vector<Eigen::Vector3f> points();
+  /// A copy of one tile in RAM, nullopt when it is not there (waits for the thread).
+  [[nodiscard]] std::optional<Tile> tile(TileKey key);
+  /// The keys of the tiles in RAM (waits for the thread).
+  [[nodiscard]] std::vector<TileKey> tile_keys();
 
  private:
   struct Job {
     std::vector<Eigen::Vector3f> world;
     Eigen::Vector3d centre;
+    std::vector<std::uint8_t> intensity;
   };
   struct Base {
     std::shared_ptr<const KdTree> tree;
@@ -144,8 +136,11 @@ class LocalMap {
   void run(std::stop_token stop);
   void build_bases(std::stop_token stop);
   void process(Job job);  ///< the map thread's work for one update
+  void exchange_tiles(const Eigen::Vector3d& centre);  ///< evict, hand over, load (map thread)
+  void start_base(const Eigen::Vector3d& centre);      ///< the next base tree's points, to the builder
   MappingConfig config_;
-  PointMap map_;
+  TileBackend* backend_ = nullptr;
+  TiledMap map_;
   std::vector<Eigen::Vector3f> recent_;  ///< points added, in order; recent_[0] has sequence number recent_first_
   std::uint64_t recent_first_ = 0;
   std::uint64_t updates_ = 0;

@@ -38,13 +38,20 @@ struct SweepResult {
 
 class Odometry {
  public:
-  /// `rings` of the sensor (16 for a VLP-16, 64 for KITTI's HDL-64E).
-  Odometry(const PipelineConfig& config, std::size_t rings);
+  /// `rings` of the sensor (16 for a VLP-16, 64 for KITTI's HDL-64E); `tiles` (may be null)
+  /// stores the tiles that leave RAM and gives back the stored ones (it must outlive this).
+  Odometry(const PipelineConfig& config, std::size_t rings, TileBackend* tiles = nullptr);
   ~Odometry();
   Odometry(const Odometry&) = delete;
   Odometry& operator=(const Odometry&) = delete;
 
+  /// Before the first sweep: starts at `T_world_sensor` in the stored map (its tiles around it
+  /// are loaded), so that the first sweep registers against it. Without it the first sweep
+  /// starts the map at the identity.
+  void start_at(const Pose& T_world_sensor);
   SweepResult process(const drivers::Sweep& sweep);
+  /// Hands every changed tile to the backend (for shutdown; waits for the map thread).
+  void flush_map() { map_->flush(); }
   /// A copy of the map's points (waits for the map thread).
   [[nodiscard]] std::vector<Eigen::Vector3f> map_points() const { return map_->points(); }
   [[nodiscard]] const PipelineConfig& config() const noexcept { return config_; }
@@ -57,6 +64,7 @@ class Odometry {
   Pose pose_ = Pose::Identity();
   Pose velocity_ = Pose::Identity();  ///< last sweep's motion: the constant-velocity prediction
   std::uint64_t count_ = 0;
+  bool seeded_ = false;
   std::uint64_t registrations_ = 0;
   double prediction_dev2_ = 0.0;  ///< running mean square of the prediction's error (m^2)
 };

@@ -1,0 +1,98 @@
+#pragma once
+/// The map on disk: one binary PCD file per tile (x y z intensity, float32) and an index naming
+/// each tile's file, version, point count and SHA-256, the grid and the map's frame and geodetic
+/// origin. Every write is atomic (temporary file, fsync, rename, fsync of the directory) and a
+/// tile's new version goes to a new file that the index names only once it is complete, so a
+/// crash at any moment leaves the previous consistent map.
+#include <cstdint>
+#include <filesystem>
+#include <map>
+#include <memory>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "pceslam/pipeline/tiles.hpp"
+
+namespace pceslam::pipeline {
+
+/// Writes a tile as a binary PCD (fields x y z intensity, float32) through a temporary file and
+/// a rename. Throws std::runtime_error naming the path.
+void write_tile_pcd(const std::filesystem::path& path, const Tile& tile);
+/// Reads a PCD with at least x, y, z (intensity optional) into `tile.points`/`intensity`.
+/// Throws std::runtime_error naming the path and what is wrong.
+[[nodiscard]] Tile read_tile_pcd(const std::filesystem::path& path);
+
+/// What the map is: its grid and where its frame is on the Earth when known.
+struct MapInfo {
+  double tile_m = 50.0;
+  double voxel_m = 0.5;
+  std::string frame = "map";
+  bool geodetic = false;        ///< the origin below is known
+  double origin_lat_deg = 0.0;  ///< the map frame's origin (x east, y north, z up there)
+  double origin_lon_deg = 0.0;
+  double origin_alt_m = 0.0;    ///< ellipsoidal height
+};
+
+/// The index's record of one tile.
+struct TileEntry {
+  TileKey key;
+  std::uint64_t version = 0;
+  std::uint64_t points = 0;
+  std::uint64_t bytes = 0;  ///< the file's size (not in the index: read from the file system)
+  std::string file;    ///< relative to the store's directory
+  std::string sha256;  ///< of the file's bytes, lowercase hex
+};
+
+/// A map directory. Opening it reads and checks the index (a missing directory or index is an
+/// empty map); tiles are read on demand. Not thread-safe: one owner.
+class TileStore {
+ public:
+  /// Opens (creating the directory when `create`) the map in `dir`. `expected` is the grid the
+  /// caller uses: a map with another tile size or voxel is refused. Throws std::runtime_error
+  /// naming the file, the line and the reason when the index is damaged or foreign.
+  TileStore(std::filesystem::path dir, const MapInfo& expected, bool create);
+
+  [[nodiscard]] const std::filesystem::path& directory() const noexcept { return dir_; }
+  [[nodiscard]] const MapInfo& info() const noexcept { return info_; }
+  [[nodiscard]] const std::map<TileKey, TileEntry>& entries() const noexcept { return entries_; }
+  [[nodiscard]] bool contains(TileKey key) const { return entries_.count(key) != 0; }
+
+  /// The tile as stored; nullopt (and a reason in `error`) when its file is missing, damaged
+  /// (checksum), foreign (not a tile of this map) or holds points outside the tile.
+  [[nodiscard]] std::optional<Tile> load(TileKey key, std::string* error = nullptr) const;
+
+  /// Writes the tiles newer than those stored and then the index, once; removes the files of the
+  /// versions replaced. Returns how many tiles were written. Throws std::runtime_error.
+  std::size_t save(const std::vector<std::shared_ptr<const Tile>>& tiles);
+  /// save() in two steps, so that loads can go on while the files are written: write_files()
+  /// writes (and syncs) the files of the tiles newer than those stored and changes nothing the
+  /// store reads; commit() then names them in the index and removes the versions they replace.
+  [[nodiscard]] std::vector<TileEntry> write_files(const std::vector<std::shared_ptr<const Tile>>& tiles) const;
+  void commit(const std::vector<TileEntry>& written);
+  /// Bytes of the index and the tile files it names.
+  [[nodiscard]] std::uint64_t disk_bytes() const noexcept { return disk_bytes_; }
+  /// Sets the geodetic origin (written with the next save, or now when `write_now`).
+  void set_origin(double lat_deg, double lon_deg, double alt_m, bool write_now = false);
+
+  /// Files in the tile directory that the index does not name (left by a crash between a
+  /// tile's write and the index's); removed at open unless the map is opened read-only.
+  [[nodiscard]] std::size_t orphans_removed() const noexcept { return orphans_removed_; }
+
+  /// The index file's name inside the directory.
+  static constexpr const char* kIndexName = "index.txt";
+
+ private:
+  void write_index();
+  std::filesystem::path dir_;
+  MapInfo info_;
+  bool writable_ = false;
+  std::map<TileKey, TileEntry> entries_;
+  std::size_t orphans_removed_ = 0;
+  std::uint64_t disk_bytes_ = 0;
+};
+
+/// SHA-256 of a file's bytes as lowercase hex; throws std::runtime_error when unreadable.
+[[nodiscard]] std::string sha256_file(const std::filesystem::path& path);
+
+}  // namespace pceslam::pipeline

@@ -1,0 +1,90 @@
+// Tiles as PCD files through PCL's reader and writer.
+#include <pcl/PCLPointCloud2.h>
+#include <pcl/io/pcd_io.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstring>
+#include <stdexcept>
+
+#include "pceslam/pipeline/tile_store.hpp"
+
+namespace pceslam::pipeline {
+namespace fs = std::filesystem;
+namespace {
+
+const pcl::PCLPointField* field(const pcl::PCLPointCloud2& c, const char* name) {
+  for (const auto& f : c.fields) {
+    if (f.name == name) return &f;
+  }
+  return nullptr;
+}
+
+}  // namespace
+
+void write_tile_pcd(const fs::path& path, const Tile& tile) {
+  pcl::PCLPointCloud2 cloud;
+  const char* names[] = {"x", "y", "z", "intensity"};
+  for (std::uint32_t i = 0; i < 4; ++i) {
+    pcl::PCLPointField f;
+    f.name = names[i];
+    f.offset = 4 * i;
+    f.datatype = pcl::PCLPointField::FLOAT32;
+    f.count = 1;
+    cloud.fields.push_back(f);
+  }
+  cloud.point_step = 16;
+  cloud.height = 1;
+  cloud.width = static_cast<std::uint32_t>(tile.size());
+  cloud.row_step = cloud.point_step * cloud.width;
+  cloud.is_dense = true;
+  cloud.data.resize(static_cast<std::size_t>(cloud.row_step));
+  std::uint8_t* dst = cloud.data.data();
+  for (std::size_t i = 0; i < tile.size(); ++i) {
+    const float v[4] = {tile.points[i].x(), tile.points[i].y(), tile.points[i].z(),
+                        i < tile.intensity.size() ? static_cast<float>(tile.intensity[i]) : 0.0F};
+    std::memcpy(dst, v, sizeof v);
+    dst += cloud.point_step;
+  }
+  const fs::path tmp = path.string() + ".tmp";
+  pcl::PCDWriter writer;
+  if (writer.writeBinary(tmp.string(), cloud) != 0) throw std::runtime_error("cannot write " + tmp.string());
+  fs::rename(tmp, path);
+}
+
+Tile read_tile_pcd(const fs::path& path) {
+  pcl::PCLPointCloud2 cloud;
+  pcl::PCDReader reader;
+  if (!fs::is_regular_file(path)) throw std::runtime_error(path.string() + ": no such file");
+  if (reader.read(path.string(), cloud) < 0) throw std::runtime_error(path.string() + ": not a readable PCD file");
+  const pcl::PCLPointField* f[4] = {field(cloud, "x"), field(cloud, "y"), field(cloud, "z"), field(cloud, "intensity")};
+  for (int i = 0; i < 3; ++i) {
+    if (f[i] == nullptr || f[i]->datatype != pcl::PCLPointField::FLOAT32) {
+      throw std::runtime_error(path.string() + ": needs float32 fields x, y and z");
+    }
+  }
+  if (f[3] != nullptr && f[3]->datatype != pcl::PCLPointField::FLOAT32) f[3] = nullptr;
+  const std::size_t n = static_cast<std::size_t>(cloud.width) * cloud.height;
+  for (const auto* fi : f) {
+    if (fi != nullptr && fi->offset + 4 > cloud.point_step) throw std::runtime_error(path.string() + ": field beyond the point");
+  }
+  if (cloud.data.size() < n * cloud.point_step) throw std::runtime_error(path.string() + ": data shorter than its header");
+  Tile t;
+  t.points.reserve(n);
+  t.intensity.reserve(n);
+  for (std::size_t i = 0; i < n; ++i) {
+    const std::uint8_t* p = cloud.data.data() + i * cloud.point_step;
+    float v[4] = {0, 0, 0, 0};
+    for (int k = 0; k < 4; ++k) {
+      if (f[k] != nullptr) std::memcpy(&v[k], p + f[k]->offset, 4);
+    }
+    if (!std::isfinite(v[0]) || !std::isfinite(v[1]) || !std::isfinite(v[2])) {
+      throw std::runtime_error(path.string() + ": point " + std::to_string(i) + " is not finite");
+    }
+    t.points.emplace_back(v[0], v[1], v[2]);
+    t.intensity.push_back(static_cast<std::uint8_t>(std::lround(std::clamp(std::isfinite(v[3]) ? v[3] : 0.0F, 0.0F, 255.0F))));
+  }
+  return t;
+}
+
+}  // namespace pceslam::pipeline

@@ -1,0 +1,237 @@
+// The map's tiles: the grid, quantisation, the tiled map in RAM, the store on disk, and a drive
+// out of the RAM radius and back through the local map.
+#include <catch2/catch.hpp>
+
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <random>
+
+#include "pceslam/pipeline/local_map.hpp"
+#include "pceslam/pipeline/tile_store.hpp"
+#include "pceslam/pipeline/tiled_map.hpp"
+#include "support/support.hpp"
+
+namespace pl = pceslam::pipeline;
+namespace fs = std::filesystem;
+using Eigen::Vector3d;
+using Eigen::Vector3f;
+
+namespace {
+
+/// Random points with intensity spread over [-span, span]^2 (both signs of every key).
+pl::Tile random_points(std::size_t n, float span, std::uint32_t seed) {
+  std::mt19937 rng(seed);
+  std::uniform_real_distribution<float> u(-span, span), z(-3, 25);
+  pl::Tile t;
+  for (std::size_t i = 0; i < n; ++i) {
+    t.points.emplace_back(u(rng), u(rng), z(rng));
+    t.intensity.push_back(static_cast<std::uint8_t>(rng() % 256));
+  }
+  return t;
+}
+
+bool same_tile(const pl::Tile& a, const pl::Tile& b) {
+  return a.key == b.key && a.version == b.version && a.points == b.points && a.intensity == b.intensity;
+}
+
+/// A backend on a TileStore that saves at once, remembering every tile it was handed.
+struct StoreBackend final : pl::TileBackend {
+  explicit StoreBackend(const fs::path& dir) : store(dir, pl::MapInfo{}, true) {}
+  bool has(pl::TileKey k) override { return store.contains(k); }
+  std::optional<pl::Tile> fetch(pl::TileKey k) override {
+    ++fetched;
+    return store.load(k);
+  }
+  void changed(std::vector<std::shared_ptr<const pl::Tile>> tiles, std::vector<pl::TileKey> evicted) override {
+    store.save(tiles);
+    for (const auto& t : tiles) written[t->key] = t;
+    evictions += evicted.size();
+  }
+  pl::TileStore store;
+  std::map<pl::TileKey, std::shared_ptr<const pl::Tile>> written;
+  std::size_t fetched = 0, evictions = 0;
+};
+
+}  // namespace
+
+TEST_CASE("tile keys cover the plane on both sides of the origin", "[tiles]") {
+  CHECK(pl::tile_of(0.0, 0.0, 50) == pl::TileKey{0, 0});
+  CHECK(pl::tile_of(49.999, 0.001, 50) == pl::TileKey{0, 0});
+  CHECK(pl::tile_of(50.0, -0.001, 50) == pl::TileKey{1, -1});
+  CHECK(pl::tile_of(-50.0, -50.001, 50) == pl::TileKey{-1, -2});
+  CHECK(pl::tile_of(-1e9, 1e9, 1) == pl::TileKey{-1000000000, 1000000000});
+  CHECK(pl::tile_distance({0, 0}, 50, 25, 25) == 0.0);
+  CHECK(pl::tile_distance({1, 0}, 50, 25, 25) == Approx(25.0));
+  CHECK(pl::tile_distance({-1, -1}, 50, 3, 4) == Approx(5.0));
+  const auto near = pl::tiles_within(0, 0, 60, 50);
+  // The 4 tiles around the origin, their 8 edge neighbours within 60 m; not the corners (70.7 m).
+  CHECK(near.size() == 12);
+  for (const auto& k : near) CHECK(pl::tile_distance(k, 50, 0, 0) <= 60.0);
+}
+
+TEST_CASE("quantised tiles give back their points to within half a centimetre", "[tiles]") {
+  pl::TiledMap map(0.05, 50.0);
+  const pl::Tile in = random_points(20000, 140, 3);
+  map.insert(in.points, in.intensity);
+  const auto tiles = map.take_changed();
+  REQUIRE(tiles.size() >= 30);  // keys -3..2 on both axes
+  std::size_t negative = 0, total = 0;
+  for (const auto& t : tiles) {
+    negative += t->key.x < 0 && t->key.y < 0;
+    const pl::QuantisedTile q = pl::quantise(*t, 50.0);
+    CHECK(q.clamped == 0);
+    const pl::Tile out = pl::dequantise(q);
+    REQUIRE(out.size() == t->size());
+    for (std::size_t i = 0; i < out.size(); ++i) {
+      CHECK((out.points[i] - t->points[i]).cwiseAbs().maxCoeff() <= 0.005F + 1e-4F);
+      // In its tile, or on its far edge for a point within half a centimetre of it.
+      CHECK(pl::tile_distance(t->key, 50.0, out.points[i].x(), out.points[i].y()) <= 1e-6);
+    }
+    CHECK(out.intensity == t->intensity);
+    CHECK(out.key == t->key);
+    CHECK(out.version == t->version);
+    // Quantising what came out gives the same integers: points in equal points out.
+    const pl::QuantisedTile again = pl::quantise(out, 50.0);
+    CHECK(again.xyz == q.xyz);
+    CHECK(again.z_base == q.z_base);
+    total += out.size();
+  }
+  CHECK(negative > 0);
+  CHECK(total == map.size());
+  pl::QuantisedTile bad = pl::quantise(*tiles.front(), 50.0);
+  bad.xyz.pop_back();
+  CHECK_THROWS_WITH(pl::dequantise(bad), Catch::Contains("coordinates for"));
+}
+
+TEST_CASE("the tiled map keeps one point per voxel, versions its tiles and evicts far tiles", "[tiles]") {
+  pl::TiledMap map(0.5, 50.0);
+  const std::vector<Vector3f> pts{{1, 1, 0}, {1.1F, 1.1F, 0.1F}, {-1, 1, 0}, {60, 0, 0}};
+  CHECK(map.insert(pts, {10, 20, 30, 40}) == 3);  // the second shares the first's voxel
+  CHECK(map.tiles() == 3);
+  REQUIRE(map.find({0, 0}) != nullptr);
+  CHECK(map.find({0, 0})->intensity == std::vector<std::uint8_t>{10});
+  CHECK(map.find({0, 0})->version == 1);
+  CHECK(map.take_changed().size() == 3);
+  CHECK(map.take_changed().empty());
+  map.insert({{2, 2, 0}});
+  CHECK(map.find({0, 0})->version == 2);
+  const auto gone = map.evict(Vector3d(0, 0, 0), 5.0);  // (1, 0) is 50 m away
+  REQUIRE(gone.size() == 1);
+  CHECK(gone[0].tile->key == pl::TileKey{1, 0});
+  CHECK_FALSE(gone[0].changed);
+  CHECK(map.size() == 3);
+  // Its voxel is free again: the same point goes back in.
+  CHECK(map.insert({{60, 0, 0}}) == 1);
+}
+
+TEST_CASE("the tile store writes atomically, reads back exactly and refuses what is not its map", "[tiles][store]") {
+  const fs::path dir = pceslam::test::scratch_dir("tile-store");
+  pl::TiledMap map(0.2, 50.0);
+  const pl::Tile in = random_points(5000, 90, 5);
+  map.insert(in.points, in.intensity);
+  const auto tiles = map.take_changed();
+  {
+    pl::TileStore store(dir, {}, true);
+    CHECK(store.save(tiles) == tiles.size());
+    CHECK(store.save(tiles) == 0);  // nothing newer
+  }
+  pl::TileStore store(dir, {}, true);
+  REQUIRE(store.entries().size() == tiles.size());
+  for (const auto& t : tiles) {
+    const auto back = store.load(t->key);
+    REQUIRE(back);
+    CHECK(same_tile(*back, *t));
+  }
+  SECTION("a new version replaces the old file only once the index names it") {
+    map.insert({{1.01F, 1.01F, 7}, {-88, -88, 1}}, {200, 201});
+    const auto newer = map.take_changed();
+    REQUIRE(newer.size() == 2);
+    const std::string old_file = store.entries().at(newer[0]->key).file;
+    CHECK(store.save(newer) == 2);
+    CHECK_FALSE(fs::exists(dir / old_file));
+    pl::TileStore again(dir, {}, false);
+    for (const auto& t : newer) CHECK(same_tile(*again.load(t->key), *t));
+  }
+  SECTION("a damaged tile is reported and skipped") {
+    const auto& e = store.entries().begin()->second;
+    {
+      std::fstream f(dir / e.file, std::ios::in | std::ios::out | std::ios::binary);
+      f.seekp(-3, std::ios::end);
+      f.put('\x7f');
+    }
+    std::string why;
+    CHECK_FALSE(store.load(e.key, &why));
+    CHECK_THAT(why, Catch::Contains("checksum"));
+    fs::remove(dir / e.file);
+    CHECK_FALSE(store.load(e.key, &why));
+  }
+  SECTION("a foreign tile file under the right name is refused") {
+    const auto& e = store.entries().begin()->second;
+    pl::Tile other = random_points(10, 1000, 9);
+    pl::write_tile_pcd(dir / e.file, other);
+    std::string why;
+    CHECK_FALSE(store.load(e.key, &why));
+  }
+  SECTION("files a crash left behind are removed; a damaged or foreign index stops the open") {
+    std::ofstream(dir / "tiles" / "5_5_v3.pcd") << "half a file";
+    std::ofstream(dir / "index.txt.tmp") << "half an index";
+    std::ofstream(dir / "tiles" / "notes.txt") << "not ours: left alone";
+    pl::TileStore reopened(dir, {}, true);
+    CHECK(reopened.orphans_removed() == 1);
+    CHECK_FALSE(fs::exists(dir / "tiles" / "5_5_v3.pcd"));
+    CHECK(fs::exists(dir / "tiles" / "notes.txt"));
+    pl::MapInfo coarse;
+    coarse.tile_m = 100;
+    CHECK_THROWS_WITH(pl::TileStore(dir, coarse, false), Catch::Contains("tile_m"));
+    {
+      std::fstream f(dir / "index.txt", std::ios::in | std::ios::out | std::ios::binary);
+      f.seekp(40);
+      f.put('9');
+    }
+    CHECK_THROWS_WITH(pl::TileStore(dir, {}, false), Catch::Contains("index.txt:") && Catch::Contains("damaged"));
+    std::ofstream(dir / "index.txt") << "# some other program's index\n";
+    CHECK_THROWS_WITH(pl::TileStore(dir, {}, false), Catch::Contains("not a complete pceslam map index"));
+  }
+}
+
+TEST_CASE("a drive beyond the RAM radius and back reloads the tiles it wrote", "[tiles][map]") {
+  const fs::path dir = pceslam::test::scratch_dir("tile-drive");
+  StoreBackend backend(dir);
+  pl::MappingConfig mc;
+  mc.async_search = false;
+  mc.voxel_m = 0.5;
+  pl::LocalMap map(mc, &backend);
+  // Walls along a 700 m road (both sides of x = 0: the tiles' keys change sign), out and back.
+  auto walls_at = [](double x) {
+    std::vector<Vector3f> pts;
+    for (int i = 0; i < 40; ++i) {
+      for (const float y : {-8.0F, 9.0F}) pts.emplace_back(static_cast<float>(x) + 0.25F * static_cast<float>(i), y, 0.3F * static_cast<float>(i % 10));
+    }
+    return pts;
+  };
+  std::size_t most_tiles = 0;
+  for (int k = 0; k <= 350; ++k) {
+    const double x = -100.0 + 2.0 * k;
+    const auto pts = walls_at(x);
+    map.update(pts, Vector3d(x, 0, 0), std::vector<std::uint8_t>(pts.size(), static_cast<std::uint8_t>(k % 256)));
+    most_tiles = std::max(most_tiles, map.tile_keys().size());
+  }
+  // Memory is bounded: the tiles within 150 m of a point on the road (7 x 2 at most here).
+  CHECK(most_tiles <= 16);
+  CHECK(backend.evictions > 0);
+  REQUIRE(backend.written.count({-2, 0}) == 1);  // the road's first tile left RAM (and was written)
+  CHECK_FALSE(map.tile({-2, 0}));
+  for (int k = 350; k >= 0; --k) map.update({}, Vector3d(-100.0 + 2.0 * k, 0, 0));
+  // Back at the start: every tile around it came back from disk as it was written.
+  CHECK(backend.fetched > 0);
+  std::size_t checked = 0;
+  for (const auto& key : map.tile_keys()) {
+    const auto t = map.tile(key);
+    REQUIRE(t);
+    REQUIRE(backend.written.count(key) == 1);
+    CHECK(same_tile(*t, *backend.written.at(key)));
+    ++checked;
+  }
+  CHECK(checked >= 4);
+}
