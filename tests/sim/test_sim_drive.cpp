@@ -613,15 +613,17 @@ std::vector<std::string> collisions(const sim::Drive& drive) {
 
 TEST_CASE("nothing stands in the way of any scenario's route, and the traffic keeps its distance", "[sim][drive]") {
   for (const auto& name : sim::scenario_names()) {
-    for (const std::uint64_t seed : {1ULL, 11ULL}) {
+    // {seed, world_seed}: the last one puts seed 1's traffic into seed 11's streets.
+    for (const auto& [seed, world_seed] : {std::pair{1ULL, 0ULL}, std::pair{11ULL, 0ULL}, std::pair{1ULL, 11ULL}}) {
       auto c = *sim::scenario_defaults(name);
       c.seed = seed;
+      c.world_seed = world_seed;
       c.duration_s = 0;
       const sim::Drive drive(c);
       const auto found = collisions(drive);
       std::string list;
       for (const auto& f : found) list += "\n  " + f;
-      INFO(name << " seed " << seed << list);
+      INFO(name << " seed " << seed << " world_seed " << world_seed << list);
       CHECK(found.empty());
     }
   }

@@ -28,6 +28,7 @@ TEST_CASE("every scenario's defaults are valid and round-trip through YAML", "[s
     REQUIRE(c);
     CHECK(sim::validate(*c).empty());
     c->seed = 77;
+    c->world_seed = 78;
     c->gps.outages = "5-7.5,20-30";
     const auto path = dir / (name + ".yaml");
     std::ofstream(path) << sim::to_yaml(*c);

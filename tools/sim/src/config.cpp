@@ -36,8 +36,10 @@ const std::vector<Entry>& table() {
   static const std::vector<Entry> t{
     {"scenario", "world and route: urban-loop, parking, tunnel, repeated-streets, demo",
      +[](SimConfig& c) -> std::string& { return c.scenario; }, 0, 0, scenario_names()},
-    {"seed", "seed of every random choice (world, traffic, noise); same seed, same bytes",
+    {"seed", "seed of what varies between drives (traffic, noise, dropouts, intensity, start azimuth, GPS errors); same seeds, same bytes",
      +[](SimConfig& c) -> std::uint64_t& { return c.seed; }},
+    {"world_seed", "seed of the static world (terrain, buildings, kerbs, poles, trees, parked cars), 0 to 2^64-1; 0 = seed",
+     +[](SimConfig& c) -> std::uint64_t& { return c.world_seed; }},
     {"start_time", "UTC of the first firing, ISO 8601, years 1980 to 2079 (NMEA)",
      +[](SimConfig& c) -> std::string& { return c.start_time; }},
     {"duration_s", "seconds of data; 0 = one pass of the route, longer = standing at the end",

@@ -18,12 +18,15 @@ int main(int argc, char** argv) {
   CLI::App app{"pceslam-sim: writes DIR/drive.pcap (a VLP-16's UDP packets), DIR/groundtruth.tum, DIR/sweeps.csv,\n"
                "DIR/groundtruth_geo.csv, DIR/scenario.yaml and DIR/overview.png for a procedural scenario."};
   std::string scenario, config_file, out;
-  std::uint64_t seed = 0;
+  std::uint64_t seed = 0, world_seed = 0;
   double duration = -1.0;
   std::vector<std::string> sets;
   bool noise_off = false, list = false, print = false, quiet = false;
   app.add_option("--scenario", scenario, "urban-loop, parking, tunnel, repeated-streets or demo");
-  app.add_option("--seed", seed, "seed of every random choice; the same seed gives the same bytes");
+  app.add_option("--seed", seed, "seed of the traffic, the sensor noise and the GPS errors; the same seeds give the same bytes");
+  app.add_option("--world-seed", world_seed,
+                 "seed of the static world and so of the ground truth path (0 = --seed); one world_seed and two seeds "
+                 "drive the same streets with other traffic and noise");
   app.add_option("--config", config_file, "a scenario.yaml to start from (reproduces that run)")->check(CLI::ExistingFile);
   app.add_option("--out", out, "output directory (created)");
   app.add_option("--duration", duration, "seconds of data (shorthand for --set duration_s=...)");
@@ -62,6 +65,7 @@ int main(int argc, char** argv) {
     cfg = *d;
   }
   if (app.count("--seed") > 0) cfg.seed = seed;
+  if (app.count("--world-seed") > 0) cfg.world_seed = world_seed;
   if (noise_off) {
     cfg.sensor.range_noise_m = 0;
     cfg.sensor.dropout = 0;
@@ -111,10 +115,11 @@ int main(int argc, char** argv) {
     };
     const sim::RunSummary s = drive.write(out, progress);
     if (!quiet && tty) std::fputc('\n', stderr);
-    std::printf("scenario=%s\nseed=%llu\nout=%s\nsim_seconds=%.3f\nroute_length_m=%.1f\ndistance_m=%.1f\n"
+    std::printf("scenario=%s\nseed=%llu\nworld_seed=%llu\nout=%s\nsim_seconds=%.3f\nroute_length_m=%.1f\ndistance_m=%.1f\n"
                 "data_packets=%llu\nposition_packets=%llu\nsweeps=%llu\nrays=%llu\nreturns=%llu\ngps_fixes=%llu\n"
                 "gps_outage_epochs=%llu\ntriangles=%zu\nworld_build_seconds=%.3f\nwall_seconds=%.3f\nrealtime_factor=%.2f\n",
-                cfg.scenario.c_str(), static_cast<unsigned long long>(cfg.seed), out.c_str(), s.sim_seconds,
+                cfg.scenario.c_str(), static_cast<unsigned long long>(cfg.seed),
+                static_cast<unsigned long long>(sim::world_seed_of(cfg)), out.c_str(), s.sim_seconds,
                 s.route_length_m, s.distance_m, static_cast<unsigned long long>(s.data_packets),
                 static_cast<unsigned long long>(s.position_packets), static_cast<unsigned long long>(s.sweeps),
                 static_cast<unsigned long long>(s.rays), static_cast<unsigned long long>(s.returns),

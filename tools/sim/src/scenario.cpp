@@ -329,8 +329,12 @@ std::vector<std::string> scenario_problems(const SimConfig& cfg) {
 Scenario build_scenario(const SimConfig& cfg) {
   // validate() has said so already; a configuration built in code may not have asked.
   if (const auto problems = scenario_problems(cfg); !problems.empty()) throw std::invalid_argument(problems.front());
-  Builder b{cfg, Terrain(cfg.seed, cfg.world.terrain_slope_m, cfg.world.terrain_bump_m), {}, {}, {}, {}, {}};
-  Rng rng = Rng::child(cfg.seed, 0x3011d);
+  // What stands still comes from the world seed, the traffic from the drive's own seed: two
+  // drives with one world_seed see the same streets with other cars in them. The route and its
+  // stops draw nothing at all, so they follow from the world alone.
+  const std::uint64_t world_seed = world_seed_of(cfg);
+  Builder b{cfg, Terrain(world_seed, cfg.world.terrain_slope_m, cfg.world.terrain_bump_m), {}, {}, {}, {}, {}};
+  Rng rng = Rng::child(world_seed, 0x3011d);
   Rng traffic = Rng::child(cfg.seed, 0x7aff1c);
   Scenario sc;
   const double L = cfg.route.length_m;
@@ -356,7 +360,7 @@ Scenario build_scenario(const SimConfig& cfg) {
     const double gap = district_gap(cfg);  // district B's offset
     // Two identical districts (the same random stream), a country road between them.
     for (const V2& off : {V2(0, 0), V2(gap, 0)}) {
-      Rng district = Rng::child(cfg.seed, 0xd157);
+      Rng district = Rng::child(world_seed, 0xd157);
       b.grid_blocks(pitch, -1, 3, -1, 3, off, district);
     }
     b.roads.emplace_back([=](const V2& p) { return (std::abs(p.y()) < kRoadHalf || std::abs(p.y() - 2 * pitch) < kRoadHalf); });

@@ -4,11 +4,14 @@
 
 #include <algorithm>
 #include <array>
+#include <bit>
 #include <cmath>
 #include <limits>
 #include <numbers>
 #include <stdexcept>
 #include <string>
+
+#include "pceslam/sim/random.hpp"
 
 namespace pceslam::sim {
 
@@ -164,6 +167,16 @@ World::World(MeshBuilder&& mesh, std::vector<Mover> movers, Terrain terrain, Eig
 }
 
 World::~World() = default;
+
+std::uint64_t World::geometry_hash() const noexcept {
+  // The constructor padded both buffers by one element for Embree: hash the mesh, not the padding.
+  const std::size_t n_floats = vertices_.size() - 1, n_indices = indices_.size() - 1;
+  std::uint64_t h = splitmix64(n_floats) ^ splitmix64(n_indices + 0x1D);
+  for (std::size_t i = 0; i < n_floats; ++i) h = splitmix64(h ^ std::bit_cast<std::uint32_t>(vertices_[i]));
+  for (std::size_t i = 0; i < n_indices; ++i) h = splitmix64(h ^ (0x100000000ULL | indices_[i]));
+  for (const Material m : materials_) h = splitmix64(h ^ (0x200000000ULL | static_cast<std::uint64_t>(m)));
+  return h;
+}
 
 namespace {
 

@@ -1,6 +1,12 @@
 #pragma once
 /// Every parameter of a simulated drive, with its default, unit and range. scenario.yaml is
 /// this struct written out; a run is reproduced from it byte for byte (`--config`).
+///
+/// Two seeds: `world_seed` draws what stands still (terrain, buildings, kerbs, poles, trees,
+/// parked cars, districts), and with it the ground truth path; `seed` draws what changes from
+/// one drive to the next (moving traffic, range noise, dropouts, intensity jitter, the rotor's
+/// start azimuth, GPS errors). A localisation test maps one drive and localises a second one
+/// with the same world_seed and another seed.
 #include <cstdint>
 #include <filesystem>
 #include <optional>
@@ -71,7 +77,8 @@ struct NetworkConfig {
 
 struct SimConfig {
   std::string scenario = "urban-loop";
-  std::uint64_t seed = 1;
+  std::uint64_t seed = 1;             ///< traffic, sensor noise, start azimuth, GPS errors
+  std::uint64_t world_seed = 0;       ///< the static world and so the route's ground; 0 = seed
   std::string start_time = "2026-06-01T10:00:00Z";  ///< UTC of the first firing (ISO 8601), 1980 to 2079
   double duration_s = 0.0;            ///< 0 = one pass of the route; else cut or extended (standing)
   RouteConfig route;
@@ -80,6 +87,12 @@ struct SimConfig {
   GpsConfig gps;
   NetworkConfig network;
 };
+
+/// The seed the static world is built from: world_seed, or seed when world_seed is 0 (so a
+/// configuration without world_seed builds the world it always did).
+[[nodiscard]] constexpr std::uint64_t world_seed_of(const SimConfig& config) noexcept {
+  return config.world_seed != 0 ? config.world_seed : config.seed;
+}
 
 /// The defaults of a scenario; nullopt when the name is unknown.
 [[nodiscard]] std::optional<SimConfig> scenario_defaults(std::string_view name);

@@ -29,8 +29,9 @@ struct Scenario {
   std::string description;
 };
 
-/// Builds the world and route of `config.scenario` from `config.seed`. Throws std::invalid_argument
-/// when the parameters do not make a valid world (naming the parameter).
+/// Builds the world and route of `config.scenario`: the static world from world_seed_of(config),
+/// the moving traffic from `config.seed`. Throws std::invalid_argument when the parameters do not
+/// make a valid world (naming the parameter).
 [[nodiscard]] Scenario build_scenario(const SimConfig& config);
 
 /// Why build_scenario would refuse `config`, from the parameters alone (no world is built): a

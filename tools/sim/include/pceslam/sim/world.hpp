@@ -127,6 +127,9 @@ class World {
   [[nodiscard]] const Eigen::Vector2d& min() const noexcept { return min_; }
   [[nodiscard]] const Eigen::Vector2d& max() const noexcept { return max_; }
   [[nodiscard]] std::size_t triangles() const noexcept { return materials_.size(); }
+  /// A 64-bit hash of the static mesh (every vertex's bits, the triangles, their materials); the
+  /// movers are not in it. Two drives with the same hash ray-cast the same static scene.
+  [[nodiscard]] std::uint64_t geometry_hash() const noexcept;
   [[nodiscard]] const std::vector<Mover>& movers() const noexcept { return movers_; }
 
  private:
