@@ -13,7 +13,9 @@ set_target_properties(pceslam_transport_idl PROPERTIES POSITION_INDEPENDENT_CODE
 
 add_library(pceslam_transport STATIC
   src/convert.cpp
+  src/convert_map.cpp
   src/cyclone_xml.cpp
+  src/map_publisher.cpp
   src/participant.cpp
   src/publisher.cpp
   src/roudi.cpp

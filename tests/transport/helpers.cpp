@@ -56,6 +56,39 @@ tr::StatusSample test_status(std::uint64_t n) {
   return s;
 }
 
+tr::MapTileSample test_tile(std::int32_t x, std::int32_t y, std::uint64_t version) {
+  tr::MapTileSample t;
+  t.x = x;
+  t.y = y;
+  t.version = version;
+  const auto k = static_cast<std::uint32_t>(std::abs(x) * 7 + std::abs(y) * 3) + static_cast<std::uint32_t>(version);
+  t.stamp_ns = 1'700'000'000'000'000'000 + static_cast<std::int64_t>(version) * 1'000'000'000 + x * 1000 + y;
+  t.tile_m = 50.0;
+  t.quantum_m = 0.01;
+  t.z_base = -150 + x - y;
+  const std::uint32_t n = 5 + k % 40;
+  for (std::uint32_t i = 0; i < n; ++i) {
+    // x and y within the tile's 5000 quanta, z up to 65535 (655 m above z_base).
+    t.xyz.push_back(static_cast<std::uint16_t>((i * 37 + k) % 5000));
+    t.xyz.push_back(static_cast<std::uint16_t>((i * 91 + 3 * k) % 5000));
+    t.xyz.push_back(static_cast<std::uint16_t>((i * 1013 + k) % 65536));
+    t.intensity.push_back(static_cast<std::uint8_t>((i * 7 + k) % 256));
+  }
+  return t;
+}
+
+tr::MapCloudSample test_cloud(std::size_t n, std::uint64_t seed) {
+  tr::MapCloudSample c;
+  c.stamp_ns = 1'700'000'000'000'000'000 + static_cast<std::int64_t>(seed) * 100'000'000 + 321;
+  c.frame_id = "map";
+  for (std::size_t i = 0; i < n; ++i) {
+    const auto f = static_cast<float>(i) + 0.001f * static_cast<float>(seed);
+    c.points.push_back({0.5f * f, -0.25f * f - 1000.0f, 1e-3f * f});
+    c.intensity.push_back(static_cast<float>((i * 13 + seed) % 256));
+  }
+  return c;
+}
+
 bool wait_until_matched(tr::Publisher& pub, tr::Subscriber& sub, std::chrono::seconds patience) {
   const auto deadline = std::chrono::steady_clock::now() + patience;
   tr::PoseSample warmup = test_pose(0), got;

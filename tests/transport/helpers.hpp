@@ -26,6 +26,12 @@ pceslam::transport::PoseSample test_pose(std::uint64_t sweep);
 /// A status with distinct values and two drop counters, derived from `n`.
 pceslam::transport::StatusSample test_status(std::uint64_t n);
 
+/// A tile of key (x, y) whose point count, points, intensities, z_base and stamp all derive
+/// from (x, y, version), so that a tile or version mixed up shows. tile_m 50, quantum 0.01.
+pceslam::transport::MapTileSample test_tile(std::int32_t x, std::int32_t y, std::uint64_t version);
+/// A cloud of n points with distinct coordinates and intensities derived from `seed`.
+pceslam::transport::MapCloudSample test_cloud(std::size_t n, std::uint64_t seed);
+
 /// Publishes `warmup` until `sub` receives a pose (discovery done); then drains what is queued.
 /// False if nothing arrived within `patience`.
 bool wait_until_matched(pceslam::transport::Publisher& pub, pceslam::transport::Subscriber& sub,

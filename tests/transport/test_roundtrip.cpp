@@ -1,12 +1,9 @@
 // Round trips on loopback: pose -> pose, pose -> odometry, status (with a late joiner), partitions,
 // and the type name ROS 2 nodes match on, read from Cyclone's own discovery data.
-#include <dds/dds.h>
-
 #include <catch2/catch.hpp>
-#include <map>
-#include <thread>
 
 #include "helpers.hpp"
+#include "raw_dds.hpp"
 
 namespace tr = pceslam::transport;
 using namespace pceslam::test::transport;
@@ -159,36 +156,11 @@ TEST_CASE("odometry goes out as nav_msgs::msg::dds_::Odometry_ on rt/pceslam/odo
   tr::Publisher pub(cfg);
   // A plain Cyclone participant on the same wire domain reads the DCPSPublication discovery
   // data, i.e. what a ROS 2 node on rmw_cyclonedds sees of our writers.
-  dds_domainid_t id = 3000;
-  dds_entity_t domain = dds_create_domain(id, tr::cyclone_xml(cfg).c_str());
-  while (domain == DDS_RETCODE_PRECONDITION_NOT_MET && id < 3100) domain = dds_create_domain(++id, tr::cyclone_xml(cfg).c_str());
-  REQUIRE(domain > 0);
-  const dds_entity_t participant = dds_create_participant(id, nullptr, nullptr);
-  REQUIRE(participant > 0);
-  const dds_entity_t reader = dds_create_reader(participant, DDS_BUILTIN_TOPIC_DCPSPUBLICATION, nullptr, nullptr);
-  REQUIRE(reader > 0);
-  std::map<std::string, std::string> types;  // topic -> type, of writers in our partition
-  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(20);
-  while (types.size() < 3 && std::chrono::steady_clock::now() < deadline) {
-    void* samples[8] = {};
-    dds_sample_info_t infos[8];
-    const dds_return_t n = dds_take(reader, samples, infos, 8, 8);
-    REQUIRE(n >= 0);
-    for (int i = 0; i < n; ++i) {
-      const auto* ep = static_cast<const dds_builtintopic_endpoint_t*>(samples[i]);
-      if (!infos[i].valid_data || ep->qos == nullptr) continue;
-      uint32_t parts = 0;
-      char** names = nullptr;
-      if (dds_qget_partition(ep->qos, &parts, &names) && parts == 1 && cfg.partition == names[0])
-        types[ep->topic_name] = ep->type_name;
-      for (uint32_t k = 0; k < parts; ++k) dds_free(names[k]);
-      dds_free(names);
-    }
-    if (n > 0) dds_return_loan(reader, samples, n);
-    std::this_thread::sleep_for(milliseconds(50));
-  }
-  dds_delete(domain);
+  RawDomain raw(cfg);
+  auto types = raw.writer_types(3, std::chrono::seconds(20));
   CHECK(types["rt/pceslam/odometry"] == "nav_msgs::msg::dds_::Odometry_");
   CHECK(types["pceslam/pose"] == "pceslam::Pose");
   CHECK(types["pceslam/status"] == "pceslam::Status");
+  // The map's writers exist only with a MapPublisher.
+  CHECK(types.size() == 3);
 }

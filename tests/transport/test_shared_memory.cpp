@@ -73,15 +73,24 @@ TEST_CASE("shared memory through a RouDi started by the test", "[transport][shm]
   cfg.partition.clear();
   const std::string domain = std::to_string(cfg.domain_id);
   {
-    Child publisher({PCESLAM_TEST_PUBLISHER, "--domain", domain, "--interface", "lo", "--shm"}, dir / "publisher.log");
+    Child publisher({PCESLAM_TEST_PUBLISHER, "--domain", domain, "--interface", "lo", "--shm", "--tiles", "3"},
+                    dir / "publisher.log");
+    const std::string echo_exe = PCESLAM_BINARY_DIR "/tools/echo/pceslam-echo";
     const auto tum = dir / "poses.tum";
-    const auto echo = pceslam::test::run_command(std::string(PCESLAM_BINARY_DIR "/tools/echo/pceslam-echo") +
-                                                 " --domain " + domain +
+    const auto echo = pceslam::test::run_command(echo_exe + " --domain " + domain +
                                                  " --interface lo --shm --count 5 --timeout 60 --tum " + tum.string());
     INFO(echo.out);
     CHECK(echo.status == 0);
     CHECK_THAT(echo.out, Contains("shared memory: yes"));
     CHECK(read_lines(tum).size() == 5);
+    // The map tiles of that shared-memory publisher still arrive, over the network, the big one too.
+    const auto tiles = pceslam::test::run_command(echo_exe + " --domain " + domain +
+                                                  " --interface lo --shm --topic map_tile --count 3 --timeout 60");
+    INFO(tiles.out);
+    CHECK(tiles.status == 0);
+    CHECK_THAT(tiles.out, Contains("shared memory: no"));
+    CHECK_THAT(tiles.out, Contains("tile=0,0 version=1 points=40000"));
+    CHECK_THAT(tiles.out, Contains("tile=2,0 version=1"));
     CHECK(publisher.stop(SIGTERM, std::chrono::seconds(10)) == 0);
     // Cyclone's own notes on stderr share the log.
     bool shm = false;

@@ -57,4 +57,14 @@ std::string tum_line(const transport::PoseSample& p) {
                        p.orientation[3]);
 }
 
+std::string map_tile_line(const transport::MapTileSample& t) {
+  return printf_string("tile=%" PRId32 ",%" PRId32 " version=%" PRIu64 " points=%zu bytes=%zu t=%s", t.x, t.y,
+                       t.version, t.intensity.size(), transport::serialized_size_bytes(t),
+                       seconds(t.stamp_ns).c_str());
+}
+
+std::string map_cloud_line(const transport::MapCloudSample& c) {
+  return printf_string("t=%s frame=%s points=%zu", seconds(c.stamp_ns).c_str(), c.frame_id.c_str(), c.points.size());
+}
+
 }  // namespace pceslam::echo

@@ -1,5 +1,6 @@
 #pragma once
-// The text pceslam-echo prints: one line per sample, and TUM trajectory lines.
+// The text pceslam-echo prints: one line per sample (poses, status, map tiles, map clouds), and
+// TUM trajectory lines.
 #include <cstdint>
 #include <string>
 
@@ -16,5 +17,10 @@ std::string pose_line(const transport::PoseSample& pose);
 std::string status_line(const transport::StatusSample& status);
 /// TUM: "t x y z qx qy qz qw", t in seconds with 9 decimals.
 std::string tum_line(const transport::PoseSample& pose);
+/// "tile=3,-2 version=5 points=1234 bytes=8700 t=1700000000.123456789": the tile's key, version,
+/// point count and serialised size on the wire (transport::serialized_size_bytes).
+std::string map_tile_line(const transport::MapTileSample& tile);
+/// "t=1700000000.123456789 frame=map points=1234".
+std::string map_cloud_line(const transport::MapCloudSample& cloud);
 
 }  // namespace pceslam::echo

@@ -49,17 +49,24 @@ PoseSample from_pose_msg(const pceslam_Pose& m) {
   return p;
 }
 
-nav_msgs_msg_dds__Odometry_ to_odometry_msg(const PoseSample& pose, const DdsConfig& frames) {
-  nav_msgs_msg_dds__Odometry_ m{};
-  // builtin_interfaces/Time: nanosec in [0, 1e9) also before 1970 (floor division).
-  std::int64_t sec = pose.stamp_ns / ns_per_s;
-  std::int64_t nsec = pose.stamp_ns % ns_per_s;
+builtin_interfaces_msg_dds__Time_ to_ros_time(std::int64_t stamp_ns) {
+  // Floor division, so that nanosec stays in [0, 1e9) before 1970 too.
+  std::int64_t sec = stamp_ns / ns_per_s;
+  std::int64_t nsec = stamp_ns % ns_per_s;
   if (nsec < 0) {
     nsec += ns_per_s;
     --sec;
   }
-  m.header_.stamp_.sec_ = static_cast<std::int32_t>(sec);
-  m.header_.stamp_.nanosec_ = static_cast<std::uint32_t>(nsec);
+  return {static_cast<std::int32_t>(sec), static_cast<std::uint32_t>(nsec)};
+}
+
+std::int64_t from_ros_time(const builtin_interfaces_msg_dds__Time_& t) {
+  return std::int64_t{t.sec_} * ns_per_s + std::int64_t{t.nanosec_};
+}
+
+nav_msgs_msg_dds__Odometry_ to_odometry_msg(const PoseSample& pose, const DdsConfig& frames) {
+  nav_msgs_msg_dds__Odometry_ m{};
+  m.header_.stamp_ = to_ros_time(pose.stamp_ns);
   m.header_.frame_id_ = c_string(frames.frame_id);
   m.child_frame_id_ = c_string(frames.child_frame_id);
   auto& p = m.pose_.pose_;
@@ -74,7 +81,7 @@ nav_msgs_msg_dds__Odometry_ to_odometry_msg(const PoseSample& pose, const DdsCon
 
 PoseSample from_odometry_msg(const nav_msgs_msg_dds__Odometry_& m) {
   PoseSample p;
-  p.stamp_ns = std::int64_t{m.header_.stamp_.sec_} * ns_per_s + std::int64_t{m.header_.stamp_.nanosec_};
+  p.stamp_ns = from_ros_time(m.header_.stamp_);
   const auto& q = m.pose_.pose_;
   p.position = {q.position_.x_, q.position_.y_, q.position_.z_};
   p.orientation = {q.orientation_.x_, q.orientation_.y_, q.orientation_.z_, q.orientation_.w_};

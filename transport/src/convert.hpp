@@ -1,6 +1,8 @@
 #pragma once
 // Our samples to and from the idlc-generated C structs. Strings written point into the C++
 // objects, which must outlive the dds_write; strings read are copied.
+#include <array>
+#include <cstdint>
 #include <vector>
 
 #include "pceslam.h"
@@ -25,5 +27,28 @@ struct StatusMsg {
 /// Fills out (which must outlive the write) from status; its strings point into status.
 void to_status_msg(const StatusSample& status, StatusMsg& out);
 StatusSample from_status_msg(const pceslam_Status& msg);
+
+/// builtin_interfaces/Time from ns since the epoch: nanosec in [0, 1e9) also before 1970.
+builtin_interfaces_msg_dds__Time_ to_ros_time(std::int64_t stamp_ns);
+std::int64_t from_ros_time(const builtin_interfaces_msg_dds__Time_& time);
+
+/// A MapTile whose sequences point into tile (which must outlive the write). Throws
+/// std::invalid_argument when xyz is not 3 values per intensity.
+pceslam_msg_MapTile to_tile_msg(const MapTileSample& tile);
+/// Throws std::runtime_error when xyz is not 3 values per intensity.
+MapTileSample from_tile_msg(const pceslam_msg_MapTile& msg);
+
+/// A PointCloud2 message, its four fields and its data bytes, kept from one write to the next.
+struct CloudMsg {
+  sensor_msgs_msg_dds__PointCloud2_ msg{};
+  std::array<sensor_msgs_msg_dds__PointField_, 4> fields{};
+  std::vector<std::uint8_t> data;
+};
+/// Fills out (which must outlive the write; its frame_id points into cloud): fields x y z
+/// intensity, float32 at offsets 0 4 8 12, point_step 16, one row of n points, little-endian,
+/// dense. Throws std::invalid_argument (see MapPublisher::publish).
+void to_cloud_msg(const MapCloudSample& cloud, CloudMsg& out);
+/// Throws std::runtime_error naming what is wrong (see Subscriber::take).
+MapCloudSample from_cloud_msg(const sensor_msgs_msg_dds__PointCloud2_& msg);
 
 }  // namespace pceslam::transport::detail

@@ -47,6 +47,8 @@ const char* topic_name(Topic topic) {
     case Topic::pose: return "pceslam/pose";
     case Topic::odometry: return "rt/pceslam/odometry";  // ROS 2 /pceslam/odometry
     case Topic::status: return "pceslam/status";
+    case Topic::map_tile: return "pceslam/map_tile";
+    case Topic::map_cloud: return "rt/pceslam/map";  // ROS 2 /pceslam/map
   }
   return "";
 }
@@ -68,13 +70,29 @@ Qos topic_qos(Topic topic) {
       dds_qset_durability(q.get(), DDS_DURABILITY_TRANSIENT_LOCAL);
       dds_qset_history(q.get(), DDS_HISTORY_KEEP_LAST, 1);
       break;
+    case Topic::map_tile:
+      // One instance per tile (its key): KEEP_LAST 1 keeps each tile's latest version, and
+      // Cyclone keeps for late joiners what durability_service's history says (dds_whc.c
+      // whc_make_wrinfo: tldepth), so that is set to match rather than left to the default.
+      // No limit on the number of tiles.
+      dds_qset_durability(q.get(), DDS_DURABILITY_TRANSIENT_LOCAL);
+      dds_qset_history(q.get(), DDS_HISTORY_KEEP_LAST, 1);
+      dds_qset_durability_service(q.get(), 0, DDS_HISTORY_KEEP_LAST, 1, DDS_LENGTH_UNLIMITED, DDS_LENGTH_UNLIMITED,
+                                  DDS_LENGTH_UNLIMITED);
+      dds_qset_resource_limits(q.get(), DDS_LENGTH_UNLIMITED, DDS_LENGTH_UNLIMITED, DDS_LENGTH_UNLIMITED);
+      break;
+    case Topic::map_cloud:
+      // RViz's PointCloud2 display subscribes RELIABLE by default; only the latest cloud matters.
+      dds_qset_durability(q.get(), DDS_DURABILITY_VOLATILE);
+      dds_qset_history(q.get(), DDS_HISTORY_KEEP_LAST, 1);
+      break;
   }
   return q;
 }
 
-Participant::Participant(const DdsConfig& cfg) : partition_(cfg.partition) {
+Participant::Participant(const DdsConfig& cfg, bool network_only) : partition_(cfg.partition) {
   const bool file_shm = !cfg.config_file.empty() && file_enables_shm(cfg.config_file);
-  shm_configured_ = (cfg.shared_memory || file_shm) && shm_possible(cfg);
+  shm_configured_ = !network_only && (cfg.shared_memory || file_shm) && shm_possible(cfg);
   DdsConfig effective = cfg;
   effective.shared_memory = shm_configured_;
   std::string config = cyclone_xml(effective);
@@ -136,6 +154,15 @@ dds_entity_t Participant::create_publisher() const {
 dds_entity_t Participant::create_subscriber() const {
   const Qos q = partition_qos();
   return check(dds_create_subscriber(participant_, q.get(), nullptr), "cannot create DDS subscriber");
+}
+
+dds_entity_t Participant::create_writer(dds_entity_t publisher, Topic which, const dds_topic_descriptor_t& desc) const {
+  const char* name = topic_name(which);
+  const Qos qos = topic_qos(which);
+  const dds_entity_t topic = check(dds_create_topic(participant_, &desc, name, qos.get(), nullptr),
+                                   std::string("cannot create topic ") + name);
+  return check(dds_create_writer(publisher, topic, qos.get(), nullptr),
+               std::string("cannot create writer for ") + name);
 }
 
 }  // namespace pceslam::transport::detail

@@ -29,7 +29,8 @@ class Participant {
  public:
   /// Shared memory is configured only when cfg (or its config_file) asks for it, RouDi is
   /// reachable and there is no partition (see shm_possible); else warning() says why not.
-  explicit Participant(const DdsConfig& cfg);
+  /// `network_only`: shared memory off whatever cfg says (for the map topics, see MapPublisher).
+  explicit Participant(const DdsConfig& cfg, bool network_only = false);
   ~Participant();
   Participant(const Participant&) = delete;
   Participant& operator=(const Participant&) = delete;
@@ -38,6 +39,9 @@ class Participant {
   /// A publisher or subscriber in the configured partition (none: the default partition).
   [[nodiscard]] dds_entity_t create_publisher() const;
   [[nodiscard]] dds_entity_t create_subscriber() const;
+  /// The topic `which` of type `desc` and a writer for it under `publisher`, both with topic_qos.
+  [[nodiscard]] dds_entity_t create_writer(dds_entity_t publisher, Topic which,
+                                           const dds_topic_descriptor_t& desc) const;
   /// True when iceoryx is configured for this domain (RouDi was reachable).
   [[nodiscard]] bool shm_configured() const noexcept { return shm_configured_; }
   [[nodiscard]] const std::string& warning() const noexcept { return warning_; }

@@ -10,23 +10,13 @@ namespace pceslam::transport {
 
 struct Publisher::Impl {
   explicit Impl(const DdsConfig& cfg) : frames(cfg), participant(cfg) {
-    const detail::Qos qos_pose = detail::topic_qos(Topic::pose);
-    const detail::Qos qos_odometry = detail::topic_qos(Topic::odometry);
-    const detail::Qos qos_status = detail::topic_qos(Topic::status);
     const dds_entity_t publisher = participant.create_publisher();
-    pose = create_writer(publisher, Topic::pose, pceslam_Pose_desc, qos_pose.get());
-    odometry = create_writer(publisher, Topic::odometry, nav_msgs_msg_dds__Odometry__desc, qos_odometry.get());
-    status = create_writer(publisher, Topic::status, pceslam_Status_desc, qos_status.get());
+    pose = participant.create_writer(publisher, Topic::pose, pceslam_Pose_desc);
+    odometry = participant.create_writer(publisher, Topic::odometry, nav_msgs_msg_dds__Odometry__desc);
+    status = participant.create_writer(publisher, Topic::status, pceslam_Status_desc);
     shared_memory = participant.shm_configured() && dds_is_shared_memory_available(pose);
     if (participant.shm_configured() && !shared_memory)
       participant.warn("shared memory is configured and RouDi runs, but Cyclone DDS does not use it for pceslam/pose.");
-  }
-
-  dds_entity_t create_writer(dds_entity_t publisher, Topic which, const dds_topic_descriptor_t& desc, const dds_qos_t* qos) {
-    const char* name = detail::topic_name(which);
-    const dds_entity_t topic = detail::check(dds_create_topic(participant.handle(), &desc, name, qos, nullptr),
-                                             std::string("cannot create topic ") + name);
-    return detail::check(dds_create_writer(publisher, topic, qos, nullptr), std::string("cannot create writer for ") + name);
   }
 
   DdsConfig frames;  ///< frame_id and child_frame_id for odometry

@@ -1,5 +1,6 @@
 // Subscriber: one reader, read through a WaitSet in the caller's thread (no listener callbacks).
 #include <stdexcept>
+#include <string>
 
 #include "convert.hpp"
 #include "participant.hpp"
@@ -13,14 +14,36 @@ const dds_topic_descriptor_t& descriptor(Topic topic) {
     case Topic::pose: return pceslam_Pose_desc;
     case Topic::odometry: return nav_msgs_msg_dds__Odometry__desc;
     case Topic::status: return pceslam_Status_desc;
+    case Topic::map_tile: return pceslam_msg_MapTile_desc;
+    case Topic::map_cloud: return sensor_msgs_msg_dds__PointCloud2__desc;
   }
   throw std::logic_error("pceslam transport: unknown topic");
+}
+
+/// The map's samples are not fixed-size and never go through shared memory (see MapPublisher).
+bool network_only(Topic topic) { return topic == Topic::map_tile || topic == Topic::map_cloud; }
+
+/// Returns a loan of one sample when it goes out of scope, also when a conversion throws.
+class Loan {
+ public:
+  Loan(dds_entity_t reader, void** samples) : reader_(reader), samples_(samples) {}
+  Loan(const Loan&) = delete;
+  Loan& operator=(const Loan&) = delete;
+  ~Loan() { dds_return_loan(reader_, samples_, 1); }
+
+ private:
+  dds_entity_t reader_;
+  void** samples_;
+};
+
+[[noreturn]] void wrong_topic(const char* take, Topic topic) {
+  throw std::logic_error(std::string("pceslam transport: ") + take + " on " + detail::topic_name(topic));
 }
 
 }  // namespace
 
 struct Subscriber::Impl {
-  Impl(const DdsConfig& cfg, Topic which) : topic(which), participant(cfg) {
+  Impl(const DdsConfig& cfg, Topic which) : topic(which), participant(cfg, network_only(which)) {
     const char* name = detail::topic_name(topic);
     const detail::Qos qos = detail::topic_qos(topic);
     const dds_entity_t t = detail::check(dds_create_topic(participant.handle(), &descriptor(topic), name, qos.get(), nullptr),
@@ -37,7 +60,8 @@ struct Subscriber::Impl {
       participant.warn("shared memory is configured and RouDi runs, but Cyclone DDS does not use it for pceslam/pose.");
   }
 
-  /// Takes the next valid sample into `convert` (called with the loaned sample), waiting up to timeout.
+  /// Takes the next valid sample into `convert` (called with the loaned sample), waiting up to
+  /// timeout. A sample that `convert` throws on is consumed all the same.
   template <typename Convert>
   bool take(std::chrono::milliseconds timeout, Convert&& convert) {
     const dds_time_t deadline = dds_time() + DDS_MSECS(timeout.count());
@@ -47,11 +71,11 @@ struct Subscriber::Impl {
       const dds_return_t n = dds_take(reader, samples, &info, 1, 1);
       detail::check(n, "cannot take a sample");
       if (n > 0) {
+        const Loan loan(reader, samples);
         // Samples without data (a writer gone, an instance disposed) are taken and skipped.
-        if (info.valid_data) convert(samples[0]);
-        dds_return_loan(reader, samples, n);
-        if (info.valid_data) return true;
-        continue;
+        if (!info.valid_data) continue;
+        convert(samples[0]);
+        return true;
       }
       if (dds_time() >= deadline) return false;
       const dds_return_t woken = dds_waitset_wait_until(waitset, nullptr, 0, deadline);
@@ -77,14 +101,27 @@ bool Subscriber::take(PoseSample& out, std::chrono::milliseconds timeout) {
       return impl_->take(timeout, [&](const void* s) {
         out = detail::from_odometry_msg(*static_cast<const nav_msgs_msg_dds__Odometry_*>(s));
       });
-    case Topic::status: break;
+    default: wrong_topic("take(PoseSample&)", impl_->topic);
   }
-  throw std::logic_error("pceslam transport: take(PoseSample&) on the status topic");
 }
 
 bool Subscriber::take(StatusSample& out, std::chrono::milliseconds timeout) {
-  if (impl_->topic != Topic::status) throw std::logic_error("pceslam transport: take(StatusSample&) on a pose topic");
+  if (impl_->topic != Topic::status) wrong_topic("take(StatusSample&)", impl_->topic);
   return impl_->take(timeout, [&](const void* s) { out = detail::from_status_msg(*static_cast<const pceslam_Status*>(s)); });
+}
+
+bool Subscriber::take(MapTileSample& out, std::chrono::milliseconds timeout) {
+  if (impl_->topic != Topic::map_tile) wrong_topic("take(MapTileSample&)", impl_->topic);
+  return impl_->take(timeout, [&](const void* s) {
+    out = detail::from_tile_msg(*static_cast<const pceslam_msg_MapTile*>(s));
+  });
+}
+
+bool Subscriber::take(MapCloudSample& out, std::chrono::milliseconds timeout) {
+  if (impl_->topic != Topic::map_cloud) wrong_topic("take(MapCloudSample&)", impl_->topic);
+  return impl_->take(timeout, [&](const void* s) {
+    out = detail::from_cloud_msg(*static_cast<const sensor_msgs_msg_dds__PointCloud2_*>(s));
+  });
 }
 
 bool Subscriber::shared_memory() const noexcept { return impl_->shared_memory; }

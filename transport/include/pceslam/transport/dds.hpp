@@ -1,8 +1,10 @@
 #pragma once
-// pceslam's DDS interface: poses (fixed-size, shared memory where possible), ROS 2 odometry and a
-// status topic, on Cyclone DDS. No DDS header leaks from here; the C API stays in transport/src.
+// pceslam's DDS interface: poses (fixed-size, shared memory where possible), ROS 2 odometry, a
+// status topic and the map (keyed tiles and a ROS 2 point cloud), on Cyclone DDS. No DDS header
+// leaks from here; the C API stays in transport/src.
 #include <array>
 #include <chrono>
+#include <cstddef>
 #include <cstdint>
 #include <memory>
 #include <string>
@@ -65,6 +67,34 @@ struct StatusSample {
   std::string state;            ///< e.g. "running"
 };
 
+/// One map tile as published on pceslam/map_tile: the points of grid cell (x, y), quantised.
+/// Point i is at world x * tile_m + xyz[3i] * quantum_m, y * tile_m + xyz[3i+1] * quantum_m,
+/// (z_base + xyz[3i+2]) * quantum_m (metres, map frame).
+struct MapTileSample {
+  std::int32_t x = 0;                  ///< grid column: the tile covers [x, x + 1) * tile_m east
+  std::int32_t y = 0;                  ///< grid row: [y, y + 1) * tile_m north
+  std::uint64_t version = 0;           ///< grows with every change of the tile (1: new)
+  std::int64_t stamp_ns = 0;           ///< last change, ns since the Unix epoch (UTC)
+  double tile_m = 0;                   ///< edge of the grid's square tiles, metres
+  double quantum_m = 0.01;             ///< unit of xyz, metres
+  std::int32_t z_base = 0;             ///< height of xyz's z = 0, in quanta
+  std::vector<std::uint16_t> xyz;      ///< qx qy qz per point, quanta from the tile's south-west corner and z_base
+  std::vector<std::uint8_t> intensity; ///< one per point (the sensor's reflectivity)
+};
+
+/// The serialised size of a tile on the wire (XCDR1 with its 4-byte encapsulation header, before
+/// RTPS headers and fragmentation): what one tile costs the network.
+std::size_t serialized_size_bytes(const MapTileSample& tile);
+
+/// A point cloud as published on rt/pceslam/map (ROS 2 sensor_msgs/PointCloud2, fields x y z
+/// intensity as float32).
+struct MapCloudSample {
+  std::int64_t stamp_ns = 0;                   ///< header.stamp, ns since the Unix epoch (UTC)
+  std::string frame_id = "map";                ///< header.frame_id: the frame of the points
+  std::vector<std::array<float, 3>> points;    ///< x y z, metres, frame_id
+  std::vector<float> intensity;                ///< one per point
+};
+
 /// The Cyclone XML configuration built from cfg (for logging and tests). Domain id="any", the
 /// wire domain as Discovery/ExternalDomainId, the pinned interface, unicast peers (multicast off),
 /// SharedMemory/Enable. cfg.config_file is not part of it: it is applied after it.
@@ -98,9 +128,43 @@ class Publisher {
   std::unique_ptr<Impl> impl_;
 };
 
-enum class Topic { pose, odometry, status };
+/// Writes the map: pceslam/map_tile (one keyed instance per tile, RELIABLE, TRANSIENT_LOCAL, the
+/// last version of each kept, so a late subscriber gets the whole current map) and rt/pceslam/map
+/// (ROS 2 sensor_msgs/PointCloud2, RELIABLE, VOLATILE: RViz's default); none of them exist until
+/// one is constructed. Tiles and clouds are not fixed-size and can outgrow RouDi's chunks, so they
+/// always go over the network (UDP; loopback on this host), never iceoryx: a MapPublisher is a
+/// Cyclone domain of its own (its own threads and sockets) with shared memory off, whatever
+/// cfg.shared_memory and cfg.config_file say, and a Publisher beside it keeps shared memory for
+/// the poses. Non-copyable; calls from one thread at a time (publish(cloud) reuses a buffer).
+class MapPublisher {
+ public:
+  /// Throws std::runtime_error naming what failed.
+  explicit MapPublisher(const DdsConfig& cfg);
+  ~MapPublisher();
+  MapPublisher(const MapPublisher&) = delete;
+  MapPublisher& operator=(const MapPublisher&) = delete;
 
-/// Reads one topic through a WaitSet in the caller's thread. Non-copyable.
+  /// Writes the tile's new version on pceslam/map_tile. Throws std::invalid_argument when
+  /// xyz.size() != 3 * intensity.size(), std::runtime_error when DDS fails.
+  void publish(const MapTileSample& tile);
+  /// Writes rt/pceslam/map. Throws std::invalid_argument when intensity.size() != points.size()
+  /// or the cloud is too big for a PointCloud2 (2^28 points: row_step has 32 bits),
+  /// std::runtime_error when DDS fails.
+  void publish(const MapCloudSample& cloud);
+  /// Non-empty when something configured was not possible.
+  [[nodiscard]] const std::string& warning() const noexcept;
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+/// pose: pceslam/pose; odometry: rt/pceslam/odometry; status: pceslam/status;
+/// map_tile: pceslam/map_tile; map_cloud: rt/pceslam/map.
+enum class Topic { pose, odometry, status, map_tile, map_cloud };
+
+/// Reads one topic through a WaitSet in the caller's thread. Non-copyable. The map topics use a
+/// domain with shared memory off, as MapPublisher does.
 class Subscriber {
  public:
   /// Throws std::runtime_error naming what failed.
@@ -111,10 +175,21 @@ class Subscriber {
 
   /// Waits up to timeout for the next sample; false on timeout. Odometry is returned as a
   /// PoseSample (velocity from twist, stamp from header, sweep and flags 0).
-  /// Throws std::logic_error when the topic is status.
+  /// Throws std::logic_error when the topic is not pose or odometry.
   bool take(PoseSample& out, std::chrono::milliseconds timeout);
   /// The same for pceslam/status. Throws std::logic_error when the topic is not status.
   bool take(StatusSample& out, std::chrono::milliseconds timeout);
+  /// The same for pceslam/map_tile: the tiles' current versions first (TRANSIENT_LOCAL), then
+  /// each new version; a tile updated faster than it is taken shows only its latest version.
+  /// Throws std::logic_error when the topic is not map_tile, std::runtime_error (the sample is
+  /// consumed) when xyz is not 3 values per intensity.
+  bool take(MapTileSample& out, std::chrono::milliseconds timeout);
+  /// The same for rt/pceslam/map, any PointCloud2 with float32 fields x, y, z and intensity
+  /// (by name, at any offset, other fields ignored). Throws std::logic_error when the topic is
+  /// not map_cloud, std::runtime_error naming the problem (the sample is consumed) when the cloud
+  /// lacks one of those fields, has another type or count for one, is big-endian, or its sizes
+  /// and data disagree.
+  bool take(MapCloudSample& out, std::chrono::milliseconds timeout);
   /// True when the reader actually receives through shared memory.
   [[nodiscard]] bool shared_memory() const noexcept;
   /// Non-empty when something configured was not possible (e.g. shared memory without RouDi).
