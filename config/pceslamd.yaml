@@ -115,12 +115,36 @@ pipeline:
     degeneracy_eigenvalue: 50
     # search the next local map on its own thread (boolean)
     async_search: true
+    # edge of the map's tiles (a fixed world grid), m (real [1, 600])
+    tile_m: 50
+    # tiles farther than this leave RAM (at least 1.2 local radii), m (real [1, 100000])
+    ram_radius_m: 150
   # pin the pipeline thread to this CPU (0-based); -1: any (integer [-1, 1023])
   cpu: -1
   # SCHED_FIFO priority of the pipeline thread; 0: normal scheduling (needs CAP_SYS_NICE, else a warning) (integer [0, 99])
   priority: 0
 
 map:
+  # the tiled map's directory (created); empty: $STATE_DIRECTORY/map under systemd, else RAM only (path)
+  directory: ""
+  # map: load the stored map and extend it; localize: localise in it, never change it (map|localize)
+  mode: map
+  # changed tiles are written to map.directory this often, s (real [0.05, 3600])
+  save_period_s: 10
+  # publish the tiles on pceslam/map_tile (keyed, transient-local: late joiners get them all) (boolean)
+  publish_tiles: true
+  # changed tiles are published at most this often, s (real [0.05, 3600])
+  publish_period_s: 2
+  # rt/pceslam/map (PointCloud2 of the tiles near the vehicle) this often, s; 0: off (real [0, 3600])
+  cloud_period_s: 0
+  # where the vehicle starts in a stored map: x in the map frame, m (real [-10000000, 10000000])
+  initial_x_m: 0
+  # ... y, m (real [-10000000, 10000000])
+  initial_y_m: 0
+  # ... z, m (real [-100000, 100000])
+  initial_z_m: 0
+  # ... heading (about z, counter-clockwise from x), degrees (real [-360, 360])
+  initial_yaw_deg: 0
   # the map's points written here (binary PCD) at shutdown; empty: not saved (path)
   save_pcd: ""
   # every published pose appended here (TUM format); empty: none (path)

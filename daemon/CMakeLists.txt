@@ -2,6 +2,7 @@ add_library(pceslam_daemon STATIC
   src/config.cpp
   src/daemon.cpp
   src/logging.cpp
+  src/map_service.cpp
   src/notify.cpp)
 add_library(pceslam::daemon ALIAS pceslam_daemon)
 target_include_directories(pceslam_daemon PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)

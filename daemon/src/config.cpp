@@ -179,6 +179,24 @@ const std::vector<Entry>& table() {
     thread("pipeline", "pipeline", [](DaemonConfig& c) -> ThreadConfig& { return c.pipeline_thread; });
 
     // map
+    path("map.directory", "the tiled map's directory (created); empty: $STATE_DIRECTORY/map under systemd, else RAM only",
+         [](DaemonConfig& c) -> std::filesystem::path& { return c.map.directory; });
+    choice("map.mode", {"map", "localize"}, "map: load the stored map and extend it; localize: localise in it, never change it",
+           [](DaemonConfig& c) -> std::string& { return c.map.mode; });
+    real("map.save_period_s", 0.05, 3600.0, "changed tiles are written to map.directory this often, s",
+         [](DaemonConfig& c) -> double& { return c.map.save_period_s; });
+    boolean("map.publish_tiles", "publish the tiles on pceslam/map_tile (keyed, transient-local: late joiners get them all)",
+            [](DaemonConfig& c) -> bool& { return c.map.publish_tiles; });
+    real("map.publish_period_s", 0.05, 3600.0, "changed tiles are published at most this often, s",
+         [](DaemonConfig& c) -> double& { return c.map.publish_period_s; });
+    real("map.cloud_period_s", 0.0, 3600.0, "rt/pceslam/map (PointCloud2 of the tiles near the vehicle) this often, s; 0: off",
+         [](DaemonConfig& c) -> double& { return c.map.cloud_period_s; });
+    real("map.initial_x_m", -1e7, 1e7, "where the vehicle starts in a stored map: x in the map frame, m",
+         [](DaemonConfig& c) -> double& { return c.map.initial_x_m; });
+    real("map.initial_y_m", -1e7, 1e7, "... y, m", [](DaemonConfig& c) -> double& { return c.map.initial_y_m; });
+    real("map.initial_z_m", -1e5, 1e5, "... z, m", [](DaemonConfig& c) -> double& { return c.map.initial_z_m; });
+    real("map.initial_yaw_deg", -360.0, 360.0, "... heading (about z, counter-clockwise from x), degrees",
+         [](DaemonConfig& c) -> double& { return c.map.initial_yaw_deg; });
     path("map.save_pcd", "the map's points written here (binary PCD) at shutdown; empty: not saved",
          [](DaemonConfig& c) -> std::filesystem::path& { return c.map.save_pcd; });
     path("map.trajectory_tum", "every published pose appended here (TUM format); empty: none",
@@ -337,6 +355,9 @@ void check_whole(const DaemonConfig& c, const std::string& origin) {
   if (c.sensor.min_range_m >= c.sensor.max_range_m) fail("sensor.min_range_m must be below sensor.max_range_m");
   if (c.pipeline.features.min_range_m >= c.pipeline.features.max_range_m) {
     fail("pipeline.features.min_range_m must be below pipeline.features.max_range_m");
+  }
+  if (c.pipeline.mapping.ram_radius_m < 1.2 * c.pipeline.mapping.local_radius_m) {
+    fail("pipeline.mapping.ram_radius_m must be at least 1.2 times pipeline.mapping.local_radius_m (the local map is taken from the tiles in RAM)");
   }
 }
 

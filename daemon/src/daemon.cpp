@@ -21,6 +21,7 @@
 #include "pceslam/drivers/pcap_source.hpp"
 #include "pceslam/drivers/sensor_driver.hpp"
 #include "pceslam/drivers/udp_source.hpp"
+#include "pceslam/daemon/map_service.hpp"
 #include "pceslam/pipeline/memory.hpp"
 #include "pceslam/pipeline/odometry.hpp"
 #include "pceslam/transport/dds.hpp"
@@ -142,13 +143,16 @@ struct Daemon::Impl {
 
   std::unique_ptr<drv::SensorDriver> driver;
   std::unique_ptr<tr::Publisher> publisher;
+  std::unique_ptr<tr::MapPublisher> map_publisher;  // null when neither tiles nor the cloud are published
   drv::SpscQueue<tr::PoseSample> poses{256, drv::OverflowPolicy::drop_newest};
+  std::unique_ptr<MapService> map;               // before odometry: its backend
   std::unique_ptr<pipeline::Odometry> odometry;  // owned by the pipeline thread until it ends
 
   std::atomic<bool> stop{false};
   std::atomic<bool> signalled{false};  // SIGTERM or SIGINT (else the capture ended)
   std::atomic<bool> pipeline_done{false};
   std::atomic<bool> publisher_done{false};
+  std::atomic<bool> map_flushed{false};  // the last tiles are handed over: publish them and end
   std::atomic<std::uint64_t> sweeps{0};
   std::atomic<std::uint64_t> published{0};
   std::atomic<std::uint64_t> publish_errors{0};
@@ -192,10 +196,26 @@ struct Daemon::Impl {
     return age > cfg.gps.max_fix_age_s ? "stale" : "fix";
   }
 
+  /// The odometry for the sensor's ring count; in a stored map it starts at the configured pose.
+  void make_odometry(std::size_t rings) {
+    odometry = std::make_unique<pipeline::Odometry>(cfg.pipeline, rings, map.get());
+    if (!map->had_map()) return;
+    pipeline::Pose start = pipeline::Pose::Identity();
+    start.linear() = Eigen::AngleAxisd(cfg.map.initial_yaw_deg * M_PI / 180.0, Eigen::Vector3d::UnitZ()).toRotationMatrix();
+    start.translation() = Eigen::Vector3d(cfg.map.initial_x_m, cfg.map.initial_y_m, cfg.map.initial_z_m);
+    odometry->start_at(start);
+    log.logger().info("map: {} from ({:.2f}, {:.2f}, {:.2f}) m, heading {:.1f} deg", cfg.map.mode == "localize" ? "localising" : "continuing",
+                      cfg.map.initial_x_m, cfg.map.initial_y_m, cfg.map.initial_z_m, cfg.map.initial_yaw_deg);
+  }
+
   void pipeline_thread() {
     setup_thread("pceslam-slam", cfg.pipeline_thread, log.logger());
     const bool live = cfg.source.type == "udp";
     const auto period_guess = std::chrono::milliseconds(100);
+    // Sweeps since the tiles were last handed over: a source that falls silent has its last
+    // tiles saved and published after a second, not only at the next sweeps.
+    std::uint64_t unflushed = 0;
+    auto idle_since = Clock::now();
     while (!stop.load()) {
       drv::GpsFix fix;
       while (driver->next_fix(fix)) {
@@ -207,8 +227,14 @@ struct Daemon::Impl {
       if (!driver->next_sweep(s, period_guess)) {
         if (driver->finished()) break;
         notifier.watchdog();  // idle, not stalled: nothing to keep up with
+        if (odometry && unflushed > 0 && Clock::now() - idle_since > std::chrono::seconds(1)) {
+          odometry->flush_map();
+          unflushed = 0;
+        }
         continue;
       }
+      idle_since = Clock::now();
+      ++unflushed;
       if (faults.stall_after_sweeps > 0 && sweeps.load() >= faults.stall_after_sweeps) {
         log.logger().warn("fault injection: the pipeline thread stalls after {} sweeps", faults.stall_after_sweeps);
         while (!stop.load()) std::this_thread::sleep_for(std::chrono::milliseconds(20));
@@ -216,7 +242,7 @@ struct Daemon::Impl {
       }
       const auto t0 = Clock::now();
       try {
-        if (!odometry) odometry = std::make_unique<pipeline::Odometry>(cfg.pipeline, drv::laser_table(s.model).lasers);
+        if (!odometry) make_odometry(drv::laser_table(s.model).lasers);
         const pipeline::SweepResult r = odometry->process(s);
         tr::PoseSample p;
         p.stamp_ns = r.stamp_ns;
@@ -353,16 +379,86 @@ struct Daemon::Impl {
     publisher_done = true;
   }
 
+  /// Publishes the changed tiles every map.publish_period_s and the cloud of the tiles in RAM
+  /// every map.cloud_period_s, on its own thread: a big tile never delays a pose.
+  void map_thread() {
+    setup_thread("pceslam-map", ThreadConfig{}, log.logger());
+    using Seconds = std::chrono::duration<double>;
+    const auto tile_period = std::chrono::duration_cast<Clock::duration>(Seconds(cfg.map.publish_period_s));
+    const auto cloud_period = std::chrono::duration_cast<Clock::duration>(Seconds(cfg.map.cloud_period_s));
+    auto next_tiles = Clock::now(), next_cloud = Clock::now() + cloud_period;
+    std::uint64_t tiles_published = 0;
+    auto publish_tiles = [&] {
+      // Stored tiles never published go out 200 at a time, so a big map reaches late joiners in steps.
+      for (const auto& t : map->take_for_publishing(200)) {
+        const pipeline::QuantisedTile q = pipeline::quantise(*t, map->info().tile_m);
+        tr::MapTileSample m;
+        m.x = q.key.x;
+        m.y = q.key.y;
+        m.version = q.version;
+        m.stamp_ns = realtime_ns();
+        m.tile_m = q.tile_m;
+        m.quantum_m = pipeline::kTileQuantum_m;
+        m.z_base = q.z_base;
+        m.xyz = q.xyz;
+        m.intensity = q.intensity;
+        try {
+          map_publisher->publish(m);
+          ++tiles_published;
+        } catch (const std::exception& e) {
+          publish_errors.fetch_add(1);
+          log.logger().error("dds: tile ({}, {}): {}", m.x, m.y, e.what());
+        }
+      }
+    };
+    for (;;) {
+      const bool last = map_flushed.load();
+      if (cfg.map.publish_tiles && (last || Clock::now() >= next_tiles)) {
+        publish_tiles();
+        next_tiles = Clock::now() + tile_period;
+      }
+      if (cfg.map.cloud_period_s > 0 && Clock::now() >= next_cloud) {
+        tr::MapCloudSample c;
+        c.stamp_ns = realtime_ns();
+        c.frame_id = cfg.dds.frame_id;
+        for (const auto& t : map->in_ram()) {
+          for (std::size_t i = 0; i < t->size(); ++i) {
+            c.points.push_back({t->points[i].x(), t->points[i].y(), t->points[i].z()});
+            c.intensity.push_back(static_cast<float>(t->intensity[i]));
+          }
+        }
+        try {
+          map_publisher->publish(c);
+        } catch (const std::exception& e) {
+          publish_errors.fetch_add(1);
+          log.logger().error("dds: rt/pceslam/map: {}", e.what());
+        }
+        next_cloud = Clock::now() + cloud_period;
+      }
+      if (last) break;
+      std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    }
+    log.logger().debug("map: {} tile samples published", tiles_published);
+  }
+
   std::string summary() {
     const auto st = status_sample();
     std::string drops;
     for (const auto& d : st.drops) drops += (drops.empty() ? "" : ",") + d.reason + "=" + std::to_string(d.count);
-    char buf[512];
+    char buf[640];
     std::snprintf(buf, sizeof(buf), "%s: %llu sweeps, %.1f sweeps/s, latency p50 %.1f ms p99 %.1f ms, drops %s, gps %s, %s %s %.0f rpm",
                   st.state.c_str(), static_cast<unsigned long long>(st.sweeps), st.sweeps_per_s, st.latency_p50_ms, st.latency_p99_ms,
                   drops.empty() ? "none" : drops.c_str(), st.gps_state.c_str(), st.sensor_model.c_str(), st.return_mode.c_str(),
                   st.rpm);
-    return buf;
+    std::string out = buf;
+    if (map) {
+      const auto ms = map->stats();
+      std::snprintf(buf, sizeof(buf), ", map %zu tiles stored (%zu pending, %llu written, %llu damaged, %.1f MB)", ms.tiles_stored,
+                    ms.tiles_pending, static_cast<unsigned long long>(ms.tiles_written), static_cast<unsigned long long>(ms.tiles_damaged),
+                    static_cast<double>(ms.disk_bytes) * 1e-6);
+      out += buf;
+    }
+    return out;
   }
 };
 
@@ -389,8 +485,8 @@ int Daemon::run() {
     log.error("cannot open the {} source: {}", d.cfg.source.type, e.what());
     return kExitStartFailed;
   }
+  tr::DdsConfig dds;
   try {
-    tr::DdsConfig dds;
     dds.domain_id = d.cfg.dds.domain_id;
     dds.partition = d.cfg.dds.partition;
     dds.network_interface = d.cfg.dds.network_interface;
@@ -409,7 +505,38 @@ int Daemon::run() {
     return kExitStartFailed;
   }
 
+  // The map: a damaged index stops the start (the map is never overwritten by a new one).
+  try {
+    MapServiceConfig mc;
+    mc.directory = d.cfg.map.directory;
+    if (mc.directory.empty()) {
+      if (const char* state = std::getenv("STATE_DIRECTORY"); state != nullptr && *state != '\0') {
+        // systemd's StateDirectory= (the first, when it names several).
+        std::string first(state);
+        first = first.substr(0, first.find(':'));
+        mc.directory = std::filesystem::path(first) / "map";
+      }
+    }
+    mc.read_only = d.cfg.map.mode == "localize";
+    mc.save_period_s = d.cfg.map.save_period_s;
+    mc.publish = d.cfg.map.publish_tiles;
+    mc.info.tile_m = d.cfg.pipeline.mapping.tile_m;
+    mc.info.voxel_m = d.cfg.pipeline.mapping.voxel_m;
+    mc.info.frame = d.cfg.dds.frame_id;
+    if (mc.read_only && mc.directory.empty()) throw std::runtime_error("map.mode is localize but there is no map.directory");
+    d.map = std::make_unique<MapService>(mc, log);
+    if (mc.read_only && !d.map->had_map()) throw std::runtime_error(mc.directory.string() + ": the map is empty, nothing to localise in");
+    d.cfg.pipeline.mapping.update_map = !mc.read_only;
+    if (d.cfg.map.publish_tiles || d.cfg.map.cloud_period_s > 0) d.map_publisher = std::make_unique<tr::MapPublisher>(dds);
+  } catch (const std::exception& e) {
+    log.error("cannot open the map: {}", e.what());
+    d.driver->stop();
+    return kExitStartFailed;
+  }
+
   std::jthread pipeline([&d] { d.pipeline_thread(); });
+  std::jthread map_publisher;
+  if (d.map_publisher) map_publisher = std::jthread([&d] { d.map_thread(); });
   std::jthread publisher([&d] { d.publisher_thread(); });
   d.notifier.ready(d.summary());
   log.info("ready ({} source{})", d.cfg.source.type,
@@ -448,7 +575,12 @@ int Daemon::run() {
   d.stop = true;
   d.driver->stop();
   pipeline.join();
+  // The tiles changed since the last hand-over, then to disk.
+  if (d.odometry) d.odometry->flush_map();
+  d.map_flushed = true;
+  d.map->save_now();
   publisher.join();
+  if (map_publisher.joinable()) map_publisher.join();
   if (!d.cfg.map.save_pcd.empty() && d.odometry) {
     try {
       const auto pts = d.odometry->map_points();
@@ -460,6 +592,7 @@ int Daemon::run() {
   }
   log.info("stopped: {}", d.summary());
   d.odometry.reset();
+  d.map.reset();
   return kExitOk;
 }
 

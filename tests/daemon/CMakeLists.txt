@@ -9,3 +9,7 @@ pceslam_test(test_daemon_shm test_daemon_shm.cpp RESOURCE_LOCK iceoryx)
 target_compile_definitions(test_daemon_shm PRIVATE PCESLAM_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 target_link_libraries(test_daemon_shm PRIVATE pceslam::transport)
 add_dependencies(test_daemon_shm pceslamd pceslam-replay pceslam-echo pceslam-run)
+
+pceslam_test(test_daemon_map test_daemon_map.cpp)
+target_link_libraries(test_daemon_map PRIVATE pceslam::pipeline)
+add_dependencies(test_daemon_map pceslamd pceslam-sim pceslam-echo)

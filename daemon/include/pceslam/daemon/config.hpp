@@ -6,7 +6,7 @@
 /// key, gives a wrong type or an out-of-range value is rejected with a ConfigError naming the
 /// file, the line and the reason. Deployment scripts rely on these keys, which never change:
 /// source.type, source.udp.bind, source.udp.data_port, source.udp.position_port,
-/// source.pcap.path, source.pcap.rate, dds.domain_id.
+/// source.pcap.path, source.pcap.rate, dds.domain_id, map.directory, map.mode.
 #include <cstdint>
 #include <filesystem>
 #include <optional>
@@ -59,6 +59,15 @@ struct SensorConfig {
 };
 
 struct MapConfig {
+  /// The tiled map's directory; empty: systemd's $STATE_DIRECTORY/map when set, else RAM only.
+  std::filesystem::path directory;
+  std::string mode = "map";               ///< map: load the map and extend it; localize: only localise in it
+  double save_period_s = 10.0;            ///< changed tiles are written this often
+  bool publish_tiles = true;              ///< pceslam/map_tile
+  double publish_period_s = 2.0;          ///< changed tiles are published at most this often
+  double cloud_period_s = 0.0;            ///< rt/pceslam/map (PointCloud2 of the tiles in RAM) this often; 0: off
+  /// Where the vehicle starts in a stored map (map frame: x, y, z in m, yaw in degrees).
+  double initial_x_m = 0.0, initial_y_m = 0.0, initial_z_m = 0.0, initial_yaw_deg = 0.0;
   std::filesystem::path save_pcd;         ///< written at shutdown (empty: not saved)
   std::filesystem::path trajectory_tum;   ///< every pose appended as it is published (empty: none)
 };

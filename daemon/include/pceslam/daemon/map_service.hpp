@@ -1,0 +1,90 @@
+#pragma once
+/// The daemon's side of the tiled map: the pipeline's tile backend (tiles that leave RAM and
+/// come back), the map directory on disk written by a thread of its own every save period, and
+/// the tiles to publish over DDS.
+#include <condition_variable>
+#include <cstdint>
+#include <filesystem>
+#include <map>
+#include <memory>
+#include <mutex>
+#include <optional>
+#include <set>
+#include <thread>
+#include <vector>
+
+#include <spdlog/logger.h>
+
+#include "pceslam/pipeline/tile_store.hpp"
+#include "pceslam/pipeline/tiled_map.hpp"
+
+namespace pceslam::daemon {
+
+struct MapServiceConfig {
+  std::filesystem::path directory;  ///< the map directory; empty: the map lives in RAM only
+  bool read_only = false;           ///< localise: the map is read, never written
+  double save_period_s = 10.0;      ///< changed tiles are written this often
+  bool publish = true;              ///< keep the changed tiles for take_for_publishing()
+  pipeline::MapInfo info;           ///< the grid (tile and voxel size) the pipeline uses
+};
+
+class MapService final : public pipeline::TileBackend {
+ public:
+  /// Opens the map directory (creating it unless read-only) and starts the writer. Throws
+  /// std::runtime_error naming the file and the reason when the index is damaged or foreign.
+  MapService(MapServiceConfig config, spdlog::logger& log);
+  /// Saves what is pending, then stops the writer.
+  ~MapService() override;
+  MapService(const MapService&) = delete;
+  MapService& operator=(const MapService&) = delete;
+
+  // pipeline::TileBackend (called from the local map's thread)
+  [[nodiscard]] bool has(pipeline::TileKey key) override;
+  [[nodiscard]] std::optional<pipeline::Tile> fetch(pipeline::TileKey key) override;
+  void changed(std::vector<std::shared_ptr<const pipeline::Tile>> tiles, std::vector<pipeline::TileKey> evicted) override;
+
+  /// Writes every pending tile now and waits for it (shutdown).
+  void save_now();
+  /// Tiles to publish since the last call, the latest version of each: those that changed, then
+  /// stored ones never published (read from disk, at most `max_loaded` per call).
+  [[nodiscard]] std::vector<std::shared_ptr<const pipeline::Tile>> take_for_publishing(std::size_t max_loaded);
+  /// The tiles in the pipeline's RAM as last seen (for the point cloud near the vehicle).
+  [[nodiscard]] std::vector<std::shared_ptr<const pipeline::Tile>> in_ram() const;
+  /// True when the directory held a map at start.
+  [[nodiscard]] bool had_map() const noexcept { return had_map_; }
+  [[nodiscard]] bool persistent() const noexcept { return store_ != nullptr; }
+  [[nodiscard]] const pipeline::MapInfo& info() const noexcept { return config_.info; }
+
+  struct Stats {
+    std::size_t tiles_stored = 0;    ///< named by the index
+    std::size_t tiles_pending = 0;   ///< changed, not yet written
+    std::uint64_t tiles_written = 0;
+    std::uint64_t saves = 0;
+    std::uint64_t save_errors = 0;
+    std::uint64_t tiles_damaged = 0; ///< stored tiles that could not be read (skipped)
+    std::uint64_t disk_bytes = 0;
+  };
+  [[nodiscard]] Stats stats() const;
+
+ private:
+  void writer(std::stop_token stop);
+  bool save_pending();  ///< one save; false when it failed (logged, retried next period)
+
+  MapServiceConfig config_;
+  spdlog::logger& log_;
+  std::unique_ptr<pipeline::TileStore> store_;
+  bool had_map_ = false;
+
+  mutable std::mutex mutex_;  ///< everything below, and store_'s reads and commits
+  std::condition_variable_any cv_;
+  std::map<pipeline::TileKey, std::shared_ptr<const pipeline::Tile>> pending_;    ///< to write
+  std::map<pipeline::TileKey, std::shared_ptr<const pipeline::Tile>> publish_;    ///< to publish
+  std::set<pipeline::TileKey> unpublished_stored_;                                ///< stored, never published
+  std::map<pipeline::TileKey, std::shared_ptr<const pipeline::Tile>> ram_;        ///< in the pipeline's RAM
+  std::set<pipeline::TileKey> damaged_;
+  Stats stats_;
+  std::mutex save_mutex_;  ///< one save at a time (writer thread or save_now)
+  std::jthread writer_;
+};
+
+}  // namespace pceslam::daemon

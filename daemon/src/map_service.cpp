@@ -1,0 +1,164 @@
+#include "pceslam/daemon/map_service.hpp"
+
+#include <chrono>
+
+namespace pceslam::daemon {
+namespace pl = pceslam::pipeline;
+
+MapService::MapService(MapServiceConfig config, spdlog::logger& log) : config_(std::move(config)), log_(log) {
+  if (!config_.directory.empty()) {
+    if (config_.read_only && !std::filesystem::exists(config_.directory / pl::TileStore::kIndexName)) {
+      throw std::runtime_error(config_.directory.string() + ": no map to localise in (no " + pl::TileStore::kIndexName + ")");
+    }
+    store_ = std::make_unique<pl::TileStore>(config_.directory, config_.info, !config_.read_only);
+    config_.info = store_->info();
+    had_map_ = !store_->entries().empty();
+    if (config_.publish) {
+      for (const auto& [k, e] : store_->entries()) unpublished_stored_.insert(k);
+    }
+    stats_.tiles_stored = store_->entries().size();
+    stats_.disk_bytes = store_->disk_bytes();
+    log_.info("map: {} ({} tiles, {:.1f} MB{}{})", config_.directory.string(), stats_.tiles_stored,
+              static_cast<double>(stats_.disk_bytes) / 1e6, config_.read_only ? ", read-only" : "",
+              store_->orphans_removed() > 0 ? ", " + std::to_string(store_->orphans_removed()) + " unfinished files removed" : "");
+  } else {
+    log_.info("map: in RAM only (map.directory empty and no systemd StateDirectory)");
+  }
+  if (store_ && !config_.read_only) writer_ = std::jthread([this](std::stop_token st) { writer(st); });
+}
+
+MapService::~MapService() {
+  writer_.request_stop();
+  cv_.notify_all();
+  if (writer_.joinable()) writer_.join();
+  if (store_ && !config_.read_only) save_now();
+}
+
+bool MapService::has(pl::TileKey key) {
+  const std::lock_guard lock(mutex_);
+  if (pending_.count(key) != 0) return true;
+  return store_ && store_->contains(key) && damaged_.count(key) == 0;
+}
+
+std::optional<pl::Tile> MapService::fetch(pl::TileKey key) {
+  const std::lock_guard lock(mutex_);
+  std::shared_ptr<const pl::Tile> tile;
+  if (const auto it = pending_.find(key); it != pending_.end()) {
+    tile = it->second;  // left RAM and not written yet: the latest version is here
+  } else if (store_ && damaged_.count(key) == 0) {
+    std::string why;
+    auto t = store_->load(key, &why);
+    if (!t) {
+      damaged_.insert(key);
+      ++stats_.tiles_damaged;
+      log_.error("map: tile ({}, {}) skipped: {}", key.x, key.y, why);
+      return std::nullopt;
+    }
+    tile = std::make_shared<const pl::Tile>(std::move(*t));
+  }
+  if (!tile) return std::nullopt;
+  ram_[key] = tile;
+  return *tile;
+}
+
+void MapService::changed(std::vector<std::shared_ptr<const pl::Tile>> tiles, std::vector<pl::TileKey> evicted) {
+  {
+    const std::lock_guard lock(mutex_);
+    for (auto& t : tiles) {
+      if (store_ && !config_.read_only) pending_[t->key] = t;
+      if (config_.publish) publish_[t->key] = t;
+      unpublished_stored_.erase(t->key);
+      ram_[t->key] = t;
+    }
+    for (const auto& k : evicted) ram_.erase(k);
+    stats_.tiles_pending = pending_.size();
+  }
+  cv_.notify_all();
+}
+
+bool MapService::save_pending() {
+  const std::lock_guard one(save_mutex_);
+  std::vector<std::shared_ptr<const pl::Tile>> todo;
+  {
+    const std::lock_guard lock(mutex_);
+    for (const auto& [k, t] : pending_) todo.push_back(t);
+  }
+  if (todo.empty()) return true;
+  try {
+    // The files without the lock (the map thread may load meanwhile), the index with it.
+    const auto written = store_->write_files(todo);
+    const std::lock_guard lock(mutex_);
+    store_->commit(written);
+    for (const auto& t : todo) {
+      const auto it = pending_.find(t->key);
+      if (it != pending_.end() && it->second->version <= t->version) pending_.erase(it);
+    }
+    stats_.tiles_written += written.size();
+    ++stats_.saves;
+    stats_.tiles_pending = pending_.size();
+    stats_.tiles_stored = store_->entries().size();
+    stats_.disk_bytes = store_->disk_bytes();
+    return true;
+  } catch (const std::exception& e) {
+    const std::lock_guard lock(mutex_);
+    ++stats_.save_errors;
+    log_.error("map: saving {} tiles failed, kept for the next try: {}", todo.size(), e.what());
+    return false;
+  }
+}
+
+void MapService::save_now() {
+  if (store_ && !config_.read_only) save_pending();
+}
+
+void MapService::writer(std::stop_token stop) {
+  const auto period = std::chrono::duration<double>(config_.save_period_s);
+  while (!stop.stop_requested()) {
+    {
+      std::unique_lock lock(mutex_);
+      cv_.wait_for(lock, stop, std::chrono::duration_cast<std::chrono::milliseconds>(period), [] { return false; });
+    }
+    if (stop.stop_requested()) break;
+    save_pending();
+  }
+}
+
+std::vector<std::shared_ptr<const pl::Tile>> MapService::take_for_publishing(std::size_t max_loaded) {
+  const std::lock_guard lock(mutex_);
+  std::vector<std::shared_ptr<const pl::Tile>> out;
+  for (auto& [k, t] : publish_) out.push_back(std::move(t));
+  publish_.clear();
+  for (auto it = unpublished_stored_.begin(); it != unpublished_stored_.end() && max_loaded > 0;) {
+    const pl::TileKey k = *it;
+    it = unpublished_stored_.erase(it);
+    --max_loaded;
+    if (damaged_.count(k) != 0) continue;
+    if (const auto r = ram_.find(k); r != ram_.end()) {
+      out.push_back(r->second);
+      continue;
+    }
+    std::string why;
+    if (auto t = store_->load(k, &why)) {
+      out.push_back(std::make_shared<const pl::Tile>(std::move(*t)));
+    } else {
+      damaged_.insert(k);
+      ++stats_.tiles_damaged;
+      log_.error("map: tile ({}, {}) skipped: {}", k.x, k.y, why);
+    }
+  }
+  return out;
+}
+
+std::vector<std::shared_ptr<const pl::Tile>> MapService::in_ram() const {
+  const std::lock_guard lock(mutex_);
+  std::vector<std::shared_ptr<const pl::Tile>> out;
+  for (const auto& [k, t] : ram_) out.push_back(t);
+  return out;
+}
+
+MapService::Stats MapService::stats() const {
+  const std::lock_guard lock(mutex_);
+  return stats_;
+}
+
+}  // namespace pceslam::daemon

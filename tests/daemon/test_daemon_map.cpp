@@ -1,0 +1,159 @@
+// pceslamd's tiled map: it survives SIGKILL at any moment, and it is continued after a restart.
+#include <random>
+#include <regex>
+
+#include "daemon_fixture.hpp"
+#include "pceslam/pipeline/tile_store.hpp"
+
+namespace pl = pceslam::pipeline;
+using namespace pceslam::test::daemon;
+using pceslam::test::Child;
+using pceslam::test::NotifySocket;
+
+namespace {
+
+const std::string kSim = PCESLAM_BINARY_DIR "/tools/sim/pceslam-sim";
+
+/// A simulated drive written by the project's simulator (the test's own data).
+fs::path simulated_drive(const fs::path& dir, double seconds) {
+  const auto r = pceslam::test::run_command(kSim + " --scenario demo --seed 5 --duration " + std::to_string(seconds) +
+                                            " --quiet --out " + dir.string() + " 2>&1");
+  INFO(r.out);
+  REQUIRE(r.status == 0);
+  return dir / "drive.pcap";
+}
+
+/// The map as it is on disk, read-only, with the grid it was written with.
+pl::TileStore open_map(const fs::path& map_dir) {
+  pl::MapInfo any;
+  any.tile_m = 0.0;
+  return pl::TileStore(map_dir, any, false);
+}
+
+/// Every tile the index names reads back (checksum, points inside their tile); the count.
+std::size_t check_consistent(const fs::path& map_dir) {
+  const pl::TileStore store = open_map(map_dir);
+  for (const auto& [key, entry] : store.entries()) {
+    std::string why;
+    INFO("tile " << key.x << " " << key.y);
+    CHECK(store.load(key, &why));
+    CHECK(why.empty());
+  }
+  return store.entries().size();
+}
+
+/// Files a write in progress leaves: temporary files, and tile files the index does not name yet.
+std::size_t unfinished_files(const fs::path& map_dir) {
+  const pl::TileStore store = open_map(map_dir);
+  std::size_t n = fs::exists(map_dir / "index.txt.tmp") ? 1 : 0;
+  if (!fs::exists(map_dir / "tiles")) return n;
+  for (const auto& e : fs::directory_iterator(map_dir / "tiles")) {
+    const std::string rel = "tiles/" + e.path().filename().string();
+    const bool named = std::any_of(store.entries().begin(), store.entries().end(), [&](const auto& kv) { return kv.second.file == rel; });
+    if (!named) ++n;
+  }
+  return n;
+}
+
+}  // namespace
+
+TEST_CASE("pceslamd's map survives SIGKILL at random moments during its writes", "[daemon][integration][map]") {
+  const auto dir = pceslam::test::scratch_dir("daemon-map-crash");
+  const fs::path pcap = simulated_drive(dir / "sim", 20.0);
+  const fs::path map_dir = dir / "map";
+  // Replayed as fast as it runs, in a loop, into 10 m tiles written every 50 ms: a save writes
+  // tens of files, each synced, so many moments are during a write.
+  const auto args = daemon_args({"source.type=pcap", "source.pcap.path=" + pcap.string(), "source.pcap.rate=0", "source.pcap.loop=true",
+                                 "map.directory=" + map_dir.string(), "map.save_period_s=0.05", "map.publish_tiles=false",
+                                 "pipeline.mapping.tile_m=10"});
+  std::mt19937 rng(20261214);
+  std::uniform_int_distribution<int> after_ms(150, 900);
+  const auto deadline = std::chrono::steady_clock::now() + 150s;
+  std::size_t kills = 0, interrupted = 0, tiles = 0;
+  while (kills < 50 && std::chrono::steady_clock::now() < deadline) {
+    NotifySocket notify(dir / "notify.sock");
+    Child d(args, {notify.env()}, dir / "pceslamd.log");
+    std::vector<std::string> seen;
+    const bool ready = wait_ready(notify, seen, 15s);
+    INFO("restart " << kills << ":\n" << d.output());
+    // Every restart loads the map the previous run left (a damaged index would stop it: exit 1).
+    REQUIRE(ready);
+    std::this_thread::sleep_for(std::chrono::milliseconds(after_ms(rng)));
+    d.signal(SIGKILL);
+    REQUIRE(d.wait(5s) == 128 + SIGKILL);
+    ++kills;
+    if (unfinished_files(map_dir) > 0) ++interrupted;
+    const std::size_t now = check_consistent(map_dir);
+    CHECK(now >= tiles);  // a map only grows: no kill takes a tile away
+    tiles = now;
+  }
+  INFO("kills " << kills << ", during a write " << interrupted << ", tiles " << tiles);
+  CHECK(kills >= 50);
+  CHECK(interrupted >= 5);  // kills did land in the middle of writes
+  CHECK(tiles > 4);
+
+  // A clean run after all that: it loads the map, continues it, and stops cleanly.
+  NotifySocket notify(dir / "notify.sock");
+  Child d(args, {notify.env()}, dir / "pceslamd.log");
+  std::vector<std::string> seen;
+  REQUIRE(wait_ready(notify, seen, 15s));
+  std::this_thread::sleep_for(1s);
+  d.signal(SIGTERM);
+  CHECK(d.wait(5s) == 0);
+  const std::string log = d.output();
+  INFO(log);
+  CHECK(std::regex_search(log, std::regex(R"(map: .* \(\d+ tiles)")));
+  CHECK(log.find("continuing from") != std::string::npos);
+  CHECK(unfinished_files(map_dir) == 0);
+  CHECK(check_consistent(map_dir) >= tiles);
+}
+
+TEST_CASE("a subscriber that joins after pceslamd has mapped receives every tile, as stored", "[daemon][integration][map][e2e]") {
+  const auto dir = pceslam::test::scratch_dir("daemon-map-late-joiner");
+  const fs::path pcap = simulated_drive(dir / "sim", 15.0);
+  const fs::path map_dir = dir / "map";
+  const std::uint16_t data = free_udp_port(), position = free_udp_port();
+  NotifySocket notify(dir / "notify.sock");
+  Child d(daemon_args({"source.udp.bind=127.0.0.1", "source.udp.data_port=" + std::to_string(data),
+                       "source.udp.position_port=" + std::to_string(position), "map.directory=" + map_dir.string(),
+                       "map.save_period_s=0.2", "map.publish_period_s=0.2"}),
+          {notify.env()}, dir / "pceslamd.log");
+  std::vector<std::string> seen;
+  REQUIRE(wait_ready(notify, seen, 15s));
+  const auto replay = pceslam::test::run_command(kReplay + " " + pcap.string() + " --to 127.0.0.1 --data-port " + std::to_string(data) +
+                                                 " --position-port " + std::to_string(position) + " --rate 3 2>&1");
+  REQUIRE(replay.status == 0);
+  // The source falls silent: after a second the last tiles are handed over, saved and published.
+  std::this_thread::sleep_for(2500ms);
+  const pl::TileStore stored = open_map(map_dir);
+  const std::size_t n = stored.entries().size();
+  INFO(d.output());
+  REQUIRE(n > 4);
+  const fs::path got = dir / "echo-pcd";
+  fs::create_directories(got);
+  const auto echo = pceslam::test::run_command(kEcho + " --domain " + domain() + " --interface lo --topic map_tile --count " +
+                                               std::to_string(n) + " --timeout 20 --pcd " + got.string() + " 2>&1");
+  INFO(echo.out);
+  REQUIRE(echo.status == 0);
+  std::size_t files = 0;
+  for (const auto& [key, entry] : stored.entries()) {
+    INFO("tile " << key.x << " " << key.y << " version " << entry.version);
+    // Its line names the stored version, its points are the stored ones to within half a centimetre.
+    CHECK(echo.out.find("tile=" + std::to_string(key.x) + "," + std::to_string(key.y) + " version=" + std::to_string(entry.version) + " ") !=
+          std::string::npos);
+    const auto mine = stored.load(key);
+    REQUIRE(mine);
+    const fs::path f = got / ("tile_" + std::to_string(key.x) + "_" + std::to_string(key.y) + ".pcd");
+    REQUIRE(fs::exists(f));
+    const pl::Tile theirs = pl::read_tile_pcd(f);
+    REQUIRE(theirs.size() == mine->size());
+    float worst = 0;
+    for (std::size_t i = 0; i < mine->size(); ++i) worst = std::max(worst, (theirs.points[i] - mine->points[i]).cwiseAbs().maxCoeff());
+    CHECK(worst <= 0.0051F);
+    CHECK(theirs.intensity == mine->intensity);
+    ++files;
+  }
+  CHECK(files == n);
+  d.signal(SIGTERM);
+  CHECK(d.wait(5s) == 0);
+}

@@ -1,0 +1,143 @@
+// pceslam-map: what is in a map directory, whether it is sound, and the whole map as one cloud
+// or a top-down picture.
+#include <CLI/CLI.hpp>
+#include <unistd.h>
+
+#include <chrono>
+#include <cstdio>
+#include <iostream>
+
+#include "pceslam/eval/trajectory.hpp"
+#include "pceslam/pipeline/tile_store.hpp"
+#include "render.hpp"
+
+namespace fs = std::filesystem;
+namespace pl = pceslam::pipeline;
+using Clock = std::chrono::steady_clock;
+
+namespace {
+
+/// The map directory: DIR itself, or DIR/map (pceslamd's default under a state directory).
+fs::path map_directory(const fs::path& dir) {
+  if (!fs::exists(dir / pl::TileStore::kIndexName) && fs::exists(dir / "map" / pl::TileStore::kIndexName)) return dir / "map";
+  if (!fs::exists(dir / pl::TileStore::kIndexName)) throw std::runtime_error(dir.string() + ": no map here (no index.txt)");
+  return dir;
+}
+
+/// The store, opened read-only with the grid it was written with.
+pl::TileStore open_store(const fs::path& dir) {
+  pl::MapInfo any;
+  any.tile_m = 0.0;
+  return pl::TileStore(dir, any, false);
+}
+
+struct Loaded {
+  std::vector<Eigen::Vector3f> points;
+  std::vector<std::uint8_t> intensity;
+  std::size_t tiles = 0, damaged = 0;
+};
+
+/// Every tile, with a progress line (rate and ETA) on a terminal; damaged ones reported, skipped.
+Loaded load_all(const pl::TileStore& store, bool quiet) {
+  Loaded out;
+  const bool tty = isatty(STDERR_FILENO) != 0;
+  const auto t0 = Clock::now();
+  const std::size_t total = store.entries().size();
+  for (const auto& [key, entry] : store.entries()) {
+    std::string why;
+    if (auto t = store.load(key, &why)) {
+      out.points.insert(out.points.end(), t->points.begin(), t->points.end());
+      out.intensity.insert(out.intensity.end(), t->intensity.begin(), t->intensity.end());
+      ++out.tiles;
+    } else {
+      ++out.damaged;
+      std::fprintf(stderr, "%spceslam-map: tile (%d, %d) skipped: %s\n", tty ? "\r" : "", key.x, key.y, why.c_str());
+    }
+    const std::size_t done = out.tiles + out.damaged;
+    if (!quiet && tty && (done % 20 == 0 || done == total)) {
+      const double s = std::chrono::duration<double>(Clock::now() - t0).count();
+      const double rate = static_cast<double>(done) / std::max(s, 1e-9);
+      std::fprintf(stderr, "\rtile %zu / %zu  %.0f tiles/s  ETA %.0f s   ", done, total, rate, static_cast<double>(total - done) / rate);
+    }
+  }
+  if (!quiet && tty) std::fputc('\n', stderr);
+  return out;
+}
+
+void print_info(const pl::TileStore& store, const Loaded& l) {
+  const auto& info = store.info();
+  std::printf("directory=%s\ntile_m=%g\nvoxel_m=%g\nframe=%s\n", store.directory().c_str(), info.tile_m, info.voxel_m, info.frame.c_str());
+  if (info.geodetic) std::printf("origin_lat_deg=%.9f\norigin_lon_deg=%.9f\norigin_alt_m=%.3f\n", info.origin_lat_deg, info.origin_lon_deg, info.origin_alt_m);
+  std::printf("tiles=%zu\ntiles_damaged=%zu\npoints=%zu\ndisk_bytes=%llu\n", l.tiles, l.damaged, l.points.size(),
+              static_cast<unsigned long long>(store.disk_bytes()));
+  if (!store.entries().empty()) {
+    const auto lo = store.entries().begin()->first;
+    int min_y = lo.y, max_y = lo.y, max_x = lo.x;
+    for (const auto& [k, e] : store.entries()) {
+      min_y = std::min(min_y, k.y);
+      max_y = std::max(max_y, k.y);
+      max_x = std::max(max_x, k.x);
+    }
+    std::printf("extent_m=%g %g %g %g\n", lo.x * info.tile_m, min_y * info.tile_m, (max_x + 1) * info.tile_m, (max_y + 1) * info.tile_m);
+  }
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  CLI::App app{"pceslam-map: a map directory written by pceslamd (index.txt and tiles/)"};
+  app.require_subcommand(1);
+  std::string dir, pcd, png, trajectory, colour = "height";
+  double resolution = 0.0;
+  bool quiet = false;
+  auto* info = app.add_subcommand("info", "the map's grid, origin, tile and point counts, size on disk (key=value lines)");
+  info->add_option("STATE_DIR", dir, "the map directory (or a state directory holding map/)")->required();
+  auto* check = app.add_subcommand("check", "reads every tile; exit 1 when any is damaged or foreign");
+  check->add_option("STATE_DIR", dir, "the map directory (or a state directory holding map/)")->required();
+  auto* exp = app.add_subcommand("export", "the whole map as one PCD, or a top-down PNG");
+  exp->add_option("STATE_DIR", dir, "the map directory (or a state directory holding map/)")->required();
+  exp->add_option("--pcd", pcd, "write every point (x y z intensity) to this binary PCD");
+  exp->add_option("--png", png, "write a top-down image to this PNG");
+  exp->add_option("--trajectory", trajectory, "with --png: draw this trajectory (TUM or KITTI) on it")->check(CLI::ExistingFile);
+  exp->add_option("--colour", colour, "with --png: height (of the highest point per pixel) or intensity (mean)")
+      ->check(CLI::IsMember({"height", "intensity"}))
+      ->capture_default_str();
+  exp->add_option("--resolution", resolution, "with --png: metres per pixel (default: the map's voxel, at most 4000 pixels across)")
+      ->check(CLI::PositiveNumber);
+  for (auto* c : {info, check, exp}) c->add_flag("--quiet", quiet, "no progress line");
+  CLI11_PARSE(app, argc, argv);
+  if (exp->parsed() && pcd.empty() && png.empty()) {
+    std::cerr << "pceslam-map export: give --pcd FILE and/or --png FILE\n";
+    return 2;
+  }
+  try {
+    const pl::TileStore store = open_store(map_directory(dir));
+    const Loaded all = load_all(store, quiet);
+    if (info->parsed() || check->parsed()) print_info(store, all);
+    if (check->parsed()) return all.damaged == 0 ? 0 : 1;
+    if (!pcd.empty()) {
+      pl::Tile cloud;
+      cloud.points = all.points;
+      cloud.intensity = all.intensity;
+      pl::write_tile_pcd(pcd, cloud);
+      std::printf("pcd=%s\npoints=%zu\n", pcd.c_str(), cloud.size());
+    }
+    if (!png.empty()) {
+      std::vector<Eigen::Vector3d> traj;
+      if (!trajectory.empty()) {
+        for (const auto& s : pceslam::eval::read_trajectory(trajectory)) traj.push_back(s.pose.translation());
+      }
+      pceslam::mapcli::RenderOptions ro;
+      ro.colour = colour;
+      // One pixel per map voxel by default (finer leaves gaps between the points), at most 4000 wide.
+      ro.metres_per_pixel = resolution > 0 ? resolution : store.info().voxel_m;
+      const auto st = pceslam::mapcli::render_png(png, all.points, all.intensity, traj, ro);
+      std::printf("png=%s\nwidth=%d\nheight=%d\nmetres_per_pixel=%.3f\ncells=%zu\n", png.c_str(), st.width, st.height, st.metres_per_pixel,
+                  st.cells);
+    }
+    return all.damaged == 0 ? 0 : 1;
+  } catch (const std::exception& e) {
+    std::cerr << "pceslam-map: " << e.what() << "\n";
+    return 1;
+  }
+}
