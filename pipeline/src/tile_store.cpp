@@ -142,7 +142,8 @@ TileStore::TileStore(fs::path dir, const MapInfo& expected, bool create) : dir_(
       }
       if (f.fail()) index_error(index, n, "malformed \"" + word + "\" line");
     }
-    if (std::abs(found.tile_m - expected.tile_m) > 1e-9 || std::abs(found.voxel_m - expected.voxel_m) > 1e-9) {
+    const bool any_grid = expected.tile_m <= 0.0;
+    if (!any_grid && (std::abs(found.tile_m - expected.tile_m) > 1e-9 || std::abs(found.voxel_m - expected.voxel_m) > 1e-9)) {
       index_error(index, 2, "map has tile_m " + std::to_string(found.tile_m) + " and voxel_m " + std::to_string(found.voxel_m) +
                                 ", configured " + std::to_string(expected.tile_m) + " and " + std::to_string(expected.voxel_m));
     }

@@ -49,7 +49,8 @@ struct TileEntry {
 class TileStore {
  public:
   /// Opens (creating the directory when `create`) the map in `dir`. `expected` is the grid the
-  /// caller uses: a map with another tile size or voxel is refused. Throws std::runtime_error
+  /// caller uses: a map with another tile size or voxel is refused (tile_m <= 0: any grid, the
+  /// map's own; for tools that read maps). Throws std::runtime_error
   /// naming the file, the line and the reason when the index is damaged or foreign.
   TileStore(std::filesystem::path dir, const MapInfo& expected, bool create);
 
