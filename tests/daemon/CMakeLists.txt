@@ -11,5 +11,5 @@ target_link_libraries(test_daemon_shm PRIVATE pceslam::transport)
 add_dependencies(test_daemon_shm pceslamd pceslam-replay pceslam-echo pceslam-run)
 
 pceslam_test(test_daemon_map test_daemon_map.cpp)
-target_link_libraries(test_daemon_map PRIVATE pceslam::pipeline)
+target_link_libraries(test_daemon_map PRIVATE pceslam::pipeline pceslam::eval)
 add_dependencies(test_daemon_map pceslamd pceslam-sim pceslam-echo)

@@ -1,8 +1,10 @@
 // pceslamd's tiled map: it survives SIGKILL at any moment, and it is continued after a restart.
+#include <map>
 #include <random>
 #include <regex>
 
 #include "daemon_fixture.hpp"
+#include "pceslam/eval/trajectory.hpp"
 #include "pceslam/pipeline/tile_store.hpp"
 
 namespace pl = pceslam::pipeline;
@@ -14,9 +16,11 @@ namespace {
 
 const std::string kSim = PCESLAM_BINARY_DIR "/tools/sim/pceslam-sim";
 
-/// A simulated drive written by the project's simulator (the test's own data).
-fs::path simulated_drive(const fs::path& dir, double seconds) {
-  const auto r = pceslam::test::run_command(kSim + " --scenario demo --seed 5 --duration " + std::to_string(seconds) +
+/// A simulated drive written by the project's simulator (the test's own data): `seed` draws the
+/// noise and the traffic, `world_seed` the streets.
+fs::path simulated_drive(const fs::path& dir, double seconds, int seed = 5, int world_seed = 0) {
+  const auto r = pceslam::test::run_command(kSim + " --scenario demo --seed " + std::to_string(seed) + " --world-seed " +
+                                            std::to_string(world_seed) + " --duration " + std::to_string(seconds) +
                                             " --quiet --out " + dir.string() + " 2>&1");
   INFO(r.out);
   REQUIRE(r.status == 0);
@@ -156,4 +160,96 @@ TEST_CASE("a subscriber that joins after pceslamd has mapped receives every tile
   CHECK(files == n);
   d.signal(SIGTERM);
   CHECK(d.wait(5s) == 0);
+}
+
+namespace {
+
+/// The SHA-256 of every file under `dir`, by relative path.
+std::map<std::string, std::string> file_hashes(const fs::path& dir) {
+  std::map<std::string, std::string> out;
+  for (const auto& e : fs::recursive_directory_iterator(dir)) {
+    if (e.is_regular_file()) out[fs::relative(e.path(), dir).string()] = pceslam::test::sha256_file(e.path());
+  }
+  return out;
+}
+
+/// pceslamd on a capture (as fast as it runs) until the capture ends; its exit status.
+int run_daemon_on(const fs::path& pcap, const fs::path& map_dir, const fs::path& tum, const std::vector<std::string>& extra,
+                  const fs::path& log) {
+  std::vector<std::string> sets{"source.type=pcap", "source.pcap.path=" + pcap.string(), "source.pcap.rate=0",
+                                "map.directory=" + map_dir.string(), "map.trajectory_tum=" + tum.string()};
+  sets.insert(sets.end(), extra.begin(), extra.end());
+  Child d(daemon_args(sets), log);
+  const int status = d.wait(120s).value_or(-1);
+  INFO(d.output());
+  CHECK(status == 0);
+  return status;
+}
+
+}  // namespace
+
+TEST_CASE("pceslamd localises in the map of an earlier pass without changing it", "[daemon][integration][map][localize]") {
+  namespace ev = pceslam::eval;
+  const auto dir = pceslam::test::scratch_dir("daemon-map-localize");
+  // The same streets twice (world seed 7), each pass with its own noise and traffic.
+  const fs::path first = simulated_drive(dir / "pass1", 30.0, 11, 7);
+  const fs::path second = simulated_drive(dir / "pass2", 30.0, 12, 7);
+  const fs::path map_dir = dir / "map";
+  REQUIRE(run_daemon_on(first, map_dir, dir / "pass1.tum", {}, dir / "pass1.log") == 0);
+  const auto before = file_hashes(map_dir);
+  REQUIRE(before.size() > 5);
+
+  REQUIRE(run_daemon_on(second, map_dir, dir / "pass2.tum", {"map.mode=localize"}, dir / "pass2.log") == 0);
+  CHECK(file_hashes(map_dir) == before);  // localising never writes the map
+
+  // The map frame is the first pass's sensor at its first pose: ground truth into it, no fitting.
+  const ev::Trajectory gt1 = ev::read_trajectory(dir / "pass1" / "groundtruth.tum");
+  const ev::Trajectory gt2 = ev::read_trajectory(dir / "pass2" / "groundtruth.tum");
+  const ev::Trajectory est1 = ev::read_trajectory(dir / "pass1.tum");
+  const ev::Trajectory est2 = ev::read_trajectory(dir / "pass2.tum");
+  REQUIRE(est1.size() > 250);
+  REQUIRE(est2.size() > 250);
+  const auto origin = ev::interpolate(gt1, est1.front().t);
+  REQUIRE(origin);
+  const Eigen::Isometry3d T_map_world = origin->inverse();
+  struct Error {
+    double rmse = 0.0, worst = 0.0;
+    std::size_t n = 0;
+  };
+  auto error = [&](const ev::Trajectory& est, const ev::Trajectory& gt) {
+    Error e;
+    double sum2 = 0.0;
+    for (const auto& s : est) {
+      const auto truth = ev::interpolate(gt, s.t);
+      if (!truth) continue;
+      const double d = (s.pose.translation() - (T_map_world * *truth).translation()).norm();
+      sum2 += d * d;
+      e.worst = std::max(e.worst, d);
+      ++e.n;
+    }
+    e.rmse = std::sqrt(sum2 / static_cast<double>(std::max<std::size_t>(1, e.n)));
+    return e;
+  };
+  const Error mapping = error(est1, gt1), localising = error(est2, gt2);
+  REQUIRE(localising.n + 5 >= est2.size());
+  // The two passes drive the same route on the same timetable: at each time, where the second
+  // pass was localised against where the first pass put itself in the map.
+  double agree2 = 0.0;
+  std::size_t agree_n = 0;
+  for (const auto& s : est2) {
+    const auto in_map = ev::interpolate(est1, s.t);
+    if (!in_map) continue;
+    agree2 += (s.pose.translation() - in_map->translation()).squaredNorm();
+    ++agree_n;
+  }
+  const double agree = std::sqrt(agree2 / static_cast<double>(std::max<std::size_t>(1, agree_n)));
+  const ev::Metrics m = ev::evaluate(ev::associate(est2, gt2, false));
+  INFO("localisation: ATE " << m.ate_rmse_m << " m (aligned, as pceslam-eval), " << localising.rmse << " m in the map frame (worst "
+                            << localising.worst << "), the mapping pass " << mapping.rmse << " m (worst " << mapping.worst
+                            << "); the two passes agree to " << agree << " m over " << agree_n << " poses");
+  CHECK(m.ate_rmse_m <= 0.10);
+  // In the map frame it is as good as the map, and where the map says the first pass was.
+  CHECK(localising.rmse <= mapping.rmse + 0.02);
+  CHECK(agree <= 0.05);
+  CHECK(agree_n + 5 >= est2.size());
 }
