@@ -145,6 +145,10 @@ map:
   initial_z_m: 0
   # ... heading (about z, counter-clockwise from x), degrees (real [-360, 360])
   initial_yaw_deg: 0
+  # > 0: the first sweep searches the map this far around the initial position, m (2 m grid) (real [0, 100])
+  initial_search_radius_m: 0
+  # > 0: ... and this far either way around the initial heading, degrees (15 degree steps; 180: all) (real [0, 180])
+  initial_search_yaw_deg: 0
   # the map's points written here (binary PCD) at shutdown; empty: not saved (path)
   save_pcd: ""
   # every published pose appended here (TUM format); empty: none (path)

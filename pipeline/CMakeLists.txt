@@ -9,7 +9,8 @@ add_library(pceslam_pipeline STATIC
   src/tiled_map.cpp
   src/tiles.cpp
   src/odometry.cpp
-  src/registration.cpp)
+  src/registration.cpp
+  src/relocalise.cpp)
 add_library(pceslam::pipeline ALIAS pceslam_pipeline)
 target_include_directories(pceslam_pipeline PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_link_libraries(pceslam_pipeline PUBLIC pceslam::drivers Eigen3::Eigen TBB::tbb Threads::Threads)

@@ -197,6 +197,10 @@ const std::vector<Entry>& table() {
     real("map.initial_z_m", -1e5, 1e5, "... z, m", [](DaemonConfig& c) -> double& { return c.map.initial_z_m; });
     real("map.initial_yaw_deg", -360.0, 360.0, "... heading (about z, counter-clockwise from x), degrees",
          [](DaemonConfig& c) -> double& { return c.map.initial_yaw_deg; });
+    real("map.initial_search_radius_m", 0.0, 100.0, "> 0: the first sweep searches the map this far around the initial position, m (2 m grid)",
+         [](DaemonConfig& c) -> double& { return c.map.initial_search_radius_m; });
+    real("map.initial_search_yaw_deg", 0.0, 180.0, "> 0: ... and this far either way around the initial heading, degrees (15 degree steps; 180: all)",
+         [](DaemonConfig& c) -> double& { return c.map.initial_search_yaw_deg; });
     path("map.save_pcd", "the map's points written here (binary PCD) at shutdown; empty: not saved",
          [](DaemonConfig& c) -> std::filesystem::path& { return c.map.save_pcd; });
     path("map.trajectory_tum", "every published pose appended here (TUM format); empty: none",

@@ -203,9 +203,16 @@ struct Daemon::Impl {
     pipeline::Pose start = pipeline::Pose::Identity();
     start.linear() = Eigen::AngleAxisd(cfg.map.initial_yaw_deg * M_PI / 180.0, Eigen::Vector3d::UnitZ()).toRotationMatrix();
     start.translation() = Eigen::Vector3d(cfg.map.initial_x_m, cfg.map.initial_y_m, cfg.map.initial_z_m);
-    odometry->start_at(start);
-    log.logger().info("map: {} from ({:.2f}, {:.2f}, {:.2f}) m, heading {:.1f} deg", cfg.map.mode == "localize" ? "localising" : "continuing",
-                      cfg.map.initial_x_m, cfg.map.initial_y_m, cfg.map.initial_z_m, cfg.map.initial_yaw_deg);
+    std::optional<pipeline::PoseSearch> search;
+    if (cfg.map.initial_search_radius_m > 0 || cfg.map.initial_search_yaw_deg > 0) {
+      search = pipeline::PoseSearch{};
+      search->radius_m = cfg.map.initial_search_radius_m;
+      search->yaw_range_deg = cfg.map.initial_search_yaw_deg;
+    }
+    odometry->start_at(start, search);
+    log.logger().info("map: {} from ({:.2f}, {:.2f}, {:.2f}) m, heading {:.1f} deg{}", cfg.map.mode == "localize" ? "localising" : "continuing",
+                      cfg.map.initial_x_m, cfg.map.initial_y_m, cfg.map.initial_z_m, cfg.map.initial_yaw_deg,
+                      search ? fmt::format(", searching {:.1f} m and {:.0f} deg around it", search->radius_m, search->yaw_range_deg) : "");
   }
 
   void pipeline_thread() {
@@ -244,6 +251,12 @@ struct Daemon::Impl {
       try {
         if (!odometry) make_odometry(drv::laser_table(s.model).lasers);
         const pipeline::SweepResult r = odometry->process(s);
+        if (r.searched > 0) {
+          const Eigen::Vector3d at = r.pose.translation();
+          const double yaw = std::atan2(r.pose.linear()(1, 0), r.pose.linear()(0, 0)) * 180.0 / M_PI;
+          log.logger().info("map: found at ({:.2f}, {:.2f}, {:.2f}) m, heading {:.1f} deg, among {} candidates ({} points paired)", at.x(),
+                            at.y(), at.z(), yaw, r.searched, r.icp.correspondences);
+        }
         tr::PoseSample p;
         p.stamp_ns = r.stamp_ns;
         p.sweep = r.index;

@@ -51,11 +51,12 @@ Pose normalised(const Pose& p) {
 Odometry::Odometry(const PipelineConfig& config, std::size_t rings, TileBackend* tiles)
     : config_(config), rings_(rings), map_(std::make_unique<LocalMap>(config.mapping, tiles)) {}
 
-void Odometry::start_at(const Pose& T_world_sensor) {
+void Odometry::start_at(const Pose& T_world_sensor, const std::optional<PoseSearch>& search) {
   if (count_ > 0) throw std::logic_error("Odometry::start_at after the first sweep");
   pose_ = normalised(T_world_sensor);
   map_->seed(pose_.translation());
   seeded_ = true;
+  search_ = search;
 }
 
 Odometry::~Odometry() = default;
@@ -150,7 +151,7 @@ SweepResult Odometry::process(const drivers::Sweep& sweep) {
   res.ms.deskew = ms_since(t0);
 
   // 4. Sweep-to-map: wait for the local map searched since the last sweep, then ICP.
-  const Pose prediction = pose_ * motion;
+  Pose prediction = pose_ * motion;
   res.prediction_motion = motion;
   t0 = Clock::now();
   double waited = 0.0;
@@ -176,6 +177,13 @@ SweepResult Odometry::process(const drivers::Sweep& sweep) {
       src_raw.push_back(raw[i]);
       src_times.push_back(times[i]);
     }
+  }
+  if (snap && snap->size() >= 50 && search_ && registrations_ == 0) {
+    // Starting in a stored map from a rough pose: search around it; the sweep starts there too
+    // (the first sweep is taken as still: no motion to deskew with).
+    const PoseSearchResult found = search_pose(src, *snap, prediction, *search_, config_.mapping);
+    res.searched = found.candidates;
+    if (found.best.correspondences >= 30 && found.best.pose.matrix().allFinite()) prediction = pose_ = normalised(found.best.pose);
   }
   if (snap && snap->size() >= 50) {
     // Continuous deskew: the points re-deskewed with the motion to the current estimate at every

@@ -230,26 +230,39 @@ TEST_CASE("pceslamd localises in the map of an earlier pass without changing it"
     e.rmse = std::sqrt(sum2 / static_cast<double>(std::max<std::size_t>(1, e.n)));
     return e;
   };
-  const Error mapping = error(est1, gt1), localising = error(est2, gt2);
-  REQUIRE(localising.n + 5 >= est2.size());
-  // The two passes drive the same route on the same timetable: at each time, where the second
-  // pass was localised against where the first pass put itself in the map.
-  double agree2 = 0.0;
-  std::size_t agree_n = 0;
-  for (const auto& s : est2) {
-    const auto in_map = ev::interpolate(est1, s.t);
-    if (!in_map) continue;
-    agree2 += (s.pose.translation() - in_map->translation()).squaredNorm();
-    ++agree_n;
-  }
-  const double agree = std::sqrt(agree2 / static_cast<double>(std::max<std::size_t>(1, agree_n)));
-  const ev::Metrics m = ev::evaluate(ev::associate(est2, gt2, false));
-  INFO("localisation: ATE " << m.ate_rmse_m << " m (aligned, as pceslam-eval), " << localising.rmse << " m in the map frame (worst "
-                            << localising.worst << "), the mapping pass " << mapping.rmse << " m (worst " << mapping.worst
-                            << "); the two passes agree to " << agree << " m over " << agree_n << " poses");
-  CHECK(m.ate_rmse_m <= 0.10);
-  // In the map frame it is as good as the map, and where the map says the first pass was.
-  CHECK(localising.rmse <= mapping.rmse + 0.02);
-  CHECK(agree <= 0.05);
-  CHECK(agree_n + 5 >= est2.size());
+  const Error mapping = error(est1, gt1);
+  auto check_localised = [&](const ev::Trajectory& est) {
+    const Error localising = error(est, gt2);
+    REQUIRE(localising.n + 5 >= est.size());
+    // The two passes drive the same route on the same timetable: at each time, where the second
+    // pass was localised against where the first pass put itself in the map.
+    double agree2 = 0.0;
+    std::size_t agree_n = 0;
+    for (const auto& s : est) {
+      const auto in_map = ev::interpolate(est1, s.t);
+      if (!in_map) continue;
+      agree2 += (s.pose.translation() - in_map->translation()).squaredNorm();
+      ++agree_n;
+    }
+    const double agree = std::sqrt(agree2 / static_cast<double>(std::max<std::size_t>(1, agree_n)));
+    const ev::Metrics m = ev::evaluate(ev::associate(est, gt2, false));
+    INFO("localisation: ATE " << m.ate_rmse_m << " m (aligned, as pceslam-eval), " << localising.rmse << " m in the map frame (worst "
+                              << localising.worst << "), the mapping pass " << mapping.rmse << " m (worst " << mapping.worst
+                              << "); the two passes agree to " << agree << " m over " << agree_n << " poses");
+    CHECK(m.ate_rmse_m <= 0.10);
+    // In the map frame it is as good as the map, and where the map says the first pass was.
+    CHECK(localising.rmse <= mapping.rmse + 0.02);
+    CHECK(agree <= 0.05);
+    CHECK(agree_n + 5 >= est.size());
+  };
+  // From the pose given in the configuration (the map's origin, where both passes start).
+  check_localised(est2);
+  // From a rough pose 3.6 m and 40 degrees off, found by searching the map around it: a grid
+  // of positions and headings, the best refined.
+  REQUIRE(run_daemon_on(second, map_dir, dir / "pass2-search.tum",
+                        {"map.mode=localize", "map.initial_x_m=3", "map.initial_y_m=-2", "map.initial_yaw_deg=40",
+                         "map.initial_search_radius_m=5", "map.initial_search_yaw_deg=60"},
+                        dir / "pass2-search.log") == 0);
+  CHECK(file_hashes(map_dir) == before);
+  check_localised(ev::read_trajectory(dir / "pass2-search.tum"));
 }

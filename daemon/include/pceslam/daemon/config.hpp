@@ -68,6 +68,8 @@ struct MapConfig {
   double cloud_period_s = 0.0;            ///< rt/pceslam/map (PointCloud2 of the tiles in RAM) this often; 0: off
   /// Where the vehicle starts in a stored map (map frame: x, y, z in m, yaw in degrees).
   double initial_x_m = 0.0, initial_y_m = 0.0, initial_z_m = 0.0, initial_yaw_deg = 0.0;
+  double initial_search_radius_m = 0.0;  ///< > 0: the first sweep searches this far around the initial position
+  double initial_search_yaw_deg = 0.0;   ///< > 0: ... and this far either way around the initial heading (180: all)
   std::filesystem::path save_pcd;         ///< written at shutdown (empty: not saved)
   std::filesystem::path trajectory_tum;   ///< every pose appended as it is published (empty: none)
 };

@@ -12,6 +12,7 @@
 #include "pceslam/pipeline/geometry.hpp"
 #include "pceslam/pipeline/local_map.hpp"
 #include "pceslam/pipeline/registration.hpp"
+#include "pceslam/pipeline/relocalise.hpp"
 
 namespace pceslam::pipeline {
 
@@ -33,6 +34,7 @@ struct SweepResult {
   int s2s_degenerate = 0;
   Pose prediction_motion = Pose::Identity();  ///< the motion ICP started from (sweep-to-sweep, or constant velocity)
   bool registered = false;        ///< ICP ran against a map (false for the first sweep)
+  std::size_t searched = 0;       ///< candidates tried by the initial pose search (first sweep only)
   StageTimes ms;
 };
 
@@ -46,9 +48,10 @@ class Odometry {
   Odometry& operator=(const Odometry&) = delete;
 
   /// Before the first sweep: starts at `T_world_sensor` in the stored map (its tiles around it
-  /// are loaded), so that the first sweep registers against it. Without it the first sweep
-  /// starts the map at the identity.
-  void start_at(const Pose& T_world_sensor);
+  /// are loaded), so that the first sweep registers against it; with `search`, the first sweep
+  /// searches for itself around that pose (search_pose()). Without it the first sweep starts
+  /// the map at the identity.
+  void start_at(const Pose& T_world_sensor, const std::optional<PoseSearch>& search = std::nullopt);
   SweepResult process(const drivers::Sweep& sweep);
   /// Hands every changed tile to the backend (for shutdown; waits for the map thread).
   void flush_map() { map_->flush(); }
@@ -65,6 +68,7 @@ class Odometry {
   Pose velocity_ = Pose::Identity();  ///< last sweep's motion: the constant-velocity prediction
   std::uint64_t count_ = 0;
   bool seeded_ = false;
+  std::optional<PoseSearch> search_;
   std::uint64_t registrations_ = 0;
   double prediction_dev2_ = 0.0;  ///< running mean square of the prediction's error (m^2)
 };
