@@ -71,3 +71,7 @@ target_link_libraries(test_pipeline_accuracy PRIVATE pceslam::pipeline pceslam::
 add_subdirectory(transport)
 add_subdirectory(daemon)
 add_subdirectory(replay)
+
+pceslam_test(test_map_cli map/test_map_cli.cpp)
+target_link_libraries(test_map_cli PRIVATE pceslam::pipeline)
+add_dependencies(test_map_cli pceslam-map)
