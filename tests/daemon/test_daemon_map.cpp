@@ -120,7 +120,7 @@ TEST_CASE("a subscriber that joins after pceslamd has mapped receives every tile
   NotifySocket notify(dir / "notify.sock");
   Child d(daemon_args({"source.udp.bind=127.0.0.1", "source.udp.data_port=" + std::to_string(data),
                        "source.udp.position_port=" + std::to_string(position), "map.directory=" + map_dir.string(),
-                       "map.save_period_s=0.2", "map.publish_period_s=0.2"}),
+                       "map.save_period_s=0.2", "map.publish_period_s=0.2", "map.cloud_period_s=0.5"}),
           {notify.env()}, dir / "pceslamd.log");
   std::vector<std::string> seen;
   REQUIRE(wait_ready(notify, seen, 15s));
@@ -158,6 +158,17 @@ TEST_CASE("a subscriber that joins after pceslamd has mapped receives every tile
     ++files;
   }
   CHECK(files == n);
+  // And the tiles in RAM as one ROS 2 PointCloud2 on rt/pceslam/map, twice a second.
+  const auto cloud = pceslam::test::run_command(kEcho + " --domain " + domain() + " --interface lo --topic map --count 2 --timeout 10 2>&1");
+  INFO(cloud.out);
+  CHECK(cloud.status == 0);
+  std::size_t stored_points = 0;
+  for (const auto& [key, entry] : stored.entries()) stored_points += entry.points;
+  std::smatch m;
+  REQUIRE(std::regex_search(cloud.out, m, std::regex(R"(frame=map points=(\d+))")));
+  const auto in_cloud = std::stoull(m[1]);
+  CHECK(in_cloud > 1000);
+  CHECK(in_cloud <= stored_points);  // the tiles near the vehicle, not more than the whole map
   d.signal(SIGTERM);
   CHECK(d.wait(5s) == 0);
 }
