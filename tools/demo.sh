@@ -3,7 +3,8 @@
 # (a VLP-16 and a GPS receiver on a car in a procedural town), decodes it with our driver, runs
 # the SLAM pipeline over it and scores the trajectory against the simulator's ground truth; then
 # runs the daemon as on the vehicle: pceslamd listening on loopback, pceslam-replay sending the
-# drive to it as UDP, pceslam-echo receiving the poses over DDS.
+# drive to it as UDP, pceslam-echo receiving the poses over DDS, and the tiled map it saved
+# drawn from above by pceslam-map.
 set -euo pipefail
 root=$(cd "$(dirname "$0")/.." && pwd)
 "$root/tools/install-deps.sh"
@@ -33,9 +34,10 @@ echo
 echo "== the daemon on loopback: pceslamd <- pceslam-replay (UDP, 4x) ; pceslamd -> DDS -> pceslam-echo"
 bin="$root/build"
 data_port=12368 position_port=18308 domain=42
+rm -rf "$demo/map"
 "$bin/daemon/pceslamd" --set source.udp.bind=127.0.0.1 --set source.udp.data_port=$data_port \
   --set source.udp.position_port=$position_port --set dds.interface=lo --set dds.domain_id=$domain \
-  --set logging.status_interval_s=5 2> "$demo/pceslamd.log" &
+  --set logging.status_interval_s=5 --set map.directory="$demo/map" 2> "$demo/pceslamd.log" &
 daemon=$!
 trap 'kill $daemon 2>/dev/null || true' EXIT
 "$bin/tools/echo/pceslam-echo" --domain $domain --interface lo --topic pose --count 599 --timeout 60 \
@@ -52,3 +54,8 @@ head -n 2 "$demo/echo.txt"
 tail -n 1 "$demo/echo.txt"
 grep -E 'status:|stopped:' "$demo/pceslamd.log" | tail -n 1 | sed 's/^/pceslamd: /'
 echo "the daemon's trajectory: $demo/daemon.tum (pceslam-eval it like estimate.tum), its log: $demo/pceslamd.log"
+echo
+echo "== pceslam-map export $demo/map --png $demo/map.png --trajectory $demo/daemon.tum"
+"$bin/tools/map/pceslam-map" info "$demo/map" | grep -E '^(tiles|points|disk_bytes)='
+"$bin/tools/map/pceslam-map" export "$demo/map" --png "$demo/map.png" --trajectory "$demo/daemon.tum" --quiet | grep -E '^(png|width|height)='
+echo "the daemon's tiled map: $demo/map (index.txt and one PCD per 50 m tile), seen from above in $demo/map.png"

@@ -27,6 +27,9 @@ TEST_CASE("pceslamd: each bad configuration gives its message and exit code", "[
   const std::string unknown = write("unknown.yaml", "source:\n  udp:\n    dataport: 1\n");
   const std::string type = write("type.yaml", "dds:\n  domain_id: one\n");
   const std::string range = write("range.yaml", "source:\n  pcap:\n    rate: 5000\n");
+  fs::create_directories(dir / "foreign");
+  write("foreign/index.txt", "some other program's index\n");
+  const std::string loopback = "--set source.udp.bind=127.0.0.1 --set source.udp.data_port=0 --set source.udp.position_port=0 --set dds.interface=lo ";
   const std::vector<Case> cases = {
       {"--config " + unknown, 2, unknown + ":3:5: unknown key 'source.udp.dataport' (did you mean 'source.udp.data_port'?)"},
       {"--config " + type, 2, type + ":2:14: dds.domain_id: 'one' is not a whole number"},
@@ -39,6 +42,14 @@ TEST_CASE("pceslamd: each bad configuration gives its message and exit code", "[
        "cannot open the pcap source: cannot open capture '" + (dir / "none.pcap").string() + "'"},
       {"--set source.type=pcap --set source.pcap.path=" + unknown, 1, "cannot open the pcap source: cannot open capture '" + unknown + "'"},
       {"--bogus", 2, "--bogus"},
+      {"--set map.mode=relocate", 2, "--set map.mode=relocate: map.mode: 'relocate' is not one of map|localize"},
+      {"--set pipeline.mapping.ram_radius_m=100", 2, "pipeline.mapping.ram_radius_m must be at least 1.2 times pipeline.mapping.local_radius_m"},
+      // The map is opened after the source (any free port on loopback here) and DDS.
+      {loopback + "--set map.mode=localize --set map.directory=" + (dir / "empty").string(), 1,
+       "cannot open the map: " + (dir / "empty").string() + ": no map to localise in"},
+      {loopback + "--set map.mode=localize", 1, "cannot open the map: map.mode is localize but there is no map.directory"},
+      {loopback + "--set map.directory=" + (dir / "foreign").string(), 1,
+       "cannot open the map: " + (dir / "foreign" / "index.txt").string() + ":1: no end line: not a complete pceslam map index"},
   };
   for (const auto& c : cases) {
     const auto r = pceslam::test::run_command(kDaemon + " " + c.args + " 2>&1");
