@@ -12,6 +12,7 @@
 #include "pceslam/pipeline/local_map.hpp"
 #include "pceslam/eval/trajectory.hpp"
 #include "pceslam/pipeline/odometry.hpp"
+#include "pceslam/pipeline/relocalise.hpp"
 #include "pceslam/pipeline/registration.hpp"
 #include "pceslam/sim/drive.hpp"
 #include "support/support.hpp"
@@ -88,6 +89,34 @@ TEST_CASE("ICP converges from a 1 m and 5 degree offset", "[pipeline][icp]") {
   CHECK((r.pose.translation() - truth.translation()).norm() < 0.01);
   CHECK(Eigen::AngleAxisd(r.pose.linear().transpose() * truth.linear()).angle() < 0.002);
   CHECK(r.iterations <= cfg.max_iterations);
+}
+
+TEST_CASE("the pose search finds the sensor 3.6 m and 40 degrees from the guess", "[pipeline][icp][search]") {
+  std::mt19937 rng(2);
+  pl::TiledMap map(0.1);
+  map.insert(room(0.1, rng, 0.005));
+  const auto snap = map.snapshot(Vector3d::Zero(), 100);
+  pl::Pose truth = pl::Pose::Identity();
+  truth.linear() = Eigen::AngleAxisd(10 * M_PI / 180, Vector3d::UnitZ()).toRotationMatrix();
+  truth.translation() = Vector3d(0.4, -0.2, 1.5);
+  std::vector<Vector3f> local;
+  for (const auto& p : room(0.2, rng, 0.005)) local.push_back((truth.inverse() * p.cast<double>()).cast<float>());
+  pl::Pose guess = truth;
+  guess.translation() += Vector3d(3, -2, 0);
+  guess.linear() = Eigen::AngleAxisd(40 * M_PI / 180, Vector3d::UnitZ()).toRotationMatrix() * truth.linear();
+  const pl::MappingConfig cfg;
+  // ICP alone, from the guess, does not get there.
+  const auto direct = pl::register_to_map(local, *snap, guess, cfg);
+  CHECK((direct.pose.translation() - truth.translation()).norm() > 0.5);
+  pl::PoseSearch search;
+  search.radius_m = 5;
+  search.yaw_range_deg = 60;
+  const auto found = pl::search_pose(local, *snap, guess, search, cfg);
+  INFO("candidates " << found.candidates << " inliers " << found.inlier_fraction);
+  CHECK(found.candidates == 21 * 9);
+  CHECK((found.best.pose.translation() - truth.translation()).norm() < 0.01);
+  CHECK(Eigen::AngleAxisd(found.best.pose.linear().transpose() * truth.linear()).angle() < 0.002);
+  CHECK(found.inlier_fraction > 0.5);  // the pairs ICP accepts (a fitted plane, normals agreeing), not every point
 }
 
 TEST_CASE("deskew with the true motion puts a moving sensor's points on the surfaces", "[pipeline][deskew]") {
