@@ -101,6 +101,8 @@ pipeline:
     reassociate_m: 0.15
     # ... or turned this much since the last search, deg (real [0, 180])
     reassociate_deg: 0.75
+    # until ICP first settles, only every n-th point is searched and used (1: all) (integer [1, 64])
+    coarse_stride: 4
     # continuous deskew: times the points are deskewed within ICP (integer [1, 10])
     deskew_passes: 2
     # pairs whose normals differ more are rejected, deg (real [0, 180])

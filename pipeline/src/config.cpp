@@ -72,6 +72,7 @@ const std::vector<Entry>& table() {
     real("mapping.initial_prediction_sigma_m", "m", 0, 100, "how wrong the first prediction (standing still) may be", [](PipelineConfig& c) { return &c.mapping.initial_prediction_sigma_m; });
     real("mapping.reassociate_m", "m", 0, 100, "ICP searches the map again once the estimate moved this far", [](PipelineConfig& c) { return &c.mapping.reassociate_m; });
     real("mapping.reassociate_deg", "deg", 0, 180, "... or turned this much since the last search", [](PipelineConfig& c) { return &c.mapping.reassociate_deg; });
+    count("mapping.coarse_stride", 1, 64, "until ICP first settles, only every n-th point is searched and used (1: all)", [](PipelineConfig& c) { return &c.mapping.coarse_stride; });
     count("mapping.deskew_passes", 1, 10, "continuous deskew: times the points are deskewed within ICP", [](PipelineConfig& c) { return &c.mapping.deskew_passes; });
     real("mapping.max_normal_angle_deg", "deg", 0, 180, "pairs whose normals differ more are rejected", [](PipelineConfig& c) { return &c.mapping.max_normal_angle_deg; });
     real("mapping.max_plane_rms_m", "m", 0, 10, "map neighbourhoods less planar than this give no plane", [](PipelineConfig& c) { return &c.mapping.max_plane_rms_m; });

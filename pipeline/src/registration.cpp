@@ -259,6 +259,10 @@ IcpResult register_to_map(const std::vector<Eigen::Vector3f>& points, const MapS
   std::vector<std::uint32_t> nearest;
   Pose assoc_pose = prediction;
   bool need_assoc = true;
+  // Coarse to fine: until the estimate first settles, only every `stride`-th point is searched
+  // and used (the searches are most of ICP's time, and the far-off first steps need few
+  // points); from then on all of them.
+  std::size_t stride = std::max<std::size_t>(1, cfg.coarse_stride);
   double last_error = 1e9;
   bool settled_once = false;
   std::size_t deskews = 0;
@@ -311,7 +315,7 @@ IcpResult register_to_map(const std::vector<Eigen::Vector3f>& points, const MapS
     tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, 128), [&](const tbb::blocked_range<std::size_t>& r) {
       for (std::size_t i = r.begin(); i < r.end(); ++i) {
         Assoc a;
-        if (!local_fit(map, pose * pts[i].cast<double>(), cfg, reach, a.shape, a.c, a.dir)) a.shape = VoxelShape::unknown;
+        if (i % stride != 0 || !local_fit(map, pose * pts[i].cast<double>(), cfg, reach, a.shape, a.c, a.dir)) a.shape = VoxelShape::unknown;
         assoc[i] = a;
       }
     });
@@ -323,6 +327,7 @@ IcpResult register_to_map(const std::vector<Eigen::Vector3f>& points, const MapS
       // settled (up to deskew_passes): the fixed point of deskewing with the motion from the
       // previous pose carries that pose's error into this one with the opposite sign.
       associate(out.pose, it == 0 || (settled_once && deskews < cfg.deskew_passes));
+      out.searched_points += (n + stride - 1) / stride;
       settled_once = false;
       assoc_pose = out.pose;
       need_assoc = false;
@@ -398,6 +403,14 @@ IcpResult register_to_map(const std::vector<Eigen::Vector3f>& points, const MapS
     last_error = mean;
     const Pose moved = assoc_pose.inverse() * out.pose;
     const double moved_m = moved.translation().norm(), moved_rad = Eigen::AngleAxisd(moved.linear()).angle();
+    if (settled && stride > 1) {
+      // The coarse estimate is there: every point from now on, searched afresh (and deskewed
+      // again with it, as after any settled estimate).
+      stride = 1;
+      settled_once = true;
+      need_assoc = true;
+      continue;
+    }
     if (settled) {
       settled_once = true;
       const bool deskewed = !deskew || deskews >= cfg.deskew_passes;

@@ -56,6 +56,10 @@ struct MappingConfig {
   double reassociate_m = 0.15;
   double reassociate_deg = 0.75;         ///< ... or turned this much since the last search
   std::size_t deskew_passes = 2;         ///< continuous deskew: times the points are deskewed (prediction, then each settled estimate)
+  /// Until ICP first settles, only every n-th point is searched and used (1: all). 4 since
+  /// 2026-12-14: map searches per sweep on the demo drive -37 % at the median, -30 % at p99,
+  /// the same accuracy (demo 0.0326 -> 0.0329 m, urban-loop 0.125 -> 0.113 m, KITTI within 1 mm).
+  std::size_t coarse_stride = 4;
   double max_normal_angle_deg = 30.0;    ///< pairs whose normals differ more are rejected
   double max_plane_rms_m = 0.1;          ///< map neighbourhoods less planar than this give no normal
   bool cached_fits = false;              ///< fit each map point's neighbourhood once per local map (1-NN pairs), not each query's

@@ -54,6 +54,7 @@ struct IcpResult {
   Eigen::Matrix<double, 6, 6> information = Eigen::Matrix<double, 6, 6>::Zero();
   bool converged = false;
   std::size_t associations = 0;   ///< how many times the map neighbourhoods were searched
+  std::size_t searched_points = 0;  ///< map searches made, over all associations (the main cost)
 };
 
 /// Continuous-time deskew inside ICP: the points were measured at sweep fractions `times`, and
