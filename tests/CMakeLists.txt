@@ -1,5 +1,4 @@
 find_package(Catch2 2.13 REQUIRED)
-find_package(OpenSSL REQUIRED)
 include(Catch)
 
 # Child processes and the iceoryx lock, for tests and for the test helper programs.
@@ -9,7 +8,7 @@ pceslam_warnings(pceslam_test_child)
 
 add_library(pceslam_test_main STATIC support/main.cpp support/support.cpp)
 target_include_directories(pceslam_test_main PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
-target_link_libraries(pceslam_test_main PUBLIC Catch2::Catch2 OpenSSL::Crypto pceslam::drivers pceslam_test_child)
+target_link_libraries(pceslam_test_main PUBLIC Catch2::Catch2 pceslam::drivers pceslam::pipeline pceslam_test_child)
 target_compile_definitions(pceslam_test_main PUBLIC
   PCESLAM_SHARED_DATA="${PCESLAM_SHARED_DATA}"
   PCESLAM_BINARY_DIR="${CMAKE_BINARY_DIR}")

@@ -1,7 +1,5 @@
 #include "support/support.hpp"
 
-#include <openssl/evp.h>
-
 #include <catch2/catch.hpp>
 #include <sys/wait.h>
 
@@ -11,6 +9,7 @@
 
 #include "pceslam/drivers/packet_writer.hpp"
 #include "pceslam/drivers/pcap_source.hpp"
+#include "pceslam/pipeline/tile_store.hpp"
 
 namespace pceslam::test {
 
@@ -19,26 +18,11 @@ namespace drv = pceslam::drivers;
 std::filesystem::path shared_data(const std::string& rel) { return std::filesystem::path(PCESLAM_SHARED_DATA) / rel; }
 
 std::string sha256_file(const std::filesystem::path& path) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) return "missing";
-  EVP_MD_CTX* ctx = EVP_MD_CTX_new();
-  EVP_DigestInit_ex(ctx, EVP_sha256(), nullptr);
-  std::vector<char> buf(1 << 16);
-  while (in) {
-    in.read(buf.data(), static_cast<std::streamsize>(buf.size()));
-    EVP_DigestUpdate(ctx, buf.data(), static_cast<std::size_t>(in.gcount()));
+  try {
+    return pceslam::pipeline::sha256_file(path);
+  } catch (const std::runtime_error&) {
+    return "missing";
   }
-  std::array<unsigned char, EVP_MAX_MD_SIZE> md{};
-  unsigned int len = 0;
-  EVP_DigestFinal_ex(ctx, md.data(), &len);
-  EVP_MD_CTX_free(ctx);
-  static constexpr char kHex[] = "0123456789abcdef";
-  std::string out;
-  for (unsigned int i = 0; i < len; ++i) {
-    out.push_back(kHex[md[i] >> 4U]);
-    out.push_back(kHex[md[i] & 0xFU]);
-  }
-  return out;
 }
 
 void require_pinned(const std::filesystem::path& path, const std::string& sha256) {
