@@ -224,5 +224,7 @@ TEST_CASE("pceslam-echo --topic map prints the ROS 2 point clouds", "[transport]
   const auto r = pceslam::test::run_command(echo_args(cfg) + " --topic map --count 3 --timeout 60");
   INFO(r.out);
   REQUIRE(r.status == 0);
-  CHECK(std::regex_search(r.out, std::regex(R"(t=1700000000\.\d{9} frame=map points=5)")));
+  // The feed's clouds are stamped from 1700000000 s on, 0.1 s apart; which one arrives first
+  // depends on how long discovery took.
+  CHECK(std::regex_search(r.out, std::regex(R"(t=17000000\d\d\.\d{9} frame=map points=5)")));
 }

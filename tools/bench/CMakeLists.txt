@@ -1,6 +1,6 @@
-add_executable(pceslam-bench main.cpp latency.cpp)
-target_link_libraries(pceslam-bench PRIVATE pceslam::drivers pceslam::sim pceslam::pipeline pceslam::feed pceslam::transport TBB::tbb CLI11::CLI11)
-add_dependencies(pceslam-bench pceslamd)
+add_executable(pceslam-bench main.cpp latency.cpp rss.cpp rss_plot.cpp)
+target_link_libraries(pceslam-bench PRIVATE pceslam::drivers pceslam::sim pceslam::pipeline pceslam::feed pceslam::transport pceslam::plot TBB::tbb CLI11::CLI11)
+add_dependencies(pceslam-bench pceslamd pceslam-sim)
 target_compile_definitions(pceslam-bench PRIVATE
   PCESLAM_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
   PCESLAM_DEFAULT_CAPTURE="${PCESLAM_SHARED_DATA}/velodyne-veloview-testdata/vlp-16-test-90deg-1-50-frames.pcap")

@@ -15,6 +15,7 @@
 #include <tbb/global_control.h>
 
 #include "latency.hpp"
+#include "rss.hpp"
 #include "pceslam/drivers/packet_writer.hpp"
 #include "pceslam/pipeline/memory.hpp"
 #include "pceslam/pipeline/odometry.hpp"
@@ -316,8 +317,21 @@ int main(int argc, char** argv) {
   std::string latency_mode = "both", roudi_config = PCESLAM_SOURCE_DIR "/config/roudi.toml";
   latency->add_option("--mode", latency_mode, "network, shm or both")->check(CLI::IsMember({"network", "shm", "both"}));
   latency->add_option("--roudi-config", roudi_config, "iox-roudi configuration, when the bench starts RouDi itself");
+  auto* rss = app.add_subcommand("rss", "pceslamd's resident memory over a simulated 1-hour drive, replayed as fast as it runs");
+  pceslam::bench::RssOptions rss_options;
+  rss_options.work = std::filesystem::temp_directory_path() / "pceslam-bench-rss";
+  rss->add_option("--input", rss_options.input, "capture to replay (default: simulate the drive into --work)")->check(CLI::ExistingFile);
+  rss->add_option("--work", rss_options.work, "work directory: the drive (reused if its scenario.yaml matches), map/, pceslamd.log");
+  rss->add_option("--minutes", rss_options.minutes, "simulated minutes of the drive (default 60: one pass of the route; with --input, the plot's span)")
+      ->check(CLI::Range(1, 60));
+  rss->add_option("--set", rss_options.sets, "KEY=VALUE passed on to pceslamd (repeatable)");
+  rss->add_option("--csv", rss_options.csv, "write minute,rss_mb,hwm_mb,disk_mb,anon_mb,file_mb,sweeps,wall_s here");
+  rss->add_option("--png", rss_options.png, "plot RSS and the map's disk size against simulated minutes here");
+  rss->add_option("--domain", rss_options.domain_id, "DDS domain for the daemon (default: 201 + pid % 30)")->check(CLI::Range(1, 230));
+  rss->add_flag("--quiet", rss_options.quiet, "no progress line");
   CLI11_PARSE(app, argc, argv);
   try {
+    if (rss->parsed()) return pceslam::bench::bench_rss(rss_options);
     if (slam->parsed()) return bench_slam(slam_input, release_memory);
     if (latency->parsed()) {
       std::filesystem::path tmp;
