@@ -37,7 +37,7 @@ sensor:
   # returns farther than this are dropped, m (real [0, 1000])
   max_range_m: 130
   # packets held back to put reordered ones in place (each 1.33 ms of latency on a VLP-16; 0: none) (integer [0, 64])
-  reorder_window: 2
+  reorder_window: 0
 
 pipeline:
   # none, batch or continuous: motion correction of the mapping features (none|batch|continuous)
@@ -80,7 +80,7 @@ pipeline:
     degeneracy_eigenvalue: 10
   mapping:
     # map points within this of the vehicle form the local map, m (real [1, 10000])
-    local_radius_m: 100
+    local_radius_m: 80
     # map voxel filter: at most one point per voxel, m (real [0.01, 100])
     voxel_m: 0.5
     # registered points: at most one per voxel (0 = all), m (real [0, 100])

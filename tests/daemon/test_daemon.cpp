@@ -43,7 +43,7 @@ TEST_CASE("pceslamd: each bad configuration gives its message and exit code", "[
       {"--set source.type=pcap --set source.pcap.path=" + unknown, 1, "cannot open the pcap source: cannot open capture '" + unknown + "'"},
       {"--bogus", 2, "--bogus"},
       {"--set map.mode=relocate", 2, "--set map.mode=relocate: map.mode: 'relocate' is not one of map|localize"},
-      {"--set pipeline.mapping.ram_radius_m=100", 2, "pipeline.mapping.ram_radius_m must be at least 1.2 times pipeline.mapping.local_radius_m"},
+      {"--set pipeline.mapping.ram_radius_m=90", 2, "pipeline.mapping.ram_radius_m must be at least 1.2 times pipeline.mapping.local_radius_m"},
       // The map is opened after the source (any free port on loopback here) and DDS.
       {loopback + "--set map.mode=localize --set map.directory=" + (dir / "empty").string(), 1,
        "cannot open the map: " + (dir / "empty").string() + ": no map to localise in"},

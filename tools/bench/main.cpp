@@ -308,7 +308,7 @@ int main(int argc, char** argv) {
   auto* latency = app.add_subcommand("latency", "end to end: sweep's last packet sent -> its pose in a subscriber, through pceslamd");
   std::string latency_input;
   double latency_rate = 1.0;
-  std::size_t reorder_window = 2;  // pceslamd's default (sensor.reorder_window)
+  std::size_t reorder_window = 0;  // pceslamd's default (sensor.reorder_window)
   latency->add_option("--input", latency_input, "capture to send (default: the simulated demo drive)")->check(CLI::ExistingFile);
   latency->add_option("--rate", latency_rate, "send rate, 1 = as recorded")->check(CLI::Range(0.1, 10.0));
   latency->add_option("--reorder-window", reorder_window, "pceslamd's sensor.reorder_window (packets held back to reorder)");

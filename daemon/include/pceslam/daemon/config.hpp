@@ -54,8 +54,10 @@ struct SensorConfig {
   double min_range_m = 0.4;
   double max_range_m = 130.0;
   /// Packets held back to put reordered ones in place; each costs 1.33 ms of latency on a VLP-16.
-  /// 2 (the assembler alone defaults to 8, for captures) puts neighbours swapped on the way back.
-  std::size_t reorder_window = 2;
+  /// 0: a sensor wired to the PC does not reorder its packets, and one that arrives late anyway
+  /// is dropped and counted (drops "late"). Set 2 or more behind switches that reorder; the
+  /// assembler alone defaults to 8, for captures.
+  std::size_t reorder_window = 0;
 };
 
 struct MapConfig {

@@ -42,7 +42,10 @@ struct SweepToSweepConfig {
 };
 
 struct MappingConfig {
-  double local_radius_m = 100.0;         ///< map points within this of the vehicle form the local map
+  /// Map points within this of the vehicle form the local map. 80 m since 2026-12-14 (PCE-SLAM
+  /// uses 100 m): a base tree a third smaller to build every 10 sweeps, end-to-end p99 26.0 ->
+  /// 24.2 ms, the same accuracy (urban-loop 0.113 -> 0.117 m, demo 0.0329 -> 0.0323 m, KITTI equal).
+  double local_radius_m = 80.0;
   double voxel_m = 0.5;                  ///< map voxel filter: at most one point per voxel
   double source_voxel_m = 0.5;           ///< the sweep's points registered: at most one per voxel (0 = all)
   std::size_t downsample_every = 10;     ///< sweeps between crops of the map to the local radius
