@@ -95,29 +95,6 @@ double quantile(std::vector<double> v, double q) {
   return v[k];
 }
 
-/// Writes the map as a binary PCD atomically: a temporary file, fsync, rename.
-void save_map_pcd(const std::filesystem::path& path, const std::vector<Eigen::Vector3f>& pts) {
-  const std::filesystem::path tmp = path.string() + ".tmp";
-  {
-    std::ofstream f(tmp, std::ios::binary | std::ios::trunc);
-    if (!f) throw std::runtime_error(tmp.string() + ": cannot write (" + std::strerror(errno) + ")");
-    f << "# .PCD v0.7 - pceslam map\nVERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\nWIDTH " << pts.size()
-      << "\nHEIGHT 1\nVIEWPOINT 0 0 0 1 0 0 0\nPOINTS " << pts.size() << "\nDATA binary\n";
-    for (const auto& p : pts) {
-      const float xyz[3] = {p.x(), p.y(), p.z()};
-      // NOLINTNEXTLINE(cppcoreguidelines-pro-type-reinterpret-cast): raw float record
-      f.write(reinterpret_cast<const char*>(xyz), sizeof(xyz));
-    }
-    f.flush();
-    if (!f) throw std::runtime_error(tmp.string() + ": write failed");
-  }
-  if (FILE* fp = std::fopen(tmp.c_str(), "rb+")) {
-    fsync(fileno(fp));
-    std::fclose(fp);
-  }
-  std::filesystem::rename(tmp, path);
-}
-
 }  // namespace
 
 FaultInjection FaultInjection::from_environment() {
@@ -596,9 +573,11 @@ int Daemon::run() {
   if (map_publisher.joinable()) map_publisher.join();
   if (!d.cfg.map.save_pcd.empty() && d.odometry) {
     try {
-      const auto pts = d.odometry->map_points();
-      save_map_pcd(d.cfg.map.save_pcd, pts);
-      log.info("map: {} points saved to {}", pts.size(), d.cfg.map.save_pcd.string());
+      // The map in RAM as one cloud, through the tile store's PCD writer (temporary file, rename).
+      pipeline::Tile all;
+      all.points = d.odometry->map_points();
+      pipeline::write_tile_pcd(d.cfg.map.save_pcd, all);
+      log.info("map: {} points saved to {}", all.size(), d.cfg.map.save_pcd.string());
     } catch (const std::exception& e) {
       log.error("map: {}", e.what());
     }

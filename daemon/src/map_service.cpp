@@ -16,10 +16,8 @@ MapService::MapService(MapServiceConfig config, spdlog::logger& log) : config_(s
     if (config_.publish) {
       for (const auto& [k, e] : store_->entries()) unpublished_stored_.insert(k);
     }
-    stats_.tiles_stored = store_->entries().size();
-    stats_.disk_bytes = store_->disk_bytes();
-    log_.info("map: {} ({} tiles, {:.1f} MB{}{})", config_.directory.string(), stats_.tiles_stored,
-              static_cast<double>(stats_.disk_bytes) / 1e6, config_.read_only ? ", read-only" : "",
+    log_.info("map: {} ({} tiles, {:.1f} MB{}{})", config_.directory.string(), store_->entries().size(),
+              static_cast<double>(store_->disk_bytes()) / 1e6, config_.read_only ? ", read-only" : "",
               store_->orphans_removed() > 0 ? ", " + std::to_string(store_->orphans_removed()) + " unfinished files removed" : "");
   } else {
     log_.info("map: in RAM only (map.directory empty and no systemd StateDirectory)");
@@ -71,38 +69,34 @@ void MapService::changed(std::vector<std::shared_ptr<const pl::Tile>> tiles, std
       ram_[t->key] = t;
     }
     for (const auto& k : evicted) ram_.erase(k);
-    stats_.tiles_pending = pending_.size();
   }
   cv_.notify_all();
 }
 
 bool MapService::save_pending() {
   const std::lock_guard one(save_mutex_);
-  std::vector<std::shared_ptr<const pl::Tile>> todo;
+  std::vector<std::shared_ptr<const pl::Tile>> batch;
   {
     const std::lock_guard lock(mutex_);
-    for (const auto& [k, t] : pending_) todo.push_back(t);
+    for (const auto& [k, t] : pending_) batch.push_back(t);
   }
-  if (todo.empty()) return true;
+  if (batch.empty()) return true;
   try {
     // The files without the lock (the map thread may load meanwhile), the index with it.
-    const auto written = store_->write_files(todo);
+    const auto written = store_->write_files(batch);
     const std::lock_guard lock(mutex_);
     store_->commit(written);
-    for (const auto& t : todo) {
+    for (const auto& t : batch) {
       const auto it = pending_.find(t->key);
       if (it != pending_.end() && it->second->version <= t->version) pending_.erase(it);
     }
     stats_.tiles_written += written.size();
     ++stats_.saves;
-    stats_.tiles_pending = pending_.size();
-    stats_.tiles_stored = store_->entries().size();
-    stats_.disk_bytes = store_->disk_bytes();
     return true;
   } catch (const std::exception& e) {
     const std::lock_guard lock(mutex_);
     ++stats_.save_errors;
-    log_.error("map: saving {} tiles failed, kept for the next try: {}", todo.size(), e.what());
+    log_.error("map: saving {} tiles failed, kept for the next try: {}", batch.size(), e.what());
     return false;
   }
 }
@@ -158,7 +152,13 @@ std::vector<std::shared_ptr<const pl::Tile>> MapService::in_ram() const {
 
 MapService::Stats MapService::stats() const {
   const std::lock_guard lock(mutex_);
-  return stats_;
+  Stats s = stats_;
+  s.tiles_pending = pending_.size();
+  if (store_) {
+    s.tiles_stored = store_->entries().size();
+    s.disk_bytes = store_->disk_bytes();
+  }
+  return s;
 }
 
 }  // namespace pceslam::daemon

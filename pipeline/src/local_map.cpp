@@ -236,8 +236,13 @@ void LocalMap::exchange_tiles(const Eigen::Vector3d& centre) {
   if (backend_ == nullptr) return;
   for (auto& t : map_.take_changed()) handed.push_back(std::move(t));
   if (!handed.empty() || !gone.empty()) backend_->changed(std::move(handed), std::move(gone));
-  // Stored tiles entering the RAM radius come back, at least 1.2 local radii away from the
-  // vehicle's position (at most 150 - 100 m), so the next base tree holds them before they are needed.
+  // Stored tiles entering the RAM radius come back while still beyond the base tree's reach
+  // (1.2 local radii at most), so the next base tree holds them before they are needed.
+  load_stored(centre);
+}
+
+void LocalMap::load_stored(const Eigen::Vector3d& centre) {
+  if (backend_ == nullptr) return;
   for (const TileKey& k : tiles_within(centre.x(), centre.y(), config_.ram_radius_m, config_.tile_m)) {
     if (map_.find(k) != nullptr || !backend_->has(k)) continue;
     if (auto t = backend_->fetch(k)) map_.merge(*t);
@@ -267,12 +272,7 @@ void LocalMap::start_base(const Eigen::Vector3d& centre) {
 void LocalMap::seed(const Eigen::Vector3d& centre) {
   std::unique_lock lock(mutex_);
   cv_.wait(lock, [&] { return !busy_; });
-  if (backend_ != nullptr) {
-    for (const TileKey& k : tiles_within(centre.x(), centre.y(), config_.ram_radius_m, config_.tile_m)) {
-      if (map_.find(k) != nullptr || !backend_->has(k)) continue;
-      if (auto t = backend_->fetch(k)) map_.merge(*t);
-    }
-  }
+  load_stored(centre);
   // The first registration's map: a base tree built here, at once.
   const auto t0 = std::chrono::steady_clock::now();
   Base b{std::make_shared<const KdTree>(map_.within(centre, config_.local_radius_m * kBaseMargin)), next_base_id_++,

@@ -138,6 +138,7 @@ class LocalMap {
   void process(Job job);  ///< the map thread's work for one update
   void exchange_tiles(const Eigen::Vector3d& centre);  ///< evict, hand over, load (map thread)
   void start_base(const Eigen::Vector3d& centre);      ///< the next base tree's points, to the builder
+  void load_stored(const Eigen::Vector3d& centre);     ///< the backend's tiles within the RAM radius not in RAM yet
   MappingConfig config_;
   TileBackend* backend_ = nullptr;
   TiledMap map_;
