@@ -3,6 +3,7 @@
 #include <catch2/catch.hpp>
 #include <cstring>
 #include <map>
+#include <thread>
 #include <utility>
 
 #include "helpers.hpp"
@@ -91,6 +92,59 @@ TEST_CASE("map tiles: a subscriber already there gets each new version", "[trans
   pub.publish(empty);
   REQUIRE(sub.take(got, milliseconds(5000)));
   require_same_tile(got, empty);
+}
+
+TEST_CASE("map tiles: an unregistered tile leaves the history, and a reader that has it keeps it", "[transport][map]") {
+  const auto cfg = loopback_config("map-unregister");
+  tr::MapPublisher pub(cfg);
+  CHECK(pub.readers_matched() == 0);
+  // A plain reader of our own that can see the instance state.
+  RawDomain raw(cfg);
+  const auto qos = map_tile_qos();
+  const dds_entity_t early = raw.reader("pceslam/map_tile", pceslam_msg_MapTile_desc, qos.get());
+  for (std::int32_t x = 0; x < 3; ++x) pub.publish(test_tile(x, 0, 1));
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(20);
+  while (pub.readers_matched() < 1 && std::chrono::steady_clock::now() < deadline) std::this_thread::sleep_for(milliseconds(20));
+  REQUIRE(pub.readers_matched() == 1);
+  REQUIRE(pub.wait_for_acks(milliseconds(20000)));
+  pub.unregister(0, 0);
+  pub.unregister(1, 0);
+  REQUIRE(pub.wait_for_acks(milliseconds(20000)));
+
+  // The early reader still has all three; the two unregistered are not disposed, only without writer.
+  std::map<Key, std::uint32_t> state;
+  for (auto until = std::chrono::steady_clock::now() + std::chrono::seconds(10);
+       std::chrono::steady_clock::now() < until && (state.size() < 3 || state[{0, 0}] != DDS_IST_NOT_ALIVE_NO_WRITERS ||
+                                                     state[{1, 0}] != DDS_IST_NOT_ALIVE_NO_WRITERS);) {
+    void* samples[8] = {};
+    dds_sample_info_t info[8];
+    const dds_return_t n = dds_read(early, samples, info, 8, 8);
+    REQUIRE(n >= 0);
+    for (dds_return_t i = 0; i < n; ++i) {
+      if (!info[i].valid_data) continue;
+      const auto* t = static_cast<const pceslam_msg_MapTile*>(samples[i]);
+      state[{t->x, t->y}] = info[i].instance_state;
+    }
+    dds_return_loan(early, samples, n);
+    std::this_thread::sleep_for(milliseconds(20));
+  }
+  CHECK(state.size() == 3);
+  CHECK(state[{0, 0}] == DDS_IST_NOT_ALIVE_NO_WRITERS);
+  CHECK(state[{1, 0}] == DDS_IST_NOT_ALIVE_NO_WRITERS);
+  CHECK(state[{2, 0}] == DDS_IST_ALIVE);
+
+  // A late joiner gets only the registered tile: the writer kept nothing else.
+  tr::Subscriber late(cfg, tr::Topic::map_tile);
+  tr::MapTileSample got;
+  REQUIRE(late.take(got, milliseconds(20000)));
+  CHECK(got.x == 2);
+  CHECK_FALSE(late.take(got, milliseconds(1000)));
+  CHECK(pub.readers_matched() == 2);  // which is how the daemon knows to write the others again
+  // Written again and unregistered at once, a tile reaches the late joiner all the same.
+  pub.publish(test_tile(0, 0, 1));
+  pub.unregister(0, 0);
+  REQUIRE(late.take(got, milliseconds(20000)));
+  require_same_tile(got, test_tile(0, 0, 1));
 }
 
 TEST_CASE("map tiles: a tile without 3 xyz values per intensity is refused", "[transport][map]") {

@@ -36,6 +36,27 @@ void MapPublisher::publish(const MapCloudSample& cloud) {
   detail::check(dds_write(impl_->cloud, &impl_->cloud_msg.msg), "cannot write rt/pceslam/map");
 }
 
+void MapPublisher::unregister(std::int32_t x, std::int32_t y) {
+  pceslam_msg_MapTile key{};  // only the key fields are read
+  key.x = x;
+  key.y = y;
+  detail::check(dds_unregister_instance(impl_->tile, &key),
+                "cannot unregister pceslam/map_tile (" + std::to_string(x) + ", " + std::to_string(y) + ")");
+}
+
+std::uint64_t MapPublisher::readers_matched() const {
+  dds_publication_matched_status_t st{};
+  detail::check(dds_get_publication_matched_status(impl_->tile, &st), "cannot read pceslam/map_tile's matched readers");
+  return st.total_count;
+}
+
+bool MapPublisher::wait_for_acks(std::chrono::milliseconds timeout) {
+  const dds_return_t rc = dds_wait_for_acks(impl_->tile, DDS_MSECS(timeout.count()));
+  if (rc == DDS_RETCODE_TIMEOUT) return false;
+  detail::check(rc, "cannot wait for pceslam/map_tile's acknowledgements");
+  return true;
+}
+
 const std::string& MapPublisher::warning() const noexcept { return impl_->participant.warning(); }
 
 }  // namespace pceslam::transport

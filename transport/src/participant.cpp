@@ -74,12 +74,15 @@ Qos topic_qos(Topic topic) {
       // One instance per tile (its key): KEEP_LAST 1 keeps each tile's latest version, and
       // Cyclone keeps for late joiners what durability_service's history says (dds_whc.c
       // whc_make_wrinfo: tldepth), so that is set to match rather than left to the default.
-      // No limit on the number of tiles.
+      // No limit on the number of tiles. The daemon unregisters a tile when it leaves RAM, so
+      // the history holds only the tiles near the vehicle; that must not dispose it for the
+      // readers, who keep it.
       dds_qset_durability(q.get(), DDS_DURABILITY_TRANSIENT_LOCAL);
       dds_qset_history(q.get(), DDS_HISTORY_KEEP_LAST, 1);
       dds_qset_durability_service(q.get(), 0, DDS_HISTORY_KEEP_LAST, 1, DDS_LENGTH_UNLIMITED, DDS_LENGTH_UNLIMITED,
                                   DDS_LENGTH_UNLIMITED);
       dds_qset_resource_limits(q.get(), DDS_LENGTH_UNLIMITED, DDS_LENGTH_UNLIMITED, DDS_LENGTH_UNLIMITED);
+      dds_qset_writer_data_lifecycle(q.get(), false);
       break;
     case Topic::map_cloud:
       // RViz's PointCloud2 display subscribes RELIABLE by default; only the latest cloud matters.

@@ -129,7 +129,7 @@ class Publisher {
 };
 
 /// Writes the map: pceslam/map_tile (one keyed instance per tile, RELIABLE, TRANSIENT_LOCAL, the
-/// last version of each kept, so a late subscriber gets the whole current map) and rt/pceslam/map
+/// last version of each registered tile kept for late subscribers) and rt/pceslam/map
 /// (ROS 2 sensor_msgs/PointCloud2, RELIABLE, VOLATILE: RViz's default); none of them exist until
 /// one is constructed. Tiles and clouds are not fixed-size and can outgrow RouDi's chunks, so they
 /// always go over the network (UDP; loopback on this host), never iceoryx: a MapPublisher is a
@@ -147,6 +147,17 @@ class MapPublisher {
   /// Writes the tile's new version on pceslam/map_tile. Throws std::invalid_argument when
   /// xyz.size() != 3 * intensity.size(), std::runtime_error when DDS fails.
   void publish(const MapTileSample& tile);
+  /// Unregisters tile (x, y): the writer forgets its last sample once every reader has it
+  /// (Cyclone drops an unregistered instance from a TRANSIENT_LOCAL writer's history), so the
+  /// history holds only the registered tiles; readers keep what they have (the instance is not
+  /// disposed: it becomes NOT_ALIVE_NO_WRITERS). A late subscriber gets unregistered tiles only
+  /// when they are written again (see readers_matched). Throws std::runtime_error when DDS fails.
+  void unregister(std::int32_t x, std::int32_t y);
+  /// How many pceslam/map_tile readers have matched so far (a count that only grows): when it
+  /// grows, a new subscriber has joined.
+  [[nodiscard]] std::uint64_t readers_matched() const;
+  /// Waits until every matched reader has acknowledged every tile written; false on timeout.
+  bool wait_for_acks(std::chrono::milliseconds timeout);
   /// Writes rt/pceslam/map. Throws std::invalid_argument when intensity.size() != points.size()
   /// or the cloud is too big for a PointCloud2 (2^28 points: row_step has 32 bits),
   /// std::runtime_error when DDS fails.
