@@ -4,6 +4,7 @@
 
 #include <chrono>
 #include <cmath>
+#include <map>
 #include <stdexcept>
 #include <string>
 
@@ -200,7 +201,10 @@ void LocalMap::process(Job job) {
     recent_.erase(recent_.begin(), recent_.begin() + static_cast<std::ptrdiff_t>(drop));
     recent_first_ += drop;
   }
-  if (config_.update_map) map_.insert(job.world, job.intensity, &recent_);
+  if (config_.update_map) {
+    admit(job);
+    map_.insert(job.world, job.intensity, &recent_);
+  }
   auto snap = std::make_shared<MapSnapshot>();
   snap->centre = job.centre;
   snap->base = base_.tree;
@@ -247,6 +251,31 @@ void LocalMap::load_stored(const Eigen::Vector3d& centre) {
     if (map_.find(k) != nullptr || !backend_->has(k)) continue;
     if (auto t = backend_->fetch(k)) map_.merge(*t);
   }
+}
+
+void LocalMap::admit(Job& job) {
+  std::map<TileKey, bool> admitted;  // per tile the points fall into (a few dozen per sweep)
+  const auto admits = [&](TileKey k) {
+    const auto [it, fresh] = admitted.try_emplace(k, true);
+    if (!fresh) return it->second;
+    if (map_.find(k) != nullptr) return true;
+    if (tile_distance(k, config_.tile_m, job.centre.x(), job.centre.y()) > config_.ram_radius_m) return it->second = false;
+    if (backend_ != nullptr && backend_->has(k)) {
+      if (auto t = backend_->fetch(k)) map_.merge(*t);
+    }
+    return true;
+  };
+  const bool with_intensity = job.intensity.size() == job.world.size();
+  std::size_t kept = 0;
+  for (std::size_t i = 0; i < job.world.size(); ++i) {
+    const Eigen::Vector3f p = job.world[i];
+    if (!p.allFinite() || !admits(tile_of(p.x(), p.y(), config_.tile_m))) continue;
+    job.world[kept] = p;
+    if (with_intensity) job.intensity[kept] = job.intensity[i];
+    ++kept;
+  }
+  job.world.resize(kept);
+  if (with_intensity) job.intensity.resize(kept);
 }
 
 void LocalMap::start_base(const Eigen::Vector3d& centre) {

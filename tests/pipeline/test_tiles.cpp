@@ -235,3 +235,44 @@ TEST_CASE("a drive beyond the RAM radius and back reloads the tiles it wrote", "
   }
   CHECK(checked >= 4);
 }
+
+TEST_CASE("points beyond the RAM radius are not mapped, and a stored tile is loaded before points go into it",
+          "[tiles][map]") {
+  const fs::path dir = pceslam::test::scratch_dir("tile-admit");
+  pl::MappingConfig mc;
+  mc.async_search = false;
+  mc.voxel_m = 0.5;
+  mc.tile_m = 50.0;
+  mc.local_radius_m = 80.0;
+  mc.ram_radius_m = 150.0;
+  mc.downsample_every = 1000;  // no exchange during the test: only the admission is at work
+  // A stored tile at (2, 0), 100-150 m east, with 20 points at version 9.
+  pl::Tile stored;
+  stored.key = {2, 0};
+  stored.version = 9;
+  for (int i = 0; i < 20; ++i) {
+    stored.points.emplace_back(101.0F + static_cast<float>(i), 10.0F, 1.0F);
+    stored.intensity.push_back(7);
+  }
+  {
+    pl::TileStore store(dir, pl::MapInfo{}, true);
+    store.save({std::make_shared<const pl::Tile>(stored)});
+  }
+  StoreBackend backend(dir);
+  pl::LocalMap map(mc, &backend);
+  const std::vector<Vector3f> far = {{400.0F, 3.0F, 1.0F}, {-300.0F, 0.0F, 0.0F}};    // tiles 200+ m away
+  const std::vector<Vector3f> into_stored = {{120.5F, 20.5F, 2.0F}, {130.5F, 30.5F, 2.0F}};  // tile (2, 0)
+  std::vector<Vector3f> pts = far;
+  pts.insert(pts.end(), into_stored.begin(), into_stored.end());
+  pts.emplace_back(1.0F, 1.0F, 0.0F);
+  map.update(pts, Vector3d(0, 0, 0), std::vector<std::uint8_t>(pts.size(), 3));
+  map.update({}, Vector3d(0, 0, 0));
+  const auto keys = map.tile_keys();
+  CHECK(keys == std::vector<pl::TileKey>{{0, 0}, {2, 0}});  // nothing begun 200 m out
+  CHECK(backend.fetched == 1);
+  const auto t = map.tile({2, 0});
+  REQUIRE(t);
+  CHECK(t->size() == 22);     // the stored 20 and the 2 new
+  CHECK(t->version == 10);    // above the stored version: it replaces it when handed over
+  CHECK(std::count(t->intensity.begin(), t->intensity.end(), 7) == 20);
+}

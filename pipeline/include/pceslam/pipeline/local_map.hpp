@@ -139,6 +139,10 @@ class LocalMap {
   void exchange_tiles(const Eigen::Vector3d& centre);  ///< evict, hand over, load (map thread)
   void start_base(const Eigen::Vector3d& centre);      ///< the next base tree's points, to the builder
   void load_stored(const Eigen::Vector3d& centre);     ///< the backend's tiles within the RAM radius not in RAM yet
+  /// Keeps only the job's points that go into tiles within the RAM radius, loading a stored tile
+  /// they fall into first: a tile is never begun afresh while the backend holds it (the fresh
+  /// one, with a lower version and only the new points, would leave RAM and replace it).
+  void admit(Job& job);
   MappingConfig config_;
   TileBackend* backend_ = nullptr;
   TiledMap map_;
