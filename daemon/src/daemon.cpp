@@ -377,10 +377,29 @@ struct Daemon::Impl {
     const auto tile_period = std::chrono::duration_cast<Clock::duration>(Seconds(cfg.map.publish_period_s));
     const auto cloud_period = std::chrono::duration_cast<Clock::duration>(Seconds(cfg.map.cloud_period_s));
     auto next_tiles = Clock::now(), next_cloud = Clock::now() + cloud_period;
-    std::uint64_t tiles_published = 0;
+    const auto guarded = [&](auto&& call) {
+      try {
+        call();
+      } catch (const std::exception& e) {
+        publish_errors.fetch_add(1);
+        log.logger().error("dds: {}", e.what());
+      }
+    };
+    std::uint64_t tiles_published = 0, readers = 0;
+    std::size_t again_left = 0;
     auto publish_tiles = [&] {
-      // Stored tiles never published go out 200 at a time, so a big map reaches late joiners in steps.
-      for (const auto& t : map->take_for_publishing(200)) {
+      // A new subscriber has the tiles in RAM from the writer's history; the others are written
+      // again for it, 100 at a time, each batch acknowledged before the next (bounded memory).
+      std::uint64_t now = readers;
+      guarded([&] { now = map_publisher->readers_matched(); });
+      if (now > readers) {
+        readers = now;
+        again_left = map->republish();
+        log.logger().info("map: a subscriber joined pceslam/map_tile; {} tiles not in RAM are written again for it", again_left);
+      }
+      const auto next = map->take_for_publishing(100);
+      again_left = next.again_left;
+      for (const auto& t : next.write) {
         const pipeline::QuantisedTile q = pipeline::quantise(*t, map->info().tile_m);
         tr::MapTileSample m;
         m.x = q.key.x;
@@ -400,10 +419,22 @@ struct Daemon::Impl {
           log.logger().error("dds: tile ({}, {}): {}", m.x, m.y, e.what());
         }
       }
+      for (const auto& k : next.unregister) {
+        try {
+          map_publisher->unregister(k.x, k.y);
+        } catch (const std::exception& e) {
+          publish_errors.fetch_add(1);
+          log.logger().error("dds: tile ({}, {}): {}", k.x, k.y, e.what());
+        }
+      }
+      // Until the readers have them, unregistered tiles stay in the writer's history.
+      bool acked = true;
+      if (!next.unregister.empty()) guarded([&] { acked = map_publisher->wait_for_acks(std::chrono::seconds(2)); });
+      if (!acked) log.logger().debug("map: pceslam/map_tile readers slow to acknowledge");
     };
     for (;;) {
       const bool last = map_flushed.load();
-      if (cfg.map.publish_tiles && (last || Clock::now() >= next_tiles)) {
+      if (cfg.map.publish_tiles && (last || again_left > 0 || Clock::now() >= next_tiles)) {
         publish_tiles();
         next_tiles = Clock::now() + tile_period;
       }

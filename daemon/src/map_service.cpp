@@ -13,9 +13,6 @@ MapService::MapService(MapServiceConfig config, spdlog::logger& log) : config_(s
     store_ = std::make_unique<pl::TileStore>(config_.directory, config_.info, !config_.read_only);
     config_.info = store_->info();
     had_map_ = !store_->entries().empty();
-    if (config_.publish) {
-      for (const auto& [k, e] : store_->entries()) unpublished_stored_.insert(k);
-    }
     log_.info("map: {} ({} tiles, {:.1f} MB{}{})", config_.directory.string(), store_->entries().size(),
               static_cast<double>(store_->disk_bytes()) / 1e6, config_.read_only ? ", read-only" : "",
               store_->orphans_removed() > 0 ? ", " + std::to_string(store_->orphans_removed()) + " unfinished files removed" : "");
@@ -56,6 +53,7 @@ std::optional<pl::Tile> MapService::fetch(pl::TileKey key) {
   }
   if (!tile) return std::nullopt;
   ram_[key] = tile;
+  if (config_.publish) publish_[key] = tile;  // in RAM again: registered again
   return *tile;
 }
 
@@ -65,10 +63,13 @@ void MapService::changed(std::vector<std::shared_ptr<const pl::Tile>> tiles, std
     for (auto& t : tiles) {
       if (store_ && !config_.read_only) pending_[t->key] = t;
       if (config_.publish) publish_[t->key] = t;
-      unpublished_stored_.erase(t->key);
+      again_.erase(t->key);
       ram_[t->key] = t;
     }
-    for (const auto& k : evicted) ram_.erase(k);
+    for (const auto& k : evicted) {
+      ram_.erase(k);
+      if (config_.publish) left_ram_.insert(k);
+    }
   }
   cv_.notify_all();
 }
@@ -117,30 +118,57 @@ void MapService::writer(std::stop_token stop) {
   }
 }
 
-std::vector<std::shared_ptr<const pl::Tile>> MapService::take_for_publishing(std::size_t max_loaded) {
+MapService::Publication MapService::take_for_publishing(std::size_t max_again) {
   const std::lock_guard lock(mutex_);
-  std::vector<std::shared_ptr<const pl::Tile>> out;
-  for (auto& [k, t] : publish_) out.push_back(std::move(t));
-  publish_.clear();
-  for (auto it = unpublished_stored_.begin(); it != unpublished_stored_.end() && max_loaded > 0;) {
-    const pl::TileKey k = *it;
-    it = unpublished_stored_.erase(it);
-    --max_loaded;
-    if (damaged_.count(k) != 0) continue;
-    if (const auto r = ram_.find(k); r != ram_.end()) {
-      out.push_back(r->second);
-      continue;
-    }
-    std::string why;
-    if (auto t = store_->load(k, &why)) {
-      out.push_back(std::make_shared<const pl::Tile>(std::move(*t)));
+  Publication out;
+  std::set<pl::TileKey> unregister;
+  unregister.swap(left_ram_);
+  for (auto& [k, t] : publish_) {
+    // Changed, or back in RAM: written. One that left RAM since is unregistered right after.
+    if (ram_.count(k) != 0) {
+      unregister.erase(k);
     } else {
-      damaged_.insert(k);
-      ++stats_.tiles_damaged;
-      log_.error("map: tile ({}, {}) skipped: {}", k.x, k.y, why);
+      unregister.insert(k);
     }
+    out.write.push_back(std::move(t));
   }
+  publish_.clear();
+  for (auto it = again_.begin(); it != again_.end() && max_again > 0;) {
+    const pl::TileKey k = *it;
+    it = again_.erase(it);
+    if (ram_.count(k) != 0 || damaged_.count(k) != 0) continue;  // registered, or unreadable
+    --max_again;
+    std::shared_ptr<const pl::Tile> tile;
+    if (const auto p = pending_.find(k); p != pending_.end()) {
+      tile = p->second;
+    } else if (store_) {
+      std::string why;
+      if (auto t = store_->load(k, &why)) {
+        tile = std::make_shared<const pl::Tile>(std::move(*t));
+      } else {
+        damaged_.insert(k);
+        ++stats_.tiles_damaged;
+        log_.error("map: tile ({}, {}) skipped: {}", k.x, k.y, why);
+      }
+    }
+    if (!tile) continue;
+    out.write.push_back(std::move(tile));
+    unregister.insert(k);
+  }
+  out.unregister.assign(unregister.begin(), unregister.end());
+  out.again_left = again_.size();
   return out;
+}
+
+std::size_t MapService::republish() {
+  const std::lock_guard lock(mutex_);
+  again_.clear();
+  for (const auto& [k, t] : pending_) again_.insert(k);
+  if (store_) {
+    for (const auto& [k, e] : store_->entries()) again_.insert(k);
+  }
+  for (const auto& [k, t] : ram_) again_.erase(k);
+  return again_.size();
 }
 
 std::vector<std::shared_ptr<const pl::Tile>> MapService::in_ram() const {

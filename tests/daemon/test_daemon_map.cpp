@@ -118,9 +118,12 @@ TEST_CASE("a subscriber that joins after pceslamd has mapped receives every tile
   const fs::path map_dir = dir / "map";
   const std::uint16_t data = free_udp_port(), position = free_udp_port();
   NotifySocket notify(dir / "notify.sock");
+  // 10 m tiles and a 40 m RAM radius: most tiles have left RAM (and the writer's history) by the
+  // end, so the late joiner gets them only because the daemon writes them again for it.
   Child d(daemon_args({"source.udp.bind=127.0.0.1", "source.udp.data_port=" + std::to_string(data),
                        "source.udp.position_port=" + std::to_string(position), "map.directory=" + map_dir.string(),
-                       "map.save_period_s=0.2", "map.publish_period_s=0.2", "map.cloud_period_s=0.5"}),
+                       "map.save_period_s=0.2", "map.publish_period_s=0.2", "map.cloud_period_s=0.5", "pipeline.mapping.tile_m=10",
+                       "pipeline.mapping.local_radius_m=30", "pipeline.mapping.ram_radius_m=40"}),
           {notify.env()}, dir / "pceslamd.log");
   std::vector<std::string> seen;
   REQUIRE(wait_ready(notify, seen, 15s));
@@ -158,6 +161,11 @@ TEST_CASE("a subscriber that joins after pceslamd has mapped receives every tile
     ++files;
   }
   CHECK(files == n);
+  // Many of them came from disk, written again when the echo joined.
+  std::smatch again;
+  const std::string log = d.output();
+  REQUIRE(std::regex_search(log, again, std::regex(R"(subscriber joined pceslam/map_tile; (\d+) tiles not in RAM)")));
+  CHECK(std::stoul(again[1]) * 3 > n);
   // And the tiles in RAM as one ROS 2 PointCloud2 on rt/pceslam/map, twice a second.
   const auto cloud = pceslam::test::run_command(kEcho + " --domain " + domain() + " --interface lo --topic map --count 2 --timeout 10 2>&1");
   INFO(cloud.out);

@@ -24,7 +24,7 @@ struct MapServiceConfig {
   std::filesystem::path directory;  ///< the map directory; empty: the map lives in RAM only
   bool read_only = false;           ///< localise: the map is read, never written
   double save_period_s = 10.0;      ///< changed tiles are written this often
-  bool publish = true;              ///< keep the changed tiles for take_for_publishing()
+  bool publish = true;              ///< keep what take_for_publishing() returns
   pipeline::MapInfo info;           ///< the grid (tile and voxel size) the pipeline uses
 };
 
@@ -45,9 +45,22 @@ class MapService final : public pipeline::TileBackend {
 
   /// Writes every pending tile now and waits for it (shutdown).
   void save_now();
-  /// Tiles to publish since the last call, the latest version of each: those that changed, then
-  /// stored ones never published (read from disk, at most `max_loaded` per call).
-  [[nodiscard]] std::vector<std::shared_ptr<const pipeline::Tile>> take_for_publishing(std::size_t max_loaded);
+  /// What to do next on pceslam/map_tile. The writer keeps the tiles in RAM registered (its
+  /// TRANSIENT_LOCAL history holds their last version for late subscribers) and no others, so
+  /// its memory is bounded like the pipeline's.
+  struct Publication {
+    std::vector<std::shared_ptr<const pipeline::Tile>> write;  ///< in this order
+    std::vector<pipeline::TileKey> unregister;                 ///< after the writes: tiles not in RAM
+    std::size_t again_left = 0;                                ///< tiles still to write again
+  };
+  /// Since the last call: the tiles that changed or came into RAM (the latest version of each),
+  /// and the tiles that left RAM, to unregister. Then, after republish(), tiles not in RAM (from
+  /// the pending ones or disk, at most `max_again` per call) to write and unregister at once.
+  [[nodiscard]] Publication take_for_publishing(std::size_t max_again);
+  /// A subscriber joined: it has the registered tiles from the writer's history, and gets every
+  /// other tile (stored, or left RAM and not yet written) written again by the next calls.
+  /// Returns how many that is.
+  std::size_t republish();
   /// The tiles in the pipeline's RAM as last seen (for the point cloud near the vehicle).
   [[nodiscard]] std::vector<std::shared_ptr<const pipeline::Tile>> in_ram() const;
   /// True when the directory held a map at start.
@@ -79,7 +92,8 @@ class MapService final : public pipeline::TileBackend {
   std::condition_variable_any cv_;
   std::map<pipeline::TileKey, std::shared_ptr<const pipeline::Tile>> pending_;    ///< to write
   std::map<pipeline::TileKey, std::shared_ptr<const pipeline::Tile>> publish_;    ///< to publish
-  std::set<pipeline::TileKey> unpublished_stored_;                                ///< stored, never published
+  std::set<pipeline::TileKey> left_ram_;                                          ///< to unregister
+  std::set<pipeline::TileKey> again_;                                             ///< to write and unregister
   std::map<pipeline::TileKey, std::shared_ptr<const pipeline::Tile>> ram_;        ///< in the pipeline's RAM
   std::set<pipeline::TileKey> damaged_;
   Stats stats_;
