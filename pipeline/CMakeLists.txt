@@ -1,6 +1,7 @@
 add_library(pceslam_pipeline STATIC
   src/config.cpp
   src/features.cpp
+  src/geo.cpp
   src/geometry.cpp
   src/local_map.cpp
   src/memory.cpp
@@ -18,3 +19,6 @@ pceslam_warnings(pceslam_pipeline)
 # Tiles on disk: PCD through PCL, checksums through OpenSSL (both private to the store).
 target_include_directories(pceslam_pipeline SYSTEM PRIVATE ${PCL_INCLUDE_DIRS})
 target_link_libraries(pceslam_pipeline PRIVATE ${PCL_IO_LIBRARIES} ${PCL_COMMON_LIBRARIES} OpenSSL::Crypto)
+# Map frame <-> WGS-84 (geo.cpp).
+target_include_directories(pceslam_pipeline SYSTEM PRIVATE ${GeographicLib_INCLUDE_DIRS})
+target_link_libraries(pceslam_pipeline PRIVATE ${GeographicLib_LIBRARIES})

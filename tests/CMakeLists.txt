@@ -62,6 +62,7 @@ add_dependencies(test_sim pceslam-sim)
 pceslam_test(test_pipeline
   pipeline/test_pipeline_unit.cpp
   pipeline/test_eval.cpp
+  pipeline/test_geo.cpp
   pipeline/test_tiles.cpp)
 target_link_libraries(test_pipeline PRIVATE pceslam::pipeline pceslam::eval pceslam::sim)
 pceslam_test(test_pipeline_accuracy

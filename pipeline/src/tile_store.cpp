@@ -71,6 +71,19 @@ std::string tile_file_name(const TileKey& k, std::uint64_t version) {
   throw std::runtime_error(file.string() + ":" + std::to_string(line) + ": " + why);
 }
 
+/// A finite number, the whole word; else an index error naming it.
+double parse_number(const fs::path& file, std::size_t line, const std::string& word) {
+  std::size_t used = 0;
+  double v = 0.0;
+  try {
+    v = std::stod(word, &used);
+  } catch (const std::exception&) {
+    used = 0;
+  }
+  if (used != word.size() || !std::isfinite(v)) index_error(file, line, "not a number: \"" + word + "\"");
+  return v;
+}
+
 }  // namespace
 
 std::string sha256_file(const fs::path& path) {
@@ -110,7 +123,7 @@ TileStore::TileStore(fs::path dir, const MapInfo& expected, bool create) : dir_(
     std::string line;
     std::size_t n = 0;
     MapInfo found = info_;
-    found.geodetic = false;
+    found.origin.reset();
     while (std::getline(ls, line)) {
       ++n;
       std::istringstream f(line);
@@ -125,12 +138,16 @@ TileStore::TileStore(fs::path dir, const MapInfo& expected, bool create) : dir_(
       } else if (word == "frame") {
         f >> found.frame;
       } else if (word == "origin") {
+        // origin LAT LON ALT HEADING SIGMA COURSE|none, or origin none
         std::string lat;
         f >> lat;
         if (lat != "none") {
-          found.geodetic = true;
-          found.origin_lat_deg = std::stod(lat);
-          f >> found.origin_lon_deg >> found.origin_alt_m;
+          GeoFrame g;
+          std::string course;
+          g.lat_deg = parse_number(index, n, lat);
+          f >> g.lon_deg >> g.alt_m >> g.heading_deg >> g.sigma_m >> course;
+          if (!f.fail() && course != "none") g.course_to_sensor_yaw_deg = parse_number(index, n, course);
+          found.origin = g;
         }
       } else if (word == "tile") {
         TileEntry e;
@@ -247,11 +264,8 @@ std::size_t TileStore::save(const std::vector<std::shared_ptr<const Tile>>& tile
   return written.size();
 }
 
-void TileStore::set_origin(double lat_deg, double lon_deg, double alt_m, bool write_now) {
-  info_.geodetic = true;
-  info_.origin_lat_deg = lat_deg;
-  info_.origin_lon_deg = lon_deg;
-  info_.origin_alt_m = alt_m;
+void TileStore::set_origin(const GeoFrame& origin, bool write_now) {
+  info_.origin = origin;
   if (write_now && writable_) write_index();
 }
 
@@ -262,8 +276,13 @@ void TileStore::write_index() {
   o << "tile_m " << info_.tile_m << "\n";
   o << "voxel_m " << info_.voxel_m << "\n";
   o << "frame " << info_.frame << "\n";
-  if (info_.geodetic) {
-    o << "origin " << info_.origin_lat_deg << " " << info_.origin_lon_deg << " " << info_.origin_alt_m << "\n";
+  if (const auto& g = info_.origin) {
+    o << "origin " << g->lat_deg << " " << g->lon_deg << " " << g->alt_m << " " << g->heading_deg << " " << g->sigma_m << " ";
+    if (g->course_to_sensor_yaw_deg) {
+      o << *g->course_to_sensor_yaw_deg << "\n";
+    } else {
+      o << "none\n";
+    }
   } else {
     o << "origin none\n";
   }

@@ -57,6 +57,7 @@ TEST_CASE("pceslam-map info, check and export read what the store wrote", "[map]
   CHECK(value(info.out, "tiles") == "4");
   CHECK(value(info.out, "points") == "4800");
   CHECK(value(info.out, "tile_m") == "50");
+  CHECK(value(info.out, "origin") == "none");  // never placed on the Earth: no GPS here
   CHECK(value(info.out, "extent_m") == "-50 -50 50 50");
 
   const auto exp = pceslam::test::run_command(kMap + " export " + (dir / "map").string() + " --pcd " + (dir / "all.pcd").string() +

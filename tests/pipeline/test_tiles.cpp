@@ -276,3 +276,36 @@ TEST_CASE("points beyond the RAM radius are not mapped, and a stored tile is loa
   CHECK(t->version == 10);    // above the stored version: it replaces it when handed over
   CHECK(std::count(t->intensity.begin(), t->intensity.end(), 7) == 20);
 }
+
+TEST_CASE("the index keeps where GPS placed the map, to the last digit", "[tiles][store]") {
+  const fs::path dir = pceslam::test::scratch_dir("tile-origin");
+  pl::GeoFrame g;
+  g.lat_deg = -33.856784123456789;
+  g.lon_deg = 151.215296987654321;
+  g.alt_m = 38.125;
+  g.heading_deg = -123.456789;
+  g.sigma_m = 1.25;
+  {
+    pl::TileStore store(dir, pl::MapInfo{}, true);
+    CHECK_FALSE(store.info().origin);
+    store.set_origin(g, true);
+  }
+  pl::TileStore again(dir, pl::MapInfo{}, false);
+  REQUIRE(again.info().origin);
+  const pl::GeoFrame& r = *again.info().origin;
+  CHECK(r.lat_deg == g.lat_deg);
+  CHECK(r.lon_deg == g.lon_deg);
+  CHECK(r.alt_m == g.alt_m);
+  CHECK(r.heading_deg == g.heading_deg);
+  CHECK(r.sigma_m == g.sigma_m);
+  CHECK_FALSE(r.course_to_sensor_yaw_deg);
+  {
+    pl::TileStore store(dir, pl::MapInfo{}, true);
+    g.course_to_sensor_yaw_deg = 91.5;
+    store.set_origin(g, true);
+  }
+  pl::TileStore third(dir, pl::MapInfo{}, false);
+  REQUIRE(third.info().origin);
+  REQUIRE(third.info().origin->course_to_sensor_yaw_deg);
+  CHECK(*third.info().origin->course_to_sensor_yaw_deg == 91.5);
+}

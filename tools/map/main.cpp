@@ -67,7 +67,13 @@ Loaded load_all(const pl::TileStore& store, bool quiet) {
 void print_info(const pl::TileStore& store, const Loaded& l) {
   const auto& info = store.info();
   std::printf("directory=%s\ntile_m=%g\nvoxel_m=%g\nframe=%s\n", store.directory().c_str(), info.tile_m, info.voxel_m, info.frame.c_str());
-  if (info.geodetic) std::printf("origin_lat_deg=%.9f\norigin_lon_deg=%.9f\norigin_alt_m=%.3f\n", info.origin_lat_deg, info.origin_lon_deg, info.origin_alt_m);
+  if (const auto& g = info.origin) {
+    std::printf("origin_lat_deg=%.9f\norigin_lon_deg=%.9f\norigin_alt_m=%.3f\norigin_heading_deg=%.4f\norigin_sigma_m=%.3f\n", g->lat_deg,
+                g->lon_deg, g->alt_m, g->heading_deg, g->sigma_m);
+    if (g->course_to_sensor_yaw_deg) std::printf("course_to_sensor_yaw_deg=%.2f\n", *g->course_to_sensor_yaw_deg);
+  } else {
+    std::printf("origin=none\n");
+  }
   std::printf("tiles=%zu\ntiles_damaged=%zu\npoints=%zu\ndisk_bytes=%llu\n", l.tiles, l.damaged, l.points.size(),
               static_cast<unsigned long long>(store.disk_bytes()));
   if (!store.entries().empty()) {

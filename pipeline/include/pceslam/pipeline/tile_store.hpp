@@ -12,6 +12,7 @@
 #include <string>
 #include <vector>
 
+#include "pceslam/pipeline/geo.hpp"
 #include "pceslam/pipeline/tiles.hpp"
 
 namespace pceslam::pipeline {
@@ -28,10 +29,7 @@ struct MapInfo {
   double tile_m = 50.0;
   double voxel_m = 0.5;
   std::string frame = "map";
-  bool geodetic = false;        ///< the origin below is known
-  double origin_lat_deg = 0.0;  ///< the map frame's origin (x east, y north, z up there)
-  double origin_lon_deg = 0.0;
-  double origin_alt_m = 0.0;    ///< ellipsoidal height
+  std::optional<GeoFrame> origin;  ///< the map frame on the Earth, when GPS placed it
 };
 
 /// The index's record of one tile.
@@ -73,8 +71,8 @@ class TileStore {
   void commit(const std::vector<TileEntry>& written);
   /// Bytes of the index and the tile files it names.
   [[nodiscard]] std::uint64_t disk_bytes() const noexcept { return disk_bytes_; }
-  /// Sets the geodetic origin (written with the next save, or now when `write_now`).
-  void set_origin(double lat_deg, double lon_deg, double alt_m, bool write_now = false);
+  /// Sets where the map is on the Earth (written with the next save, or now when `write_now`).
+  void set_origin(const GeoFrame& origin, bool write_now = false);
 
   /// Files in the tile directory that the index does not name (left by a crash between a
   /// tile's write and the index's); removed at open unless the map is opened read-only.
