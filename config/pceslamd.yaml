@@ -151,6 +151,12 @@ map:
   initial_search_radius_m: 0
   # > 0: ... and this far either way around the initial heading, degrees (15 degree steps; 180: all) (real [0, 180])
   initial_search_yaw_deg: 0
+  # config: start at map.initial_*; gps: at a GPS fix, in a map that GPS placed on the Earth (the heading from the course when moving, else all searched; the config pose if no fix comes) (config|gps)
+  initial_pose: config
+  # map.initial_pose gps: sweeps wait this long (dropped: waiting_for_gps) for a fix while moving, then take any fix, else the config pose, s (real [0, 3600])
+  gps_wait_s: 30
+  # map.initial_pose gps: a fix's horizontal error per axis (1 sigma); the search covers 3 sigma of it and of the map's placement, at most 15 m, m (real [0.1, 100])
+  gps_sigma_m: 1.5
   # the map's points written here (binary PCD) at shutdown; empty: not saved (path)
   save_pcd: ""
   # every published pose appended here (TUM format); empty: none (path)
@@ -159,6 +165,8 @@ map:
 gps:
   # a fix older than this makes the GPS state 'stale', s (real [0.1, 3600])
   max_fix_age_s: 2
+  # while mapping a map GPS has not placed yet: fit the fixes to the trajectory and store where the map is on the Earth (boolean)
+  georeference: true
 
 dds:
   # DDS domain (integer [0, 232])

@@ -201,6 +201,16 @@ const std::vector<Entry>& table() {
          [](DaemonConfig& c) -> double& { return c.map.initial_search_radius_m; });
     real("map.initial_search_yaw_deg", 0.0, 180.0, "> 0: ... and this far either way around the initial heading, degrees (15 degree steps; 180: all)",
          [](DaemonConfig& c) -> double& { return c.map.initial_search_yaw_deg; });
+    choice("map.initial_pose", {"config", "gps"},
+           "config: start at map.initial_*; gps: at a GPS fix, in a map that GPS placed on the Earth (the heading from "
+           "the course when moving, else all searched; the config pose if no fix comes)",
+           [](DaemonConfig& c) -> std::string& { return c.map.initial_pose; });
+    real("map.gps_wait_s", 0.0, 3600.0,
+         "map.initial_pose gps: sweeps wait this long (dropped: waiting_for_gps) for a fix while moving, then take any fix, else the config pose, s",
+         [](DaemonConfig& c) -> double& { return c.map.gps_wait_s; });
+    real("map.gps_sigma_m", 0.1, 100.0,
+         "map.initial_pose gps: a fix's horizontal error per axis (1 sigma); the search covers 3 sigma of it and of the map's placement, at most 15 m, m",
+         [](DaemonConfig& c) -> double& { return c.map.gps_sigma_m; });
     path("map.save_pcd", "the map's points written here (binary PCD) at shutdown; empty: not saved",
          [](DaemonConfig& c) -> std::filesystem::path& { return c.map.save_pcd; });
     path("map.trajectory_tum", "every published pose appended here (TUM format); empty: none",
@@ -209,6 +219,8 @@ const std::vector<Entry>& table() {
     // gps
     real("gps.max_fix_age_s", 0.1, 3600.0, "a fix older than this makes the GPS state 'stale', s",
          [](DaemonConfig& c) -> double& { return c.gps.max_fix_age_s; });
+    boolean("gps.georeference", "while mapping a map GPS has not placed yet: fit the fixes to the trajectory and store where the map is on the Earth",
+            [](DaemonConfig& c) -> bool& { return c.gps.georeference; });
 
     // dds
     integer("dds.domain_id", 0, 232, "DDS domain", [](DaemonConfig& c) -> std::uint32_t& { return c.dds.domain_id; });

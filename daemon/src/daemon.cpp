@@ -8,6 +8,7 @@
 #include <cerrno>
 #include <chrono>
 #include <cmath>
+#include <condition_variable>
 #include <cstdlib>
 #include <cstring>
 #include <deque>
@@ -22,6 +23,7 @@
 #include "pceslam/drivers/sensor_driver.hpp"
 #include "pceslam/drivers/udp_source.hpp"
 #include "pceslam/daemon/map_service.hpp"
+#include "pceslam/pipeline/geo.hpp"
 #include "pceslam/pipeline/memory.hpp"
 #include "pceslam/pipeline/odometry.hpp"
 #include "pceslam/transport/dds.hpp"
@@ -133,6 +135,11 @@ struct Daemon::Impl {
   std::atomic<std::uint64_t> sweeps{0};
   std::atomic<std::uint64_t> published{0};
   std::atomic<std::uint64_t> publish_errors{0};
+  std::atomic<std::uint64_t> waiting_for_gps{0};  // sweeps dropped before the first fix (map.initial_pose gps)
+  // Owned by the pipeline thread: the fit that places a new map on the Earth while mapping.
+  std::unique_ptr<pipeline::GeoFit> geo_fit;
+  std::size_t geo_fitted_pairs = 0;  // in the fit stored last
+  std::size_t geo_next_at = 20;      // pairs at which to solve next
 
   // Shared between the pipeline thread (writes) and the others (read): under `mutex`.
   std::mutex mutex;
@@ -140,6 +147,8 @@ struct Daemon::Impl {
   std::deque<Clock::time_point> sweep_at;   // when they were done
   std::optional<drv::GpsFix> last_fix;
   std::int64_t last_fix_wall_ns = 0;
+  bool fixes_this_run = false;   // a fix has come from this source (last_fix is not a leftover)
+  std::int64_t first_sweep_ns = 0;  // pipeline thread: the first sweep's start (map.gps_wait_s)
   std::string last_error;
 
   const Clock::time_point started = Clock::now();
@@ -173,23 +182,79 @@ struct Daemon::Impl {
     return age > cfg.gps.max_fix_age_s ? "stale" : "fix";
   }
 
-  /// The odometry for the sensor's ring count; in a stored map it starts at the configured pose.
-  void make_odometry(std::size_t rings) {
+  /// Fast enough for RMC's course to be the direction of travel.
+  static bool moving(const drv::GpsFix& f) { return f.speed_mps && f.course_deg && *f.speed_mps >= 3.0 && std::isfinite(*f.course_deg); }
+
+  /// Whether the first sweep must wait for a GPS fix (map.initial_pose gps in a placed map).
+  [[nodiscard]] bool start_from_gps() const { return cfg.map.initial_pose == "gps" && map->had_map() && map->origin().has_value(); }
+
+  /// The odometry for the sensor's ring count; in a stored map it starts at the configured pose,
+  /// or with `fix` at the fix's place in the map (GPS placed the map on the Earth).
+  void make_odometry(std::size_t rings, const std::optional<drv::GpsFix>& fix, std::int64_t sweep_end_ns) {
     odometry = std::make_unique<pipeline::Odometry>(cfg.pipeline, rings, map.get());
     if (!map->had_map()) return;
-    pipeline::Pose start = pipeline::Pose::Identity();
-    start.linear() = Eigen::AngleAxisd(cfg.map.initial_yaw_deg * M_PI / 180.0, Eigen::Vector3d::UnitZ()).toRotationMatrix();
-    start.translation() = Eigen::Vector3d(cfg.map.initial_x_m, cfg.map.initial_y_m, cfg.map.initial_z_m);
+    double x = cfg.map.initial_x_m, y = cfg.map.initial_y_m, z = cfg.map.initial_z_m, yaw_deg = cfg.map.initial_yaw_deg;
     std::optional<pipeline::PoseSearch> search;
     if (cfg.map.initial_search_radius_m > 0 || cfg.map.initial_search_yaw_deg > 0) {
       search = pipeline::PoseSearch{};
       search->radius_m = cfg.map.initial_search_radius_m;
       search->yaw_range_deg = cfg.map.initial_search_yaw_deg;
     }
+    const auto origin = map->origin();
+    std::string from = "the configured pose";
+    if (fix && origin) {
+      Eigen::Vector3d at = pipeline::to_map(*origin, {fix->latitude_deg, fix->longitude_deg, fix->altitude_m.value_or(origin->alt_m)});
+      search = pipeline::PoseSearch{};
+      // 3 sigma of two errors of about gps_sigma_m each: the fix's, and the map's placement
+      // (fixes of an earlier drive); the height from the ground.
+      search->radius_m = std::min(15.0, 3.0 * std::sqrt(2.0) * cfg.map.gps_sigma_m);
+      search->height_from_ground = true;
+      search->yaw_range_deg = 180.0;
+      from = "the GPS fix";
+      if (moving(*fix)) {
+        // Carried along the course to the sweep's time; the course gives the heading once the
+        // map knows how the sensor sits against it (learnt while mapping).
+        const double course_map = (90.0 - *fix->course_deg - origin->heading_deg) * M_PI / 180.0;
+        const double ahead_s = std::clamp(static_cast<double>(sweep_end_ns - fix->utc_ns.value_or(fix->stamp_ns)) * 1e-9, 0.0, 2.0);
+        at += *fix->speed_mps * ahead_s * Eigen::Vector3d(std::cos(course_map), std::sin(course_map), 0.0);
+        if (origin->course_to_sensor_yaw_deg) {
+          yaw_deg = std::remainder(course_map * 180.0 / M_PI + *origin->course_to_sensor_yaw_deg, 360.0);
+          search->yaw_range_deg = 30.0;
+          from = "the GPS fix and course";
+        }
+      }
+      x = at.x();
+      y = at.y();
+    } else if (start_from_gps()) {
+      log.logger().warn("map: no GPS fix within map.gps_wait_s ({:.0f} s): starting from the configured pose", cfg.map.gps_wait_s);
+    }
+    pipeline::Pose start = pipeline::Pose::Identity();
+    start.linear() = Eigen::AngleAxisd(yaw_deg * M_PI / 180.0, Eigen::Vector3d::UnitZ()).toRotationMatrix();
+    start.translation() = Eigen::Vector3d(x, y, z);
     odometry->start_at(start, search);
-    log.logger().info("map: {} from ({:.2f}, {:.2f}, {:.2f}) m, heading {:.1f} deg{}", cfg.map.mode == "localize" ? "localising" : "continuing",
-                      cfg.map.initial_x_m, cfg.map.initial_y_m, cfg.map.initial_z_m, cfg.map.initial_yaw_deg,
+    log.logger().info("map: {} from {}, ({:.2f}, {:.2f}, {:.2f}) m, heading {:.1f} deg{}", cfg.map.mode == "localize" ? "localising" : "continuing",
+                      from, x, y, z, yaw_deg,
                       search ? fmt::format(", searching {:.1f} m and {:.0f} deg around it", search->radius_m, search->yaw_range_deg) : "");
+  }
+
+  /// While mapping a map not yet on the Earth: from 20 fixes paired with the trajectory, then
+  /// every 30 more, and at the end (`last`), the fit is solved again and stored, until its
+  /// baseline is 2 km (then the odometry's drift, not the fixes, would limit it).
+  void place_map(bool last = false) {
+    if (!geo_fit) return;
+    if (last ? geo_fit->pairs() == geo_fitted_pairs : geo_fit->pairs() < geo_next_at) return;
+    geo_next_at = geo_fit->pairs() + 30;
+    const auto g = geo_fit->solve(20, 50.0);
+    if (!g) return;
+    const bool first = geo_fitted_pairs == 0;
+    geo_fitted_pairs = geo_fit->pairs();
+    if (!map->set_origin(*g)) return;
+    log.logger().log(first ? spdlog::level::info : spdlog::level::debug,
+                     "map: placed on the Earth from {} GPS fixes over {:.0f} m: origin {:.7f}, {:.7f}, {:.2f} m, x axis {:.2f} deg from east, "
+                     "residual {:.2f} m{}",
+                     geo_fit->pairs(), geo_fit->span_m(), g->lat_deg, g->lon_deg, g->alt_m, g->heading_deg, g->sigma_m,
+                     g->course_to_sensor_yaw_deg ? fmt::format(", sensor {:.1f} deg from the course", *g->course_to_sensor_yaw_deg) : "");
+    if (geo_fit->span_m() >= 2000.0) geo_fit.reset();
   }
 
   void pipeline_thread() {
@@ -203,9 +268,14 @@ struct Daemon::Impl {
     while (!stop.load()) {
       drv::GpsFix fix;
       while (driver->next_fix(fix)) {
+        if (geo_fit) {
+          geo_fit->add_fix(fix.utc_ns.value_or(fix.stamp_ns), {fix.latitude_deg, fix.longitude_deg, fix.altitude_m.value_or(0.0)},
+                           fix.altitude_m.has_value(), fix.speed_mps, fix.course_deg);
+        }
         std::lock_guard lock(mutex);
         last_fix = fix;
         last_fix_wall_ns = realtime_ns();
+        fixes_this_run = true;
       }
       drv::Sweep s;
       if (!driver->next_sweep(s, period_guess)) {
@@ -226,8 +296,51 @@ struct Daemon::Impl {
       }
       const auto t0 = Clock::now();
       try {
-        if (!odometry) make_odometry(drv::laser_table(s.model).lasers);
+        bool may_search = false;
+        if (!odometry) {
+          std::optional<drv::GpsFix> start_fix;
+          if (start_from_gps()) {
+            // A fix while moving gives the heading too: waited for, up to map.gps_wait_s of
+            // sweeps; then any fix (all headings searched), else the configured pose.
+            std::optional<drv::GpsFix> f;
+            {
+              std::lock_guard lock(mutex);
+              if (fixes_this_run) f = last_fix;
+            }
+            if (first_sweep_ns == 0) first_sweep_ns = s.start_ns;
+            const bool waited = static_cast<double>(s.end_ns - first_sweep_ns) * 1e-9 >= cfg.map.gps_wait_s;
+            if (f && (moving(*f) || waited)) {
+              start_fix = f;
+            } else if (!waited) {
+              waiting_for_gps.fetch_add(1);
+              notifier.watchdog();  // waiting, not stalled
+              continue;
+            }
+          }
+          make_odometry(drv::laser_table(s.model).lasers, start_fix, s.end_ns);
+          may_search = map->had_map();
+        }
+        // The first sweep in a stored map may search for itself for seconds: the watchdog is
+        // pinged meanwhile (working, not stalled), for at most a minute.
+        std::optional<std::jthread> pinger;
+        if (may_search && notifier.watchdog_interval().count() > 0) {
+          pinger.emplace([this](std::stop_token st) {
+            std::mutex m;
+            std::condition_variable_any cv;
+            std::unique_lock lock(m);
+            const auto until = Clock::now() + std::chrono::minutes(1);
+            while (!st.stop_requested() && Clock::now() < until) {
+              notifier.watchdog();
+              cv.wait_for(lock, st, std::chrono::milliseconds(500), [] { return false; });  // woken by the stop
+            }
+          });
+        }
         const pipeline::SweepResult r = odometry->process(s);
+        pinger.reset();
+        if (geo_fit) {
+          geo_fit->add_pose(r.stamp_ns, r.pose);
+          place_map();
+        }
         if (r.searched > 0) {
           const Eigen::Vector3d at = r.pose.translation();
           const double yaw = std::atan2(r.pose.linear()(1, 0), r.pose.linear()(0, 0)) * 180.0 / M_PI;
@@ -284,6 +397,7 @@ struct Daemon::Impl {
       // the pings, and systemd restarts the service.
       if (driver->queued_sweeps() <= 2) notifier.watchdog();
     }
+    place_map(true);
     pipeline_done = true;
   }
 
@@ -312,6 +426,7 @@ struct Daemon::Impl {
     }
     if (poses.dropped() > 0) st.drops.push_back({"pose_queue_full", poses.dropped()});
     if (publish_errors.load() > 0) st.drops.push_back({"dds_write_failed", publish_errors.load()});
+    if (waiting_for_gps.load() > 0) st.drops.push_back({"waiting_for_gps", waiting_for_gps.load()});
     st.sensor_model = ds.model ? std::string(drv::to_string(*ds.model)) : "unknown";
     st.return_mode = ds.return_mode ? std::string(drv::to_string(*ds.return_mode)) : "unknown";
     st.rpm = ds.rpm;
@@ -548,6 +663,11 @@ int Daemon::run() {
     d.map = std::make_unique<MapService>(mc, log);
     if (mc.read_only && !d.map->had_map()) throw std::runtime_error(mc.directory.string() + ": the map is empty, nothing to localise in");
     d.cfg.pipeline.mapping.update_map = !mc.read_only;
+    if (d.cfg.map.initial_pose == "gps" && d.map->had_map() && !d.map->origin()) {
+      throw std::runtime_error(mc.directory.string() + ": map.initial_pose is gps, but GPS never placed this map on the Earth "
+                               "(its index has \"origin none\": mapped without fixes)");
+    }
+    if (!mc.read_only && d.map->persistent() && !d.map->origin() && d.cfg.gps.georeference) d.geo_fit = std::make_unique<pipeline::GeoFit>();
     if (d.cfg.map.publish_tiles || d.cfg.map.cloud_period_s > 0) d.map_publisher = std::make_unique<tr::MapPublisher>(dds);
   } catch (const std::exception& e) {
     log.error("cannot open the map: {}", e.what());

@@ -178,6 +178,25 @@ std::vector<std::shared_ptr<const pl::Tile>> MapService::in_ram() const {
   return out;
 }
 
+std::optional<pl::GeoFrame> MapService::origin() const {
+  const std::lock_guard lock(mutex_);
+  return store_ ? store_->info().origin : std::nullopt;
+}
+
+bool MapService::set_origin(const pl::GeoFrame& origin) {
+  if (!store_ || config_.read_only) return false;
+  const std::lock_guard one(save_mutex_);
+  const std::lock_guard lock(mutex_);
+  try {
+    store_->set_origin(origin, true);
+    return true;
+  } catch (const std::exception& e) {
+    ++stats_.save_errors;
+    log_.error("map: placing the map on the Earth failed (kept for the next save): {}", e.what());
+    return false;
+  }
+}
+
 MapService::Stats MapService::stats() const {
   const std::lock_guard lock(mutex_);
   Stats s = stats_;

@@ -2,9 +2,13 @@
 #include <map>
 #include <random>
 #include <regex>
+#include <sstream>
 
 #include "daemon_fixture.hpp"
 #include "pceslam/eval/trajectory.hpp"
+#include <GeographicLib/LocalCartesian.hpp>
+
+#include "pceslam/pipeline/geo.hpp"
 #include "pceslam/pipeline/tile_store.hpp"
 
 namespace pl = pceslam::pipeline;
@@ -284,4 +288,37 @@ TEST_CASE("pceslamd localises in the map of an earlier pass without changing it"
                         dir / "pass2-search.log") == 0);
   CHECK(file_hashes(map_dir) == before);
   check_localised(ev::read_trajectory(dir / "pass2-search.tum"));
+
+  // GPS placed the map on the Earth while the first pass mapped it: the origin is where the
+  // simulator's truth puts the first pass's first pose (its world is ENU at gps.origin_*).
+  const auto placed = open_map(map_dir).info().origin;
+  REQUIRE(placed);
+  const GeographicLib::LocalCartesian world(48.137154, 11.576124, 520.0);  // pceslam-sim's default gps.origin_*
+  pl::GeoFrame truth;
+  world.Reverse(origin->translation().x(), origin->translation().y(), origin->translation().z(), truth.lat_deg, truth.lon_deg, truth.alt_m);
+  truth.heading_deg = std::atan2(origin->linear()(1, 0), origin->linear()(0, 0)) * 180.0 / M_PI;
+  const Eigen::Vector3d off = pl::to_map(truth, {placed->lat_deg, placed->lon_deg, placed->alt_m});
+  INFO("map placed " << off.head<2>().norm() << " m and " << std::remainder(placed->heading_deg - truth.heading_deg, 360.0)
+                     << " deg off, residual " << placed->sigma_m << " m");
+  // The fixes' error (1.5 m per axis, correlated for a minute) over a 30 s drive: a bias of the
+  // whole pass, up to 3 sigma.
+  CHECK(off.head<2>().norm() < 4.5);
+  CHECK(std::abs(std::remainder(placed->heading_deg - truth.heading_deg, 360.0)) < 3.0);
+  REQUIRE(placed->course_to_sensor_yaw_deg);
+
+  // Localising from GPS: the configured pose is 50 m and 120 degrees off, so only the fixes
+  // (of the second pass, with their own errors) can put it right.
+  const fs::path gps_log = dir / "pass2-gps.log";
+  REQUIRE(run_daemon_on(second, map_dir, dir / "pass2-gps.tum",
+                        {"map.mode=localize", "map.initial_pose=gps", "map.initial_x_m=40", "map.initial_y_m=-30",
+                         "map.initial_yaw_deg=120"},
+                        gps_log) == 0);
+  CHECK(file_hashes(map_dir) == before);
+  std::ifstream in(gps_log);
+  std::stringstream text;
+  text << in.rdbuf();
+  const std::string log = text.str();
+  INFO(log);
+  CHECK(log.find("localising from the GPS fix and course") != std::string::npos);
+  check_localised(ev::read_trajectory(dir / "pass2-gps.tum"));
 }

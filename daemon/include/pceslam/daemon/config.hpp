@@ -72,12 +72,18 @@ struct MapConfig {
   double initial_x_m = 0.0, initial_y_m = 0.0, initial_z_m = 0.0, initial_yaw_deg = 0.0;
   double initial_search_radius_m = 0.0;  ///< > 0: the first sweep searches this far around the initial position
   double initial_search_yaw_deg = 0.0;   ///< > 0: ... and this far either way around the initial heading (180: all)
+  /// config: the initial_* keys; gps: from the first GPS fix in a map that GPS placed on the Earth
+  std::string initial_pose = "config";
+  double gps_wait_s = 30.0;               ///< initial_pose gps: how long to wait for a fix while moving (then any fix, else the config pose)
+  double gps_sigma_m = 1.5;               ///< horizontal error of a fix per axis (1 sigma): the search covers 3 sigma of two such errors
   std::filesystem::path save_pcd;         ///< written at shutdown (empty: not saved)
   std::filesystem::path trajectory_tum;   ///< every pose appended as it is published (empty: none)
 };
 
 struct GpsConfig {
   double max_fix_age_s = 2.0;  ///< a fix older than this makes the GPS state "stale"
+  /// While mapping a map not yet placed: fit the fixes to the trajectory and store the result.
+  bool georeference = true;
 };
 
 struct DdsSettings {

@@ -15,6 +15,7 @@
 
 #include <spdlog/logger.h>
 
+#include "pceslam/pipeline/geo.hpp"
 #include "pceslam/pipeline/tile_store.hpp"
 #include "pceslam/pipeline/tiled_map.hpp"
 
@@ -65,6 +66,11 @@ class MapService final : public pipeline::TileBackend {
   [[nodiscard]] std::vector<std::shared_ptr<const pipeline::Tile>> in_ram() const;
   /// True when the directory held a map at start.
   [[nodiscard]] bool had_map() const noexcept { return had_map_; }
+  /// Where the map is on the Earth, when GPS has placed it.
+  [[nodiscard]] std::optional<pipeline::GeoFrame> origin() const;
+  /// Places the map on the Earth; written to the index at once. Ignored when read-only or in
+  /// RAM only. False (logged) when the write failed.
+  bool set_origin(const pipeline::GeoFrame& origin);
   [[nodiscard]] bool persistent() const noexcept { return store_ != nullptr; }
   [[nodiscard]] const pipeline::MapInfo& info() const noexcept { return config_.info; }
 
