@@ -237,6 +237,38 @@ struct Daemon::Impl {
                       search ? fmt::format(", searching {:.1f} m and {:.0f} deg around it", search->radius_m, search->yaw_range_deg) : "");
   }
 
+  /// Whether sweep `s` may start the odometry; with map.initial_pose gps, `fix` is the fix to
+  /// start from. A fix while moving gives the heading too: it is waited for up to map.gps_wait_s
+  /// of sweeps (false meanwhile); then any fix is taken (all headings searched), else none.
+  bool start_fix_for(const drv::Sweep& s, std::optional<drv::GpsFix>& fix) {
+    if (!start_from_gps()) return true;
+    std::optional<drv::GpsFix> f;
+    {
+      std::lock_guard lock(mutex);
+      if (fixes_this_run) f = last_fix;
+    }
+    if (first_sweep_ns == 0) first_sweep_ns = s.start_ns;
+    const bool waited = static_cast<double>(s.end_ns - first_sweep_ns) * 1e-9 >= cfg.map.gps_wait_s;
+    if (f && (moving(*f) || waited)) fix = f;
+    return fix.has_value() || waited;
+  }
+
+  /// A thread that pings the watchdog every 500 ms, for at most a minute, until it is destroyed:
+  /// for work on the pipeline thread that is long but not a stall (the first sweep's search).
+  std::optional<std::jthread> watchdog_pinger() {
+    if (notifier.watchdog_interval().count() == 0) return std::nullopt;
+    return std::jthread([this](std::stop_token st) {
+      std::mutex m;
+      std::condition_variable_any cv;
+      std::unique_lock lock(m);
+      const auto until = Clock::now() + std::chrono::minutes(1);
+      while (!st.stop_requested() && Clock::now() < until) {
+        notifier.watchdog();
+        cv.wait_for(lock, st, std::chrono::milliseconds(500), [] { return false; });  // woken by the stop
+      }
+    });
+  }
+
   /// While mapping a map not yet on the Earth: from 20 fixes paired with the trajectory, then
   /// every 30 more, and at the end (`last`), the fit is solved again and stored, until its
   /// baseline is 2 km (then the odometry's drift, not the fixes, would limit it).
@@ -296,44 +328,17 @@ struct Daemon::Impl {
       }
       const auto t0 = Clock::now();
       try {
-        bool may_search = false;
+        std::optional<std::jthread> pinger;
         if (!odometry) {
           std::optional<drv::GpsFix> start_fix;
-          if (start_from_gps()) {
-            // A fix while moving gives the heading too: waited for, up to map.gps_wait_s of
-            // sweeps; then any fix (all headings searched), else the configured pose.
-            std::optional<drv::GpsFix> f;
-            {
-              std::lock_guard lock(mutex);
-              if (fixes_this_run) f = last_fix;
-            }
-            if (first_sweep_ns == 0) first_sweep_ns = s.start_ns;
-            const bool waited = static_cast<double>(s.end_ns - first_sweep_ns) * 1e-9 >= cfg.map.gps_wait_s;
-            if (f && (moving(*f) || waited)) {
-              start_fix = f;
-            } else if (!waited) {
-              waiting_for_gps.fetch_add(1);
-              notifier.watchdog();  // waiting, not stalled
-              continue;
-            }
+          if (!start_fix_for(s, start_fix)) {
+            waiting_for_gps.fetch_add(1);
+            notifier.watchdog();  // waiting, not stalled
+            continue;
           }
           make_odometry(drv::laser_table(s.model).lasers, start_fix, s.end_ns);
-          may_search = map->had_map();
-        }
-        // The first sweep in a stored map may search for itself for seconds: the watchdog is
-        // pinged meanwhile (working, not stalled), for at most a minute.
-        std::optional<std::jthread> pinger;
-        if (may_search && notifier.watchdog_interval().count() > 0) {
-          pinger.emplace([this](std::stop_token st) {
-            std::mutex m;
-            std::condition_variable_any cv;
-            std::unique_lock lock(m);
-            const auto until = Clock::now() + std::chrono::minutes(1);
-            while (!st.stop_requested() && Clock::now() < until) {
-              notifier.watchdog();
-              cv.wait_for(lock, st, std::chrono::milliseconds(500), [] { return false; });  // woken by the stop
-            }
-          });
+          // The first sweep in a stored map may search for itself for seconds.
+          if (map->had_map()) pinger = watchdog_pinger();
         }
         const pipeline::SweepResult r = odometry->process(s);
         pinger.reset();

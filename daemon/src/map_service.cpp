@@ -133,6 +133,13 @@ MapService::Publication MapService::take_for_publishing(std::size_t max_again) {
     out.write.push_back(std::move(t));
   }
   publish_.clear();
+  if (std::chrono::steady_clock::now() < joined_at_ + kJoinSettle) {
+    // A subscriber has just joined: what is unregistered now is written again for it later.
+    again_.insert(unregister.begin(), unregister.end());
+    out.unregister.assign(unregister.begin(), unregister.end());
+    out.again_left = again_.size();
+    return out;
+  }
   for (auto it = again_.begin(); it != again_.end() && max_again > 0;) {
     const pl::TileKey k = *it;
     it = again_.erase(it);
@@ -168,6 +175,7 @@ std::size_t MapService::republish() {
     for (const auto& [k, e] : store_->entries()) again_.insert(k);
   }
   for (const auto& [k, t] : ram_) again_.erase(k);
+  joined_at_ = std::chrono::steady_clock::now();
   return again_.size();
 }
 

@@ -106,6 +106,18 @@ TEST_CASE("map tiles: an unregistered tile leaves the history, and a reader that
   const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(20);
   while (pub.readers_matched() < 1 && std::chrono::steady_clock::now() < deadline) std::this_thread::sleep_for(milliseconds(20));
   REQUIRE(pub.readers_matched() == 1);
+  // The reader has all three before any is unregistered: Cyclone keeps for a reader that has not
+  // yet answered a heartbeat only what the history holds (which is why pceslamd waits a moment
+  // after a join before it unregisters anything; see MapService::republish).
+  for (auto until = std::chrono::steady_clock::now() + std::chrono::seconds(20); std::chrono::steady_clock::now() < until;) {
+    void* samples[8] = {};
+    dds_sample_info_t info[8];
+    const dds_return_t n = dds_read(early, samples, info, 8, 8);
+    REQUIRE(n >= 0);
+    dds_return_loan(early, samples, n);
+    if (n == 3) break;
+    std::this_thread::sleep_for(milliseconds(20));
+  }
   REQUIRE(pub.wait_for_acks(milliseconds(20000)));
   pub.unregister(0, 0);
   pub.unregister(1, 0);

@@ -2,6 +2,7 @@
 /// The daemon's side of the tiled map: the pipeline's tile backend (tiles that leave RAM and
 /// come back), the map directory on disk written by a thread of its own every save period, and
 /// the tiles to publish over DDS.
+#include <chrono>
 #include <condition_variable>
 #include <cstdint>
 #include <filesystem>
@@ -60,8 +61,12 @@ class MapService final : public pipeline::TileBackend {
   [[nodiscard]] Publication take_for_publishing(std::size_t max_again);
   /// A subscriber joined: it has the registered tiles from the writer's history, and gets every
   /// other tile (stored, or left RAM and not yet written) written again by the next calls.
-  /// Returns how many that is.
+  /// Returns how many that is. Until the subscriber has surely answered the writer's first
+  /// heartbeat (kJoinSettle), nothing is written again, and tiles leaving RAM are unregistered
+  /// and written again afterwards: Cyclone serves a reader that has not answered yet only from
+  /// the writer's history, so a tile unregistered meanwhile would never reach it.
   std::size_t republish();
+  static constexpr std::chrono::milliseconds kJoinSettle{2000};
   /// The tiles in the pipeline's RAM as last seen (for the point cloud near the vehicle).
   [[nodiscard]] std::vector<std::shared_ptr<const pipeline::Tile>> in_ram() const;
   /// True when the directory held a map at start.
@@ -100,6 +105,7 @@ class MapService final : public pipeline::TileBackend {
   std::map<pipeline::TileKey, std::shared_ptr<const pipeline::Tile>> publish_;    ///< to publish
   std::set<pipeline::TileKey> left_ram_;                                          ///< to unregister
   std::set<pipeline::TileKey> again_;                                             ///< to write and unregister
+  std::chrono::steady_clock::time_point joined_at_{};                             ///< the last republish()
   std::map<pipeline::TileKey, std::shared_ptr<const pipeline::Tile>> ram_;        ///< in the pipeline's RAM
   std::set<pipeline::TileKey> damaged_;
   Stats stats_;
