@@ -1,6 +1,9 @@
 pceslam_test(test_daemon_config test_config.cpp)
 target_link_libraries(test_daemon_config PRIVATE pceslam::daemon)
 
+pceslam_test(test_map_service test_map_service.cpp)
+target_link_libraries(test_map_service PRIVATE pceslam::daemon)
+
 pceslam_test(test_daemon test_daemon.cpp)
 target_compile_definitions(test_daemon PRIVATE PCESLAM_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 add_dependencies(test_daemon pceslamd pceslam-replay pceslam-echo pceslam-run)
