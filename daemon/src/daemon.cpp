@@ -140,6 +140,7 @@ struct Daemon::Impl {
   std::unique_ptr<pipeline::GeoFit> geo_fit;
   std::size_t geo_fitted_pairs = 0;  // in the fit stored last
   std::size_t geo_next_at = 20;      // pairs at which to solve next
+  bool geo_disagrees = false;        // a fit was refused for its residual (warned once)
 
   // Shared between the pipeline thread (writes) and the others (read): under `mutex`.
   std::mutex mutex;
@@ -277,7 +278,14 @@ struct Daemon::Impl {
     if (last ? geo_fit->pairs() == geo_fitted_pairs : geo_fit->pairs() < geo_next_at) return;
     geo_next_at = geo_fit->pairs() + 30;
     const auto g = geo_fit->solve(20, 50.0);
-    if (!g) return;
+    if (!g) {
+      if (!geo_disagrees && geo_fit->pairs() >= 20 && geo_fit->span_m() >= 50.0) {
+        geo_disagrees = true;  // said once; the next fits may agree
+        log.logger().warn("map: not placed on the Earth yet: {} GPS fixes over {:.0f} m disagree with the trajectory by more than 10 m",
+                          geo_fit->pairs(), geo_fit->span_m());
+      }
+      return;
+    }
     const bool first = geo_fitted_pairs == 0;
     geo_fitted_pairs = geo_fit->pairs();
     if (!map->set_origin(*g)) return;

@@ -121,7 +121,7 @@ void GeoFit::match() {
   }
 }
 
-std::optional<GeoFrame> GeoFit::solve(std::size_t min_pairs, double min_span_m, double min_outlier_m) const {
+std::optional<GeoFrame> GeoFit::solve(std::size_t min_pairs, double min_span_m, double min_outlier_m, double max_sigma_m) const {
   if (pairs_.size() < std::max<std::size_t>(min_pairs, 3) || span_m_ < min_span_m) return std::nullopt;
   const Geodetic& t0 = pairs_.front().fix;
   const GeographicLib::LocalCartesian tangent(t0.lat_deg, t0.lon_deg, pairs_.front().has_altitude ? t0.alt_m : 0.0);
@@ -146,6 +146,7 @@ std::optional<GeoFrame> GeoFit::solve(std::size_t min_pairs, double min_span_m, 
   }
   if (kept < 3) return std::nullopt;
   if (kept < m.size()) f = fit(m, e, use);
+  if (f.rms > max_sigma_m) return std::nullopt;
   // Height: the mean of fix height minus map height over the fixes that have one.
   double dz = 0, nz = 0;
   for (std::size_t i = 0; i < m.size(); ++i) {

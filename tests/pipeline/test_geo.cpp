@@ -91,6 +91,7 @@ TEST_CASE("geo: the fit finds where the map is from noisy fixes along the drive"
   CHECK(fit.span_m() > 300.0);
   CHECK_FALSE(fit.solve(50, 50.0));   // not that many fixes
   CHECK_FALSE(fit.solve(20, 1000.0)); // nor that long a baseline
+  CHECK_FALSE(fit.solve(20, 50.0, 5.0, 1.0));  // nor a residual that small
   const auto g = fit.solve();
   REQUIRE(g);
   // The solved origin, seen in the true map frame, is where the map's origin is.

@@ -54,8 +54,10 @@ class GeoFit {
   /// The 2-D rigid fit (rotation about up, translation; height from the mean offset) of the
   /// paired positions to the fixes, least squares, with fixes farther than 3 sigma (at least
   /// `min_outlier_m`) from a first fit left out of the second. Needs `min_pairs` pairs over a
-  /// baseline of `min_span_m`; else nullopt.
-  [[nodiscard]] std::optional<GeoFrame> solve(std::size_t min_pairs = 20, double min_span_m = 50.0, double min_outlier_m = 5.0) const;
+  /// baseline of `min_span_m`, and a residual of at most `max_sigma_m` (more: the trajectory
+  /// and the fixes disagree, and the fit would place the map wrongly); else nullopt.
+  [[nodiscard]] std::optional<GeoFrame> solve(std::size_t min_pairs = 20, double min_span_m = 50.0, double min_outlier_m = 5.0,
+                                              double max_sigma_m = 10.0) const;
 
  private:
   struct Pair {
