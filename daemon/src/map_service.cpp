@@ -44,9 +44,7 @@ std::optional<pl::Tile> MapService::fetch(pl::TileKey key) {
     std::string why;
     auto t = store_->load(key, &why);
     if (!t) {
-      damaged_.insert(key);
-      ++stats_.tiles_damaged;
-      log_.error("map: tile ({}, {}) skipped: {}", key.x, key.y, why);
+      mark_damaged(key, why);
       return std::nullopt;
     }
     tile = std::make_shared<const pl::Tile>(std::move(*t));
@@ -119,52 +117,75 @@ void MapService::writer(std::stop_token stop) {
 }
 
 MapService::Publication MapService::take_for_publishing(std::size_t max_again) {
-  const std::lock_guard lock(mutex_);
   Publication out;
   std::set<pl::TileKey> unregister;
-  unregister.swap(left_ram_);
-  for (auto& [k, t] : publish_) {
-    // Changed, or back in RAM: written. One that left RAM since is unregistered right after.
-    if (ram_.count(k) != 0) {
-      unregister.erase(k);
-    } else {
-      unregister.insert(k);
-    }
-    out.write.push_back(std::move(t));
-  }
-  publish_.clear();
-  if (std::chrono::steady_clock::now() < joined_at_ + kJoinSettle) {
-    // A subscriber has just joined: what is unregistered now is written again for it later.
-    again_.insert(unregister.begin(), unregister.end());
-    out.unregister.assign(unregister.begin(), unregister.end());
-    out.again_left = again_.size();
-    return out;
-  }
-  for (auto it = again_.begin(); it != again_.end() && max_again > 0;) {
-    const pl::TileKey k = *it;
-    it = again_.erase(it);
-    if (ram_.count(k) != 0 || damaged_.count(k) != 0) continue;  // registered, or unreadable
-    --max_again;
-    std::shared_ptr<const pl::Tile> tile;
-    if (const auto p = pending_.find(k); p != pending_.end()) {
-      tile = p->second;
-    } else if (store_) {
-      std::string why;
-      if (auto t = store_->load(k, &why)) {
-        tile = std::make_shared<const pl::Tile>(std::move(*t));
+  std::vector<pl::TileEntry> to_load;  // stored tiles to write again, read without the lock
+  {
+    const std::lock_guard lock(mutex_);
+    unregister.swap(left_ram_);
+    for (auto& [k, t] : publish_) {
+      // Changed, or back in RAM: written. One that left RAM since is unregistered right after.
+      if (ram_.count(k) != 0) {
+        unregister.erase(k);
       } else {
-        damaged_.insert(k);
-        ++stats_.tiles_damaged;
-        log_.error("map: tile ({}, {}) skipped: {}", k.x, k.y, why);
+        unregister.insert(k);
+      }
+      out.write.push_back(std::move(t));
+    }
+    publish_.clear();
+    if (std::chrono::steady_clock::now() < joined_at_ + kJoinSettle) {
+      // A subscriber has just joined: what is unregistered now is written again for it later.
+      again_.insert(unregister.begin(), unregister.end());
+      out.unregister.assign(unregister.begin(), unregister.end());
+      out.again_left = again_.size();
+      return out;
+    }
+    for (auto it = again_.begin(); it != again_.end() && max_again > 0;) {
+      const pl::TileKey k = *it;
+      it = again_.erase(it);
+      if (ram_.count(k) != 0 || damaged_.count(k) != 0) continue;  // registered, or unreadable
+      --max_again;
+      if (const auto p = pending_.find(k); p != pending_.end()) {
+        out.write.push_back(p->second);
+        unregister.insert(k);
+      } else if (store_ && store_->contains(k)) {
+        to_load.push_back(store_->entries().at(k));
       }
     }
-    if (!tile) continue;
-    out.write.push_back(std::move(tile));
-    unregister.insert(k);
+    out.again_left = again_.size();
+  }
+  // The files are read without the lock: a hundred of them take long enough to hold up the
+  // pipeline's map thread, which calls has(), fetch() and changed().
+  std::vector<std::pair<pl::TileEntry, std::string>> failed;
+  for (const auto& e : to_load) {
+    std::string why;
+    if (auto t = store_->load(e, &why)) {
+      out.write.push_back(std::make_shared<const pl::Tile>(std::move(*t)));
+      unregister.insert(e.key);
+    } else {
+      failed.emplace_back(e, why);
+    }
+  }
+  if (!failed.empty()) {
+    const std::lock_guard lock(mutex_);
+    for (const auto& [e, why] : failed) {
+      const auto now = store_->entries().find(e.key);
+      if (now != store_->entries().end() && now->second.file != e.file) {
+        again_.insert(e.key);  // a newer version replaced that file meanwhile: the next call reads it
+      } else {
+        mark_damaged(e.key, why);
+      }
+    }
+    out.again_left = again_.size();
   }
   out.unregister.assign(unregister.begin(), unregister.end());
-  out.again_left = again_.size();
   return out;
+}
+
+void MapService::mark_damaged(pl::TileKey key, const std::string& why) {
+  damaged_.insert(key);
+  ++stats_.tiles_damaged;
+  log_.error("map: tile ({}, {}) skipped: {}", key.x, key.y, why);
 }
 
 std::size_t MapService::republish() {

@@ -192,13 +192,20 @@ TileStore::TileStore(fs::path dir, const MapInfo& expected, bool create) : dir_(
 }
 
 std::optional<Tile> TileStore::load(TileKey key, std::string* error) const {
+  const auto it = entries_.find(key);
+  if (it == entries_.end()) {
+    if (error) *error = "not in the map";
+    return std::nullopt;
+  }
+  return load(it->second, error);
+}
+
+std::optional<Tile> TileStore::load(const TileEntry& e, std::string* error) const {
   auto fail = [&](const std::string& why) -> std::optional<Tile> {
     if (error) *error = why;
     return std::nullopt;
   };
-  const auto it = entries_.find(key);
-  if (it == entries_.end()) return fail("not in the map");
-  const TileEntry& e = it->second;
+  const TileKey key = e.key;
   const fs::path path = dir_ / e.file;
   try {
     if (sha256_file(path) != e.sha256) return fail(path.string() + ": checksum differs from the index (damaged or foreign)");

@@ -11,6 +11,7 @@
 #include <mutex>
 #include <optional>
 #include <set>
+#include <string>
 #include <thread>
 #include <vector>
 
@@ -93,6 +94,8 @@ class MapService final : public pipeline::TileBackend {
  private:
   void writer(std::stop_token stop);
   bool save_pending();  ///< one save; false when it failed (logged, retried next period)
+  /// A stored tile that cannot be read: skipped from now on, counted and logged (under mutex_).
+  void mark_damaged(pipeline::TileKey key, const std::string& why);
 
   MapServiceConfig config_;
   spdlog::logger& log_;

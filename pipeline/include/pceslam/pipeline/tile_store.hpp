@@ -60,6 +60,9 @@ class TileStore {
   /// The tile as stored; nullopt (and a reason in `error`) when its file is missing, damaged
   /// (checksum), foreign (not a tile of this map) or holds points outside the tile.
   [[nodiscard]] std::optional<Tile> load(TileKey key, std::string* error = nullptr) const;
+  /// The same for an entry copied from entries() earlier: it reads only that file, so it may run
+  /// while another thread commits (the entry's file may be gone by then: a newer version replaced it).
+  [[nodiscard]] std::optional<Tile> load(const TileEntry& entry, std::string* error = nullptr) const;
 
   /// Writes the tiles newer than those stored and then the index, once; removes the files of the
   /// versions replaced. Returns how many tiles were written. Throws std::runtime_error.
