@@ -148,7 +148,6 @@ struct Daemon::Impl {
   std::deque<Clock::time_point> sweep_at;   // when they were done
   std::optional<drv::GpsFix> last_fix;
   std::int64_t last_fix_wall_ns = 0;
-  bool fixes_this_run = false;   // a fix has come from this source (last_fix is not a leftover)
   std::int64_t first_sweep_ns = 0;  // pipeline thread: the first sweep's start (map.gps_wait_s)
   std::string last_error;
 
@@ -246,7 +245,7 @@ struct Daemon::Impl {
     std::optional<drv::GpsFix> f;
     {
       std::lock_guard lock(mutex);
-      if (fixes_this_run) f = last_fix;
+      f = last_fix;
     }
     if (first_sweep_ns == 0) first_sweep_ns = s.start_ns;
     const bool waited = static_cast<double>(s.end_ns - first_sweep_ns) * 1e-9 >= cfg.map.gps_wait_s;
@@ -315,7 +314,6 @@ struct Daemon::Impl {
         std::lock_guard lock(mutex);
         last_fix = fix;
         last_fix_wall_ns = realtime_ns();
-        fixes_this_run = true;
       }
       drv::Sweep s;
       if (!driver->next_sweep(s, period_guess)) {
@@ -448,6 +446,23 @@ struct Daemon::Impl {
     return st;
   }
 
+  /// Runs a DDS call; a failure is counted (dds_write_failed) and logged at most once a second
+  /// per caller (`last_log`: each thread has its own), never fatal. True when it succeeded.
+  template <typename Call>
+  bool dds_guarded(Clock::time_point& last_log, Call&& call) {
+    try {
+      call();
+      return true;
+    } catch (const std::exception& e) {
+      publish_errors.fetch_add(1);
+      if (Clock::now() - last_log > std::chrono::seconds(1)) {
+        log.logger().error("dds: {} ({} failed writes so far)", e.what(), publish_errors.load());
+        last_log = Clock::now();
+      }
+      return false;
+    }
+  }
+
   void publisher_thread() {
     setup_thread("pceslam-pub", ThreadConfig{}, log.logger());
     std::ofstream tum;
@@ -457,21 +472,8 @@ struct Daemon::Impl {
     }
     auto next_status = Clock::now();
     char line[256];
-    // A write DDS refuses is logged (at most once a second) and counted, never fatal.
     auto last_error_log = Clock::now() - std::chrono::seconds(2);
-    const auto guarded = [&](auto&& write) {
-      try {
-        write();
-        return true;
-      } catch (const std::exception& e) {
-        publish_errors.fetch_add(1);
-        if (Clock::now() - last_error_log > std::chrono::seconds(1)) {
-          log.logger().error("dds: {} ({} failed writes so far)", e.what(), publish_errors.load());
-          last_error_log = Clock::now();
-        }
-        return false;
-      }
-    };
+    const auto guarded = [&](auto&& write) { return dds_guarded(last_error_log, write); };
     for (;;) {
       tr::PoseSample p;
       const bool got = poses.pop_wait(p, std::chrono::milliseconds(50));
@@ -505,14 +507,8 @@ struct Daemon::Impl {
     const auto tile_period = std::chrono::duration_cast<Clock::duration>(Seconds(cfg.map.publish_period_s));
     const auto cloud_period = std::chrono::duration_cast<Clock::duration>(Seconds(cfg.map.cloud_period_s));
     auto next_tiles = Clock::now(), next_cloud = Clock::now() + cloud_period;
-    const auto guarded = [&](auto&& call) {
-      try {
-        call();
-      } catch (const std::exception& e) {
-        publish_errors.fetch_add(1);
-        log.logger().error("dds: {}", e.what());
-      }
-    };
+    auto last_error_log = Clock::now() - std::chrono::seconds(2);
+    const auto guarded = [&](auto&& call) { return dds_guarded(last_error_log, call); };
     std::uint64_t tiles_published = 0, readers = 0;
     std::size_t again_left = 0;
     auto publish_tiles = [&] {
@@ -539,22 +535,9 @@ struct Daemon::Impl {
         m.z_base = q.z_base;
         m.xyz = q.xyz;
         m.intensity = q.intensity;
-        try {
-          map_publisher->publish(m);
-          ++tiles_published;
-        } catch (const std::exception& e) {
-          publish_errors.fetch_add(1);
-          log.logger().error("dds: tile ({}, {}): {}", m.x, m.y, e.what());
-        }
+        if (guarded([&] { map_publisher->publish(m); })) ++tiles_published;
       }
-      for (const auto& k : next.unregister) {
-        try {
-          map_publisher->unregister(k.x, k.y);
-        } catch (const std::exception& e) {
-          publish_errors.fetch_add(1);
-          log.logger().error("dds: tile ({}, {}): {}", k.x, k.y, e.what());
-        }
-      }
+      for (const auto& k : next.unregister) guarded([&] { map_publisher->unregister(k.x, k.y); });
       // Until the readers have them, unregistered tiles stay in the writer's history.
       bool acked = true;
       if (!next.unregister.empty()) guarded([&] { acked = map_publisher->wait_for_acks(std::chrono::seconds(2)); });
@@ -576,12 +559,7 @@ struct Daemon::Impl {
             c.intensity.push_back(static_cast<float>(t->intensity[i]));
           }
         }
-        try {
-          map_publisher->publish(c);
-        } catch (const std::exception& e) {
-          publish_errors.fetch_add(1);
-          log.logger().error("dds: rt/pceslam/map: {}", e.what());
-        }
+        guarded([&] { map_publisher->publish(c); });
         next_cloud = Clock::now() + cloud_period;
       }
       if (last) break;

@@ -28,7 +28,8 @@ MapPublisher::~MapPublisher() = default;
 
 void MapPublisher::publish(const MapTileSample& tile) {
   const pceslam_msg_MapTile msg = detail::to_tile_msg(tile);
-  detail::check(dds_write(impl_->tile, &msg), "cannot write pceslam/map_tile");
+  detail::check(dds_write(impl_->tile, &msg),
+                "cannot write pceslam/map_tile (" + std::to_string(tile.x) + ", " + std::to_string(tile.y) + ")");
 }
 
 void MapPublisher::publish(const MapCloudSample& cloud) {
