@@ -5,6 +5,7 @@
 #include <chrono>
 #include <cmath>
 #include <map>
+#include <optional>
 #include <stdexcept>
 #include <string>
 
@@ -255,11 +256,16 @@ void LocalMap::load_stored(const Eigen::Vector3d& centre) {
 
 void LocalMap::admit(Job& job) {
   std::map<TileKey, bool> admitted;  // per tile the points fall into (a few dozen per sweep)
+  std::optional<TileKey> last;       // consecutive points mostly fall into one tile
+  bool last_admitted = false;
   const auto admits = [&](TileKey k) {
+    if (last == k) return last_admitted;
+    last = k;
     const auto [it, fresh] = admitted.try_emplace(k, true);
-    if (!fresh) return it->second;
+    if (!fresh) return last_admitted = it->second;
+    last_admitted = true;
     if (map_.find(k) != nullptr) return true;
-    if (tile_distance(k, config_.tile_m, job.centre.x(), job.centre.y()) > config_.ram_radius_m) return it->second = false;
+    if (tile_distance(k, config_.tile_m, job.centre.x(), job.centre.y()) > config_.ram_radius_m) return last_admitted = it->second = false;
     if (backend_ != nullptr && backend_->has(k)) {
       if (auto t = backend_->fetch(k)) map_.merge(*t);
     }
