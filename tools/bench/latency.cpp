@@ -9,10 +9,8 @@
 #include "latency.hpp"
 
 #include <arpa/inet.h>
-#include <fcntl.h>
 #include <netinet/in.h>
 #include <signal.h>
-#include <spawn.h>
 #include <sys/socket.h>
 #include <sys/wait.h>
 #include <unistd.h>
@@ -31,8 +29,7 @@
 #include "pceslam/drivers/pcap_source.hpp"
 #include "pceslam/run/stage_log.hpp"
 #include "pceslam/transport/dds.hpp"
-
-extern char** environ;
+#include "process.hpp"
 
 namespace pceslam::bench {
 
@@ -44,15 +41,6 @@ namespace tr = pceslam::transport;
 
 std::int64_t realtime_ns() {
   return std::chrono::duration_cast<std::chrono::nanoseconds>(std::chrono::system_clock::now().time_since_epoch()).count();
-}
-
-/// pceslamd next to this binary: the build tree (tools/bench/ -> daemon/) or an installed bin/.
-fs::path find_daemon() {
-  const fs::path self = fs::read_symlink("/proc/self/exe");
-  for (const fs::path& p : {self.parent_path() / "pceslamd", self.parent_path().parent_path().parent_path() / "daemon" / "pceslamd"}) {
-    if (fs::exists(p)) return p;
-  }
-  throw std::runtime_error("pceslamd not found next to " + self.string());
 }
 
 std::uint16_t free_udp_port() {
@@ -89,7 +77,7 @@ Run run_once(const fs::path& capture, bool shm, double rate, std::uint32_t domai
   Run out;
   const std::uint16_t data_port = free_udp_port(), position_port = free_udp_port();
   const fs::path log = fs::temp_directory_path() / ("pceslam-bench-latency-" + std::to_string(getpid()) + ".log");
-  std::vector<std::string> args{find_daemon().string(),
+  std::vector<std::string> args{find_program("pceslamd", "daemon").string(),
                                 "--set", "source.udp.bind=127.0.0.1",
                                 "--set", "source.udp.data_port=" + std::to_string(data_port),
                                 "--set", "source.udp.position_port=" + std::to_string(position_port),
@@ -101,15 +89,7 @@ Run run_once(const fs::path& capture, bool shm, double rate, std::uint32_t domai
     args.emplace_back("--set");
     args.push_back(kv);
   }
-  std::vector<char*> argv;
-  for (auto& a : args) argv.push_back(a.data());
-  argv.push_back(nullptr);
-  posix_spawn_file_actions_t fa;
-  posix_spawn_file_actions_init(&fa);
-  posix_spawn_file_actions_addopen(&fa, 2, log.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
-  pid_t pid = -1;
-  if (posix_spawn(&pid, argv[0], &fa, nullptr, argv.data(), environ) != 0) throw std::runtime_error("cannot start pceslamd");
-  posix_spawn_file_actions_destroy(&fa);
+  const pid_t pid = spawn(args, "", log);
 
   tr::DdsConfig cfg;
   cfg.domain_id = domain;
@@ -159,8 +139,7 @@ Run run_once(const fs::path& capture, bool shm, double rate, std::uint32_t domai
   done = true;
   reader.join();
   ::kill(pid, SIGTERM);
-  int status = 0;
-  waitpid(pid, &status, 0);
+  wait_exit(pid);
 
   // Match: the sweep's last packet is the last one sent whose stamp is before the pose's stamp
   // (both as microseconds past the hour; captures here are shorter than an hour).
@@ -203,16 +182,11 @@ int bench_latency(const LatencyOptions& o) {
       std::fflush(stdout);
       pid_t roudi = -1;
       if (!tr::roudi_running()) {
-        std::vector<std::string> ra{"/usr/bin/iox-roudi", "-c", o.roudi_config};
-        std::vector<char*> rv;
-        for (auto& a : ra) rv.push_back(a.data());
-        rv.push_back(nullptr);
-        posix_spawn_file_actions_t fa;
-        posix_spawn_file_actions_init(&fa);
-        posix_spawn_file_actions_addopen(&fa, 1, "/dev/null", O_WRONLY, 0);
-        posix_spawn_file_actions_addopen(&fa, 2, "/dev/null", O_WRONLY, 0);
-        if (posix_spawn(&roudi, rv[0], &fa, nullptr, rv.data(), environ) != 0) roudi = -1;
-        posix_spawn_file_actions_destroy(&fa);
+        try {
+          roudi = spawn({"/usr/bin/iox-roudi", "-c", o.roudi_config}, "/dev/null", "/dev/null");
+        } catch (const std::runtime_error&) {
+          roudi = -1;  // reported below: RouDi does not run
+        }
         for (int i = 0; i < 200 && !tr::roudi_running(); ++i) std::this_thread::sleep_for(std::chrono::milliseconds(50));
       }
       if (!tr::roudi_running()) {
@@ -224,19 +198,15 @@ int bench_latency(const LatencyOptions& o) {
           ca.emplace_back("--set");
           ca.push_back(kv);
         }
-        std::vector<char*> cv;
-        for (auto& a : ca) cv.push_back(a.data());
-        cv.push_back(nullptr);
-        pid_t child = -1;
-        if (posix_spawn(&child, cv[0], nullptr, nullptr, cv.data(), environ) == 0) {
-          int st = 0;
-          waitpid(child, &st, 0);
+        try {
+          wait_exit(spawn(ca, "", ""));
+        } catch (const std::runtime_error& e) {
+          std::printf("shm_skipped=%s\n", e.what());
         }
       }
       if (roudi > 0) {
         ::kill(roudi, SIGINT);
-        int st = 0;
-        waitpid(roudi, &st, 0);
+        wait_exit(roudi);
       }
       continue;
     }

@@ -8,9 +8,7 @@
 // from /proc/PID/status and the size of the map directory.
 #include "rss.hpp"
 
-#include <fcntl.h>
 #include <signal.h>
-#include <spawn.h>
 #include <sys/resource.h>
 #include <sys/wait.h>
 #include <unistd.h>
@@ -26,8 +24,7 @@
 #include <system_error>
 
 #include "pceslam/transport/dds.hpp"
-
-extern char** environ;
+#include "process.hpp"
 
 namespace pceslam::bench {
 
@@ -38,38 +35,6 @@ namespace tr = pceslam::transport;
 using Clock = std::chrono::steady_clock;
 
 constexpr double kSweepsPerMinute = 600.0;  // 10 Hz sweeps at the VLP-16's default 600 rpm (the simulator's)
-
-/// One of our programs: next to this binary (installed bin/) or in the build tree (tools/bench/ -> DIR/).
-fs::path find_program(const std::string& name, const std::string& build_dir) {
-  const fs::path self = fs::read_symlink("/proc/self/exe");
-  for (const fs::path& p :
-       {self.parent_path() / name, self.parent_path().parent_path().parent_path() / build_dir / name}) {
-    if (fs::exists(p)) return p;
-  }
-  throw std::runtime_error(name + " not found next to " + self.string());
-}
-
-/// Starts args[0] with stdout and stderr to files (empty: inherited). Throws when it cannot.
-pid_t spawn(std::vector<std::string> args, const fs::path& out, const fs::path& err) {
-  std::vector<char*> argv;
-  for (auto& a : args) argv.push_back(a.data());
-  argv.push_back(nullptr);
-  posix_spawn_file_actions_t fa;
-  posix_spawn_file_actions_init(&fa);
-  if (!out.empty()) posix_spawn_file_actions_addopen(&fa, 1, out.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
-  if (!err.empty()) posix_spawn_file_actions_addopen(&fa, 2, err.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
-  pid_t pid = -1;
-  const int rc = posix_spawn(&pid, argv[0], &fa, nullptr, argv.data(), environ);
-  posix_spawn_file_actions_destroy(&fa);
-  if (rc != 0) throw std::runtime_error("cannot start " + args[0] + ": " + std::generic_category().message(rc));
-  return pid;
-}
-
-int wait_exit(pid_t pid) {
-  int status = 0;
-  waitpid(pid, &status, 0);
-  return WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
-}
 
 std::string read_text(const fs::path& path) {
   std::ifstream f(path);
