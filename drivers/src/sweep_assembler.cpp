@@ -35,7 +35,6 @@ SweepAssembler::SweepAssembler(const AssemblerConfig& config, SweepSink on_sweep
   double cut = std::fmod(config.cut_azimuth_deg, 360.0);
   if (cut < 0) cut += 360.0;
   cut_cdeg_ = static_cast<std::uint16_t>(std::lround(cut * 100.0) % kAzimuthLimit);
-  if (config_.reorder_window == 0) config_.reorder_window = 1;
   if (config_.model) {
     decoder_.emplace(*config_.model, config_.decoder);
     stats_.model = config_.model;

@@ -129,6 +129,44 @@ TEST_CASE("A packet later than the window is dropped as late", "[sweep][reorder]
   CHECK(d.stats.gaps == 1);
 }
 
+TEST_CASE("Without a reorder window the packet holding the cut completes its sweep at once", "[sweep][reorder]") {
+  const auto s = stream();
+  // Each sweep with how many packets had been pushed when it came out.
+  const auto assemble = [&s](std::size_t window) {
+    AssemblerConfig cfg;
+    cfg.reorder_window = window;
+    std::vector<std::pair<Sweep, std::size_t>> out;
+    std::size_t pushed = 0;
+    SweepAssembler a(cfg, [&](Sweep&& w) { out.emplace_back(std::move(w), pushed); });
+    for (const auto& d : s) {
+      ++pushed;
+      a.push_data(d.payload(), d.receive_ns);
+    }
+    a.finish();
+    return out;
+  };
+  const auto none = assemble(0), eight = assemble(8);
+  REQUIRE(none.size() == 4);
+  REQUIRE(eight.size() == 4);
+  for (std::size_t i = 0; i < none.size(); ++i) {
+    const auto& [sweep, pushed] = none[i];
+    CHECK(sweep.points.size() == eight[i].first.points.size());
+    CHECK(sweep.end_ns == eight[i].first.end_ns);
+    CHECK(pushed + 8 == eight[i].second);
+    CHECK(sweep.completed_receive_ns == s[pushed - 1].receive_ns);
+    // The packet just pushed holds the cut: the sweep's last point is in it or the one before.
+    CHECK(sweep.end_ns - sweep.points.back().stamp_ns < 1'327'104);
+  }
+  // Any packet out of order is now late.
+  auto swapped = s;
+  std::swap(swapped[100], swapped[101]);
+  AssemblerConfig cfg;
+  cfg.reorder_window = 0;
+  const auto d = decode_datagrams(swapped, cfg);
+  CHECK(d.stats.late == 1);
+  CHECK(d.stats.gaps == 1);
+}
+
 TEST_CASE("Rotation rate is measured across 300-1200 rpm", "[sweep]") {
   for (double rpm : {300.0, 900.0, 1200.0}) {
     const auto d = decode_datagrams(synthetic_vlp16(800, rpm, 5'000'000U), AssemblerConfig{});

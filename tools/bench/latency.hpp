@@ -8,7 +8,7 @@ namespace pceslam::bench {
 struct LatencyOptions {
   std::string capture;
   double rate = 1.0;
-  std::size_t reorder_window = 2;
+  std::size_t reorder_window = 0;  ///< pceslamd's default
   std::vector<std::string> sets;  ///< KEY=VALUE for pceslamd
   std::string mode = "both";      ///< network, shm or both
   std::string roudi_config;       ///< iox-roudi -c this, when no RouDi runs
