@@ -3,6 +3,7 @@
 #include <nanoflann.hpp>
 
 #include <cmath>
+#include <limits>
 
 namespace pceslam::pipeline {
 
@@ -45,6 +46,37 @@ struct CloudAdaptor {
 
 using Tree = nanoflann::KDTreeSingleIndexAdaptor<nanoflann::L2_Simple_Adaptor<float, CloudAdaptor>, CloudAdaptor, 3, std::uint32_t>;
 
+/// nanoflann's result-set interface for the k nearest within a squared distance: until k are
+/// found, the bound prunes the search as the k-th distance would.
+class BoundedKnn {
+ public:
+  using DistanceType = float;
+  using IndexType = std::uint32_t;
+  BoundedKnn(std::size_t k, float max_sq_dist, std::uint32_t* indices, float* dists)
+      : indices_(indices), dists_(dists), k_(k), bound_(max_sq_dist) {}
+  [[nodiscard]] std::size_t size() const noexcept { return count_; }
+  [[nodiscard]] bool full() const noexcept { return count_ == k_; }
+  [[nodiscard]] float worstDist() const noexcept { return full() ? dists_[k_ - 1] : bound_; }
+  bool addPoint(float dist, std::uint32_t index) noexcept {
+    if (dist >= worstDist()) return true;
+    std::size_t i = count_ < k_ ? count_++ : k_ - 1;
+    for (; i > 0 && dists_[i - 1] > dist; --i) {
+      dists_[i] = dists_[i - 1];
+      indices_[i] = indices_[i - 1];
+    }
+    dists_[i] = dist;
+    indices_[i] = index;
+    return true;
+  }
+
+ private:
+  std::uint32_t* indices_;
+  float* dists_;
+  std::size_t k_;
+  std::size_t count_ = 0;
+  float bound_;
+};
+
 }  // namespace
 
 struct KdTree::Index {
@@ -71,12 +103,11 @@ KdTree& KdTree::operator=(KdTree&& o) noexcept {
   return *this;
 }
 
-std::size_t KdTree::knn(const Eigen::Vector3f& q, std::size_t k, std::size_t* indices, float* sq_dists) const {
+std::size_t KdTree::knn(const Eigen::Vector3f& q, std::size_t k, std::size_t* indices, float* sq_dists, float max_sq_dist) const {
   if (!index_ || k == 0) return 0;
   std::uint32_t idx[64];
   k = std::min<std::size_t>(k, 64);
-  nanoflann::KNNResultSet<float, std::uint32_t, std::size_t> rs(k);
-  rs.init(idx, sq_dists);
+  BoundedKnn rs(k, max_sq_dist, idx, sq_dists);
   index_->tree.findNeighbors(rs, q.data(), nanoflann::SearchParams(32, 0.0F, true));
   const std::size_t n = rs.size();
   for (std::size_t i = 0; i < n; ++i) indices[i] = idx[i];

@@ -71,18 +71,16 @@ void VoxelMap::insert(const std::vector<Eigen::Vector3f>& points) {
   }
 }
 
-std::size_t MapSnapshot::knn(const Eigen::Vector3f& q, std::size_t k, std::size_t* indices, float* sq_dists) const {
+std::size_t MapSnapshot::knn(const Eigen::Vector3f& q, std::size_t k, std::size_t* indices, float* sq_dists, float max_sq_dist) const {
   k = std::min<std::size_t>(k, 16);
-  if (!base || base->size() == 0) {
-    const std::size_t n = recent.knn(q, k, indices, sq_dists);
-    return n;
-  }
+  if (!base || base->size() == 0) return recent.knn(q, k, indices, sq_dists, max_sq_dist);
   const std::size_t nb = base->size();
-  if (recent.size() == 0) return base->knn(q, k, indices, sq_dists);
+  if (recent.size() == 0) return base->knn(q, k, indices, sq_dists, max_sq_dist);
   std::size_t ia[16], ib[16];
   float da[16], db[16];
-  const std::size_t na = base->knn(q, k, ia, da);
-  const std::size_t nr = recent.knn(q, k, ib, db);
+  const std::size_t na = base->knn(q, k, ia, da, max_sq_dist);
+  // The recent points need only beat the base tree's k-th.
+  const std::size_t nr = recent.knn(q, k, ib, db, na == k ? da[k - 1] : max_sq_dist);
   std::size_t a = 0, b = 0, n = 0;
   while (n < k && (a < na || b < nr)) {
     if (b >= nr || (a < na && da[a] <= db[b])) {

@@ -191,9 +191,11 @@ bool local_fit(const MapSnapshot& tree, const Eigen::Vector3d& x, const MappingC
   float d2[8];
   // The nearest map point within `reach`; the farthest neighbour within twice the correspondence
   // limit (plus the widening while the prediction is uncertain): a compact neighbourhood.
-  const std::size_t k = tree.knn(x.cast<float>(), std::min<std::size_t>(cfg.normal_neighbours, 8), idx, d2);
+  // The search stops at `far`: a neighbourhood with fewer than k points within it is no fit.
+  const std::size_t want = std::min<std::size_t>(cfg.normal_neighbours, 8);
   const double far = 2.0 * cfg.max_correspondence_m + std::max(0.0, reach - cfg.max_correspondence_m);
-  if (k < 4 || static_cast<double>(d2[0]) > reach * reach || static_cast<double>(d2[k - 1]) > far * far) return false;
+  const std::size_t k = tree.knn(x.cast<float>(), want, idx, d2, static_cast<float>(far * far));
+  if (k < std::min(want, tree.size()) || k < 4 || static_cast<double>(d2[0]) > reach * reach) return false;
   c.setZero();
   for (std::size_t q = 0; q < k; ++q) c += tree.point(idx[q]).cast<double>();
   c /= static_cast<double>(k);
@@ -289,8 +291,7 @@ IcpResult register_to_map(const std::vector<Eigen::Vector3f>& points, const MapS
           std::size_t idx = 0;
           float d2 = 0;
           const Eigen::Vector3f x = (pose * pts[i].cast<double>()).cast<float>();
-          if (map.knn(x, 1, &idx, &d2) == 1 &&
-              static_cast<double>(d2) <= reach * reach) {
+          if (map.knn(x, 1, &idx, &d2, static_cast<float>(reach * reach)) == 1) {
             nearest[i] = static_cast<std::uint32_t>(idx);
           }
         }

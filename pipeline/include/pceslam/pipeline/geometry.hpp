@@ -1,6 +1,7 @@
 #pragma once
 /// Rigid motions: small-angle updates, interpolation along a motion, and a KD-tree over points.
 #include <memory>
+#include <limits>
 #include <vector>
 
 #include <Eigen/Core>
@@ -44,8 +45,11 @@ class KdTree {
   KdTree& operator=(KdTree&&) noexcept;
   [[nodiscard]] const std::vector<Eigen::Vector3f>& points() const noexcept { return points_; }
   [[nodiscard]] std::size_t size() const noexcept { return points_.size(); }
-  /// Up to k nearest: indices and squared distances, nearest first.
-  std::size_t knn(const Eigen::Vector3f& q, std::size_t k, std::size_t* indices, float* sq_dists) const;
+  /// Up to k (at most 64) nearest closer than sqrt(max_sq_dist): indices and squared
+  /// distances, nearest first. The bound prunes the search: what it leaves out a caller would
+  /// reject anyway.
+  std::size_t knn(const Eigen::Vector3f& q, std::size_t k, std::size_t* indices, float* sq_dists,
+                  float max_sq_dist = std::numeric_limits<float>::max()) const;
   /// All points within `radius`, (index, squared distance) sorted by distance.
   void radius(const Eigen::Vector3f& q, float radius, std::vector<std::pair<std::uint32_t, float>>& out) const;
 

@@ -4,6 +4,7 @@
 /// plane or line of the points in a voxel).
 #include <condition_variable>
 #include <cstdint>
+#include <limits>
 #include <memory>
 #include <mutex>
 #include <optional>
@@ -42,8 +43,9 @@ struct MapSnapshot {
     const std::size_t nb = base ? base->size() : 0;
     return i < nb ? base->points()[i] : recent.points()[i - nb];
   }
-  /// Up to k (at most 16) nearest over both trees, nearest first.
-  std::size_t knn(const Eigen::Vector3f& q, std::size_t k, std::size_t* indices, float* sq_dists) const;
+  /// Up to k (at most 16) nearest over both trees closer than sqrt(max_sq_dist), nearest first.
+  std::size_t knn(const Eigen::Vector3f& q, std::size_t k, std::size_t* indices, float* sq_dists,
+                  float max_sq_dist = std::numeric_limits<float>::max()) const;
 
   /// The plane or line fitted around a map point, computed the first time a registration needs it
   /// (MappingConfig::cached_fits); one registration at a time fills it.
