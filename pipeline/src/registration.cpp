@@ -268,9 +268,11 @@ IcpResult register_to_map(const std::vector<Eigen::Vector3f>& points, const MapS
   double last_error = 1e9;
   bool settled_once = false;
   std::size_t deskews = 0;
+  Pose deskew_pose = prediction;  // the pose the points were last deskewed with
   auto associate = [&](const Pose& pose, bool redeskew) {
     if (deskew && redeskew) {
       ++deskews;
+      deskew_pose = pose;
       const SweepMotion motion(deskew->start.inverse() * pose);
       tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, 512), [&](const tbb::blocked_range<std::size_t>& r) {
         for (std::size_t i = r.begin(); i < r.end(); ++i) {
@@ -405,9 +407,16 @@ IcpResult register_to_map(const std::vector<Eigen::Vector3f>& points, const MapS
     const Pose moved = assoc_pose.inverse() * out.pose;
     const double moved_m = moved.translation().norm(), moved_rad = Eigen::AngleAxisd(moved.linear()).angle();
     if (settled && stride > 1) {
-      // The coarse estimate is there: every point from now on, searched afresh (and deskewed
-      // again with it, as after any settled estimate).
-      stride = 1;
+      // The coarse estimate is there: deskewed again with it (as after any settled estimate),
+      // and every point from now on, searched afresh. But when it is far from the pose of the
+      // last deskew (a prediction off in a sharp turn), deskewing again moves the points enough
+      // that a full search there would be followed by another one: then the coarse stage
+      // settles once more on the points deskewed again first.
+      const Pose since = deskew_pose.inverse() * out.pose;
+      const bool redeskew_coarse = deskew && deskews < cfg.deskew_passes &&
+                                   (since.translation().norm() > cfg.reassociate_m ||
+                                    Eigen::AngleAxisd(since.linear()).angle() > reassoc_rad);
+      if (!redeskew_coarse) stride = 1;
       settled_once = true;
       need_assoc = true;
       continue;

@@ -91,6 +91,61 @@ TEST_CASE("ICP converges from a 1 m and 5 degree offset", "[pipeline][icp]") {
   CHECK(r.iterations <= cfg.max_iterations);
 }
 
+TEST_CASE("ICP with deskew from a prediction 3 degrees off (a sharp turn): the coarse stage deskews again first", "[pipeline][icp][deskew]") {
+  std::mt19937 rng(3);
+  pl::TiledMap map(0.1);
+  map.insert(room(0.1, rng, 0.005));
+  const auto snap = map.snapshot(Vector3d::Zero(), 100);
+  // The sensor turns 3 degrees and moves 0.8 m during the sweep; each point is measured at its
+  // own time s in [0, 1], in the sensor frame of that time.
+  const pl::Pose start = make_pose(-20, {0.3, -0.5, 1.5});
+  pl::Pose motion = pl::Pose::Identity();
+  motion.linear() = Eigen::AngleAxisd(3.0 * M_PI / 180, Vector3d::UnitZ()).toRotationMatrix();
+  motion.translation() = Vector3d(0.8, 0.05, 0.0);
+  const Vector3d w = pl::log_so3(motion.linear());
+  std::uniform_real_distribution<double> u(0.0, 1.0);
+  std::vector<Vector3f> measured;
+  std::vector<float> times;
+  for (const auto& p : room(0.25, rng, 0.005)) {
+    const double s = u(rng);
+    pl::Pose at = pl::Pose::Identity();
+    at.linear() = pl::exp_so3(s * w);
+    at.translation() = s * motion.translation();
+    const Vector3d q = (start * at).inverse() * p.cast<double>();
+    if (q.norm() > 25.0) continue;
+    measured.push_back(q.cast<float>());
+    times.push_back(static_cast<float>(s));
+  }
+  const std::size_t n = measured.size();
+  const pl::Pose truth = start * motion;
+  // Constant velocity from a sweep that drove straight: the translation right, no turn.
+  pl::Pose prediction = start;
+  prediction.translation() = truth.translation();
+  const pl::IcpDeskew deskew{times, start};
+  const auto error_deg = [&](const pl::IcpResult& r) { return Eigen::AngleAxisd(r.pose.linear().transpose() * truth.linear()).angle() * 180 / M_PI; };
+
+  // Each deskew pass halves the error of the one before: with enough of them ICP gets there.
+  pl::MappingConfig many;
+  many.deskew_passes = 8;
+  many.max_iterations = 60;
+  const auto exact = pl::register_to_map(measured, *snap, prediction, many, &deskew);
+  INFO("8 passes: " << error_deg(exact) << " deg, " << (exact.pose.translation() - truth.translation()).norm() << " m");
+  CHECK(exact.converged);
+  CHECK(error_deg(exact) < 0.05);
+  CHECK((exact.pose.translation() - truth.translation()).norm() < 0.005);
+
+  // With the default two, the full search comes once the coarse stage has settled on the
+  // points deskewed again: one full search, not a full search that the next deskew undoes.
+  const pl::MappingConfig cfg;
+  const auto r = pl::register_to_map(measured, *snap, prediction, cfg, &deskew);
+  const std::size_t coarse = (n + cfg.coarse_stride - 1) / cfg.coarse_stride;
+  INFO("points " << n << " iterations " << r.iterations << " associations " << r.associations << " searched " << r.searched_points
+                 << " error " << error_deg(r) << " deg");
+  CHECK(r.converged);
+  CHECK(error_deg(r) < 1.0);
+  CHECK(r.searched_points == n + (r.associations - 1) * coarse);
+}
+
 TEST_CASE("the pose search finds the sensor 3.6 m and 40 degrees from the guess", "[pipeline][icp][search]") {
   std::mt19937 rng(2);
   pl::TiledMap map(0.1);
