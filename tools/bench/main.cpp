@@ -14,6 +14,7 @@
 #include <sys/resource.h>
 #include <tbb/global_control.h>
 
+#include "jitter.hpp"
 #include "latency.hpp"
 #include "rss.hpp"
 #include "pceslam/drivers/packet_writer.hpp"
@@ -329,9 +330,16 @@ int main(int argc, char** argv) {
   rss->add_option("--png", rss_options.png, "plot RSS and the map's disk size against simulated minutes here");
   rss->add_option("--domain", rss_options.domain_id, "DDS domain for the daemon (default: 201 + pid % 30)")->check(CLI::Range(1, 230));
   rss->add_flag("--quiet", rss_options.quiet, "no progress line");
+  auto* jitter = app.add_subcommand("jitter", "this machine's timing noise: a fixed computation every 100 ms, like a sweep");
+  double jitter_ms = 6.0;
+  std::size_t jitter_periods = 600, jitter_threads = 2;
+  jitter->add_option("--work-ms", jitter_ms, "the computation's time on one core (default 6: the pipeline's median)")->check(CLI::Range(0.1, 90.0));
+  jitter->add_option("--periods", jitter_periods, "how many (default 600: the demo drive's sweeps)")->check(CLI::Range(10, 100000));
+  jitter->add_option("--threads", jitter_threads, "then split over this many threads (default 2)")->check(CLI::Range(1, 64));
   CLI11_PARSE(app, argc, argv);
   try {
     if (rss->parsed()) return pceslam::bench::bench_rss(rss_options);
+    if (jitter->parsed()) return pceslam::bench::bench_jitter(jitter_ms, jitter_periods, jitter_threads);
     if (slam->parsed()) return bench_slam(slam_input, release_memory);
     if (latency->parsed()) {
       std::filesystem::path tmp;
