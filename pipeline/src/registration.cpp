@@ -269,6 +269,11 @@ IcpResult register_to_map(const std::vector<Eigen::Vector3f>& points, const MapS
   bool settled_once = false;
   std::size_t deskews = 0;
   Pose deskew_pose = prediction;  // the pose the points were last deskewed with
+  // At the switch to all points: the coarse stage's points keep the neighbourhoods it found when
+  // the estimate has moved less than a tenth of the re-association distance since it searched
+  // and deskewed (a search there would find the same ones); then this is their stride, else 0.
+  // A fifth (as for convergence) cost the 1 km urban loop 3 % of its ATE; a tenth nothing.
+  std::size_t keep_stride = 0;
   auto associate = [&](const Pose& pose, bool redeskew) {
     if (deskew && redeskew) {
       ++deskews;
@@ -317,6 +322,7 @@ IcpResult register_to_map(const std::vector<Eigen::Vector3f>& points, const MapS
     }
     tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, 128), [&](const tbb::blocked_range<std::size_t>& r) {
       for (std::size_t i = r.begin(); i < r.end(); ++i) {
+        if (keep_stride > 0 && i % keep_stride == 0) continue;
         Assoc a;
         if (i % stride != 0 || !local_fit(map, pose * pts[i].cast<double>(), cfg, reach, a.shape, a.c, a.dir)) a.shape = VoxelShape::unknown;
         assoc[i] = a;
@@ -330,7 +336,8 @@ IcpResult register_to_map(const std::vector<Eigen::Vector3f>& points, const MapS
       // settled (up to deskew_passes): the fixed point of deskewing with the motion from the
       // previous pose carries that pose's error into this one with the opposite sign.
       associate(out.pose, it == 0 || (settled_once && deskews < cfg.deskew_passes));
-      out.searched_points += (n + stride - 1) / stride;
+      out.searched_points += (n + stride - 1) / stride - (keep_stride > 0 ? (n + keep_stride - 1) / keep_stride : 0);
+      keep_stride = 0;
       settled_once = false;
       assoc_pose = out.pose;
       need_assoc = false;
@@ -416,7 +423,14 @@ IcpResult register_to_map(const std::vector<Eigen::Vector3f>& points, const MapS
       const bool redeskew_coarse = deskew && deskews < cfg.deskew_passes &&
                                    (since.translation().norm() > cfg.reassociate_m ||
                                     Eigen::AngleAxisd(since.linear()).angle() > reassoc_rad);
-      if (!redeskew_coarse) stride = 1;
+      if (!redeskew_coarse) {
+        const Pose since_assoc = assoc_pose.inverse() * out.pose;
+        const auto near = [&](const Pose& d) {
+          return d.translation().norm() < 0.1 * cfg.reassociate_m && Eigen::AngleAxisd(d.linear()).angle() < 0.1 * reassoc_rad;
+        };
+        if (!cfg.cached_fits && near(since_assoc) && near(since)) keep_stride = stride;
+        stride = 1;
+      }
       settled_once = true;
       need_assoc = true;
       continue;

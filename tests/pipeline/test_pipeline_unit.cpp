@@ -91,7 +91,7 @@ TEST_CASE("ICP converges from a 1 m and 5 degree offset", "[pipeline][icp]") {
   CHECK(r.iterations <= cfg.max_iterations);
 }
 
-TEST_CASE("ICP with deskew from a prediction 3 degrees off (a sharp turn): the coarse stage deskews again first", "[pipeline][icp][deskew]") {
+TEST_CASE("ICP with deskew: from 3 degrees off the coarse stage deskews again first, from 5 mm off its points keep their neighbourhoods", "[pipeline][icp][deskew]") {
   std::mt19937 rng(3);
   pl::TiledMap map(0.1);
   map.insert(room(0.1, rng, 0.005));
@@ -143,7 +143,20 @@ TEST_CASE("ICP with deskew from a prediction 3 degrees off (a sharp turn): the c
                  << " error " << error_deg(r) << " deg");
   CHECK(r.converged);
   CHECK(error_deg(r) < 1.0);
-  CHECK(r.searched_points == n + (r.associations - 1) * coarse);
+  CHECK(r.searched_points <= n + (r.associations - 1) * coarse);
+
+  // From a prediction 5 mm off, the coarse stage settles next to it: its points keep their
+  // neighbourhoods at the switch, and only the other three quarters are searched.
+  pl::Pose close = truth;
+  close.translation() += Vector3d(0.004, -0.003, 0.0);
+  const pl::IcpDeskew exact_deskew{times, start};
+  const auto c = pl::register_to_map(measured, *snap, close, cfg, &exact_deskew);
+  INFO("from 5 mm: iterations " << c.iterations << " associations " << c.associations << " searched " << c.searched_points);
+  CHECK(c.converged);
+  CHECK(c.associations == 2);
+  CHECK(c.searched_points == n);  // a quarter, then the other three quarters
+  CHECK(error_deg(c) < 0.01);
+  CHECK((c.pose.translation() - truth.translation()).norm() < 0.003);
 }
 
 TEST_CASE("the pose search finds the sensor 3.6 m and 40 degrees from the guess", "[pipeline][icp][search]") {
