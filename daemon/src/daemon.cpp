@@ -346,7 +346,32 @@ struct Daemon::Impl {
           // The first sweep in a stored map may search for itself for seconds.
           if (map->had_map()) pinger = watchdog_pinger();
         }
-        const pipeline::SweepResult r = odometry->process(s);
+        // The pose goes to the publisher as soon as it is known, before the map update. Live, the
+        // latency is from the kernel's receive time of the packet that completed the sweep to
+        // then; replay: the time in the pipeline (capture times are not this host's clock).
+        double latency_ms = 0.0;
+        const auto publish = [&](const pipeline::SweepResult& r) {
+          tr::PoseSample p;
+          p.stamp_ns = r.stamp_ns;
+          p.sweep = r.index;
+          const Eigen::Vector3d t = r.pose.translation();
+          const Eigen::Quaterniond q(r.pose.linear());
+          p.position = {t.x(), t.y(), t.z()};
+          p.orientation = {q.x(), q.y(), q.z(), q.w()};
+          p.covariance = covariance(r.icp, r.registered);
+          const double dt = std::max(1e-3, static_cast<double>(s.end_ns - s.start_ns) * 1e-9);
+          // Velocity in the sensor frame (ROS twist convention: child frame).
+          const Eigen::Vector3d v = r.motion.translation() / dt;
+          const Eigen::AngleAxisd aa(r.motion.linear());
+          const Eigen::Vector3d w = aa.axis() * aa.angle() / dt;
+          p.linear_velocity = {v.x(), v.y(), v.z()};
+          p.angular_velocity = {w.x(), w.y(), w.z()};
+          p.flags = (r.icp.converged ? tr::pose_flags::converged : 0U) | (r.icp.degenerate > 0 ? tr::pose_flags::degenerate : 0U);
+          poses.push(p);
+          latency_ms = live && s.completed_receive_ns > 0 ? static_cast<double>(realtime_ns() - s.completed_receive_ns) * 1e-6
+                                                          : std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
+        };
+        const pipeline::SweepResult r = odometry->process(s, publish);
         pinger.reset();
         if (geo_fit) {
           geo_fit->add_pose(r.stamp_ns, r.pose);
@@ -358,23 +383,6 @@ struct Daemon::Impl {
           log.logger().info("map: found at ({:.2f}, {:.2f}, {:.2f}) m, heading {:.1f} deg, among {} candidates ({} points paired)", at.x(),
                             at.y(), at.z(), yaw, r.searched, r.icp.correspondences);
         }
-        tr::PoseSample p;
-        p.stamp_ns = r.stamp_ns;
-        p.sweep = r.index;
-        const Eigen::Vector3d t = r.pose.translation();
-        const Eigen::Quaterniond q(r.pose.linear());
-        p.position = {t.x(), t.y(), t.z()};
-        p.orientation = {q.x(), q.y(), q.z(), q.w()};
-        p.covariance = covariance(r.icp, r.registered);
-        const double dt = std::max(1e-3, static_cast<double>(s.end_ns - s.start_ns) * 1e-9);
-        // Velocity in the sensor frame (ROS twist convention: child frame).
-        const Eigen::Vector3d v = r.motion.translation() / dt;
-        const Eigen::AngleAxisd aa(r.motion.linear());
-        const Eigen::Vector3d w = aa.axis() * aa.angle() / dt;
-        p.linear_velocity = {v.x(), v.y(), v.z()};
-        p.angular_velocity = {w.x(), w.y(), w.z()};
-        p.flags = (r.icp.converged ? tr::pose_flags::converged : 0U) | (r.icp.degenerate > 0 ? tr::pose_flags::degenerate : 0U);
-        poses.push(p);
         const double took_ms = std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
         const double period_ms = static_cast<double>(s.end_ns - s.start_ns) * 1e-6;
         if (took_ms > 0.5 * period_ms) {
@@ -386,9 +394,6 @@ struct Daemon::Impl {
                            r.index, took_ms, period_ms, r.ms.features, r.ms.deskew, r.ms.map_wait, r.ms.sweep_to_map,
                            r.icp.iterations, r.icp.associations, r.ms.map_update, driver->queued_sweeps());
         }
-        // Live: from the kernel's receive time of the packet that completed the sweep; replay:
-        // the time in the pipeline (capture times are not this host's clock).
-        const double latency_ms = live && s.completed_receive_ns > 0 ? static_cast<double>(realtime_ns() - s.completed_receive_ns) * 1e-6 : took_ms;
         {
           std::lock_guard lock(mutex);
           latencies_ms.push_back(latency_ms);

@@ -61,7 +61,7 @@ void Odometry::start_at(const Pose& T_world_sensor, const std::optional<PoseSear
 
 Odometry::~Odometry() = default;
 
-SweepResult Odometry::process(const drivers::Sweep& sweep) {
+SweepResult Odometry::process(const drivers::Sweep& sweep, const PoseSink& on_pose) {
   const auto t_all = Clock::now();
   SweepResult res;
   res.index = count_;
@@ -206,9 +206,13 @@ SweepResult Odometry::process(const drivers::Sweep& sweep) {
   }
   res.ms.sweep_to_map = ms_since(t0);
 
-  // 5. Integration and map update; the search for the next sweep's local map starts at once.
-  t0 = Clock::now();
+  // 5. The pose is out; then integration and map update (the search for the next sweep's local
+  // map starts at once).
   const Pose m = pose_.inverse() * pose;
+  res.pose = pose;
+  res.motion = m;
+  if (on_pose) on_pose(res);
+  t0 = Clock::now();
   if (config_.deskew == Deskew::continuous) deskew_all(m, false);
   std::vector<Eigen::Vector3f> world(pts.size());
   const Eigen::Matrix3f r = pose.linear().cast<float>();
@@ -225,9 +229,6 @@ SweepResult Odometry::process(const drivers::Sweep& sweep) {
     previous_ = make_sweep_model({pts.begin(), split}, {split, pts.end()});
   }
   res.ms.map_update = ms_since(t0);
-
-  res.pose = pose;
-  res.motion = m;
   ++count_;
   res.ms.total = ms_since(t_all);
   return res;

@@ -4,6 +4,7 @@
 #include <algorithm>
 #include <filesystem>
 #include <memory>
+#include <optional>
 #include <cmath>
 #include <random>
 
@@ -385,11 +386,23 @@ TEST_CASE("the pipeline follows a simulated drive", "[pipeline][odometry][sim]")
   pl::PipelineConfig cfg;
   pl::Odometry odo(cfg, 16);
   pceslam::eval::Trajectory est;
+  std::size_t handed = 0;
   for (const auto& s : d.sweeps) {
-    const auto r = odo.process(s);
+    // The pose is handed on before the map update: the same pose, the update's time not in yet.
+    std::optional<pl::SweepResult> early;
+    const auto r = odo.process(s, [&](const pl::SweepResult& e) {
+      early = e;
+      ++handed;
+    });
+    REQUIRE(early.has_value());
+    CHECK(early->pose.matrix() == r.pose.matrix());
+    CHECK(early->index == r.index);
+    CHECK(early->ms.map_update == 0.0);
+    CHECK(r.ms.map_update > 0.0);
     REQUIRE(r.pose.matrix().allFinite());
     est.push_back({static_cast<double>(r.stamp_ns) * 1e-9, r.pose});
   }
+  CHECK(handed == d.sweeps.size());
   const auto ref = pceslam::eval::read_trajectory(dir / "groundtruth.tum");
   const auto m = pceslam::eval::evaluate(pceslam::eval::associate(est, ref, false));
   INFO("ATE " << m.ate_rmse_m << " m over " << m.length_m << " m; KITTI " << m.kitti_trans_pct << " %, "

@@ -3,6 +3,7 @@
 /// as oneTBB tasks, deskew, sweep-to-map ICP against the asynchronously searched local map,
 /// transform integration, map update.
 #include <cstdint>
+#include <functional>
 #include <memory>
 #include <optional>
 
@@ -52,7 +53,10 @@ class Odometry {
   /// searches for itself around that pose (search_pose()). Without it the first sweep starts
   /// the map at the identity.
   void start_at(const Pose& T_world_sensor, const std::optional<PoseSearch>& search = std::nullopt);
-  SweepResult process(const drivers::Sweep& sweep);
+  /// Called with the sweep's result as soon as its pose is known, before the map update (whose
+  /// time, and the total, are not in it yet): what waits for the pose need not wait for that.
+  using PoseSink = std::function<void(const SweepResult&)>;
+  SweepResult process(const drivers::Sweep& sweep, const PoseSink& on_pose = {});
   /// Hands every changed tile to the backend (for shutdown; waits for the map thread).
   void flush_map() { map_->flush(); }
   /// A copy of the map's points (waits for the map thread).
