@@ -415,10 +415,11 @@ IcpResult register_to_map(const std::vector<Eigen::Vector3f>& points, const MapS
     const double moved_m = moved.translation().norm(), moved_rad = Eigen::AngleAxisd(moved.linear()).angle();
     if (settled && stride > 1) {
       // The coarse estimate is there: deskewed again with it (as after any settled estimate),
-      // and every point from now on, searched afresh. But when it is far from the pose of the
-      // last deskew (a prediction off in a sharp turn), deskewing again moves the points enough
-      // that a full search there would be followed by another one: then the coarse stage
-      // settles once more on the points deskewed again first.
+      // and every point from now on, searched afresh (the coarse stage's own points only when
+      // the estimate has moved since they were searched: keep_stride). But when it is far from
+      // the pose of the last deskew (a prediction off in a sharp turn), deskewing again moves
+      // the points enough that a full search there would be followed by another one: then the
+      // coarse stage settles once more on the points deskewed again first.
       const Pose since = deskew_pose.inverse() * out.pose;
       const bool redeskew_coarse = deskew && deskews < cfg.deskew_passes &&
                                    (since.translation().norm() > cfg.reassociate_m ||
