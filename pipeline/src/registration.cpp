@@ -411,8 +411,16 @@ IcpResult register_to_map(const std::vector<Eigen::Vector3f>& points, const MapS
     const bool tiny_step = delta.head<3>().norm() < 1e-6 && delta.tail<3>().norm() < 1e-5;
     const bool settled = mean < cfg.error_threshold_m || std::abs(last_error - mean) < cfg.min_error_change * mean || tiny_step;
     last_error = mean;
-    const Pose moved = assoc_pose.inverse() * out.pose;
-    const double moved_m = moved.translation().norm(), moved_rad = Eigen::AngleAxisd(moved.linear()).angle();
+    // How far the estimate has gone from a pose (the last search's, the last deskew's), against
+    // a fraction of the re-association distance: all of it (beyond) or part of it (within).
+    const auto beyond = [&](const Pose& from, double f) {
+      const Pose d = from.inverse() * out.pose;
+      return d.translation().norm() > f * cfg.reassociate_m || Eigen::AngleAxisd(d.linear()).angle() > f * reassoc_rad;
+    };
+    const auto within = [&](const Pose& from, double f) {
+      const Pose d = from.inverse() * out.pose;
+      return d.translation().norm() < f * cfg.reassociate_m && Eigen::AngleAxisd(d.linear()).angle() < f * reassoc_rad;
+    };
     if (settled && stride > 1) {
       // The coarse estimate is there: deskewed again with it (as after any settled estimate),
       // and every point from now on, searched afresh (the coarse stage's own points only when
@@ -420,16 +428,9 @@ IcpResult register_to_map(const std::vector<Eigen::Vector3f>& points, const MapS
       // the pose of the last deskew (a prediction off in a sharp turn), deskewing again moves
       // the points enough that a full search there would be followed by another one: then the
       // coarse stage settles once more on the points deskewed again first.
-      const Pose since = deskew_pose.inverse() * out.pose;
-      const bool redeskew_coarse = deskew && deskews < cfg.deskew_passes &&
-                                   (since.translation().norm() > cfg.reassociate_m ||
-                                    Eigen::AngleAxisd(since.linear()).angle() > reassoc_rad);
+      const bool redeskew_coarse = deskew && deskews < cfg.deskew_passes && beyond(deskew_pose, 1.0);
       if (!redeskew_coarse) {
-        const Pose since_assoc = assoc_pose.inverse() * out.pose;
-        const auto near = [&](const Pose& d) {
-          return d.translation().norm() < 0.1 * cfg.reassociate_m && Eigen::AngleAxisd(d.linear()).angle() < 0.1 * reassoc_rad;
-        };
-        if (!cfg.cached_fits && near(since_assoc) && near(since)) keep_stride = stride;
+        if (!cfg.cached_fits && within(assoc_pose, 0.1) && within(deskew_pose, 0.1)) keep_stride = stride;
         stride = 1;
       }
       settled_once = true;
@@ -441,7 +442,7 @@ IcpResult register_to_map(const std::vector<Eigen::Vector3f>& points, const MapS
       const bool deskewed = !deskew || deskews >= cfg.deskew_passes;
       // Settled on associations made within a fifth of the re-association distance: a new
       // search would find the same neighbourhoods.
-      const bool near = moved_m < 0.2 * cfg.reassociate_m && moved_rad < 0.2 * reassoc_rad;
+      const bool near = within(assoc_pose, 0.2);
       if (deskewed && (fresh || near)) {
         out.converged = true;
         break;
@@ -449,7 +450,7 @@ IcpResult register_to_map(const std::vector<Eigen::Vector3f>& points, const MapS
       need_assoc = true;
       continue;
     }
-    if (moved_m > cfg.reassociate_m || moved_rad > reassoc_rad) need_assoc = true;
+    if (beyond(assoc_pose, 1.0)) need_assoc = true;
   }
   return out;
 }
