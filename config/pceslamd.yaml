@@ -105,8 +105,6 @@ pipeline:
     coarse_stride: 4
     # continuous deskew: times the points are deskewed within ICP (integer [1, 10])
     deskew_passes: 2
-    # pairs whose normals differ more are rejected, deg (real [0, 180])
-    max_normal_angle_deg: 30
     # map neighbourhoods less planar than this give no plane, m (real [0, 10])
     max_plane_rms_m: 0.1
     # fit each map point's neighbourhood once per local map (1-NN pairs) (boolean)

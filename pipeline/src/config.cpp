@@ -74,7 +74,6 @@ const std::vector<Entry>& table() {
     real("mapping.reassociate_deg", "deg", 0, 180, "... or turned this much since the last search", [](PipelineConfig& c) { return &c.mapping.reassociate_deg; });
     count("mapping.coarse_stride", 1, 64, "until ICP first settles, only every n-th point is searched and used (1: all)", [](PipelineConfig& c) { return &c.mapping.coarse_stride; });
     count("mapping.deskew_passes", 1, 10, "continuous deskew: times the points are deskewed within ICP", [](PipelineConfig& c) { return &c.mapping.deskew_passes; });
-    real("mapping.max_normal_angle_deg", "deg", 0, 180, "pairs whose normals differ more are rejected", [](PipelineConfig& c) { return &c.mapping.max_normal_angle_deg; });
     real("mapping.max_plane_rms_m", "m", 0, 10, "map neighbourhoods less planar than this give no plane", [](PipelineConfig& c) { return &c.mapping.max_plane_rms_m; });
     flag("mapping.cached_fits", "fit each map point's neighbourhood once per local map (1-NN pairs)", [](PipelineConfig& c) { return &c.mapping.cached_fits; });
     count("mapping.normal_neighbours", 4, 8, "map points per plane or line fit", [](PipelineConfig& c) { return &c.mapping.normal_neighbours; });

@@ -1,7 +1,5 @@
 #include "pceslam/pipeline/local_map.hpp"
 
-#include <Eigen/Eigenvalues>
-
 #include <chrono>
 #include <cmath>
 #include <map>
@@ -10,66 +8,6 @@
 #include <string>
 
 namespace pceslam::pipeline {
-
-VoxelMap::VoxelMap(double voxel_m) : voxel_(voxel_m) {}
-
-std::array<std::int32_t, 3> VoxelMap::key(const Eigen::Vector3d& p) const {
-  return {static_cast<std::int32_t>(std::floor(p.x() / voxel_)), static_cast<std::int32_t>(std::floor(p.y() / voxel_)),
-          static_cast<std::int32_t>(std::floor(p.z() / voxel_))};
-}
-
-std::pair<VoxelShape, Eigen::Vector3d> VoxelMap::classify(const Moments& m) {
-  if (m.count < 3) return {VoxelShape::unknown, Eigen::Vector3d::UnitZ()};
-  const Eigen::Vector3d mean = m.sum / m.count;
-  const Eigen::Matrix3d cov = m.outer / m.count - mean * mean.transpose();
-  Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> es;
-  es.computeDirect(cov);
-  const Eigen::Vector3d ev = es.eigenvalues().cwiseMax(0.0);  // ascending
-  // Thin in one direction and spread in two: a plane (its normal). Thin in two: a line (its
-  // direction), kept only when it is steep: a single ring crossing a flat voxel also looks like
-  // a line, a horizontal one, while poles and building corners are vertical.
-  if (ev(0) < 0.05 * ev(1) && ev(1) > 1e-3) return {VoxelShape::plane, es.eigenvectors().col(0).normalized()};
-  if (ev(1) < 0.05 * ev(2) && ev(2) > 1e-3 && std::abs(es.eigenvectors().col(2).normalized().z()) > 0.7) {
-    return {VoxelShape::line, es.eigenvectors().col(2).normalized()};
-  }
-  return {VoxelShape::unknown, Eigen::Vector3d::UnitZ()};
-}
-
-std::pair<VoxelShape, Eigen::Vector3f> VoxelMap::shape_at(const Eigen::Vector3f& p) const {
-  const auto it = voxels_.find(key(p.cast<double>()));
-  if (it == voxels_.end()) return {VoxelShape::unknown, Eigen::Vector3f::UnitZ()};
-  const auto [shape, dir] = classify(it->second);
-  return {shape, dir.cast<float>()};
-}
-
-std::vector<std::pair<VoxelShape, Eigen::Vector3f>> VoxelMap::shapes_at(const std::vector<Eigen::Vector3f>& points) const {
-  std::vector<std::pair<VoxelShape, Eigen::Vector3f>> out(points.size(), {VoxelShape::unknown, Eigen::Vector3f::UnitZ()});
-  std::unordered_map<const Moments*, std::pair<VoxelShape, Eigen::Vector3f>> done;
-  for (std::size_t i = 0; i < points.size(); ++i) {
-    const auto it = voxels_.find(key(points[i].cast<double>()));
-    if (it == voxels_.end()) continue;
-    auto [d, fresh] = done.try_emplace(&it->second);
-    if (fresh) {
-      const auto [shape, dir] = classify(it->second);
-      d->second = {shape, dir.cast<float>()};
-    }
-    out[i] = d->second;
-  }
-  return out;
-}
-
-void VoxelMap::insert(const std::vector<Eigen::Vector3f>& points) {
-  for (const auto& pf : points) {
-    const Eigen::Vector3d p = pf.cast<double>();
-    Moments& m = voxels_[key(p)];
-    if (m.count == 0) m.origin = p;
-    if (m.count >= 200) continue;  // enough: keeps old voxels from dominating forever
-    const Eigen::Vector3d d = p - m.origin;
-    m.sum += d;
-    m.outer += d * d.transpose();
-    ++m.count;
-  }
-}
 
 std::size_t MapSnapshot::knn(const Eigen::Vector3f& q, std::size_t k, std::size_t* indices, float* sq_dists, float max_sq_dist) const {
   k = std::min<std::size_t>(k, 16);

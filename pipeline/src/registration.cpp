@@ -242,11 +242,6 @@ IcpResult register_to_map(const std::vector<Eigen::Vector3f>& points, const MapS
   const std::size_t n = points.size();
   // How far a map neighbourhood may be: wider when the prediction is uncertain (the first sweeps).
   const double reach = std::max(cfg.max_correspondence_m, 3.0 * prediction_sigma_m);
-  // Source normals from the sweep's own voxels (for the normal-angle test).
-  VoxelMap own(cfg.voxel_m);
-  own.insert(points);
-  const auto src_shape = own.shapes_at(points);
-  const double cos_max = std::cos(cfg.max_normal_angle_deg * 3.14159265358979 / 180.0);
   const double reassoc_rad = cfg.reassociate_deg * 3.14159265358979 / 180.0;
   constexpr std::uint32_t kNone = 0xFFFFFFFFU;
   // The association of each point: the map's plane or line near it, found at `assoc_pose` and
@@ -344,7 +339,6 @@ IcpResult register_to_map(const std::vector<Eigen::Vector3f>& points, const MapS
       ++out.associations;
     }
     const Pose pose = out.pose;
-    const Eigen::Matrix3d rot = pose.linear();
     const Eigen::Vector3d centre = pose.translation();
     // The robust kernel's scale: three times the mean residual, within [5 cm, 30 cm]; while the
     // prediction is more uncertain than that (the first sweeps), as wide as its uncertainty at
@@ -360,15 +354,12 @@ IcpResult register_to_map(const std::vector<Eigen::Vector3f>& points, const MapS
             const Assoc& m = assoc[i];
             if (m.shape == VoxelShape::unknown) continue;
             const Eigen::Vector3d x = pose * pts[i].cast<double>();
-            const auto& [sshape, snormal] = src_shape[i];
             Eigen::Vector3d a;
             double res = 0.0;
             if (m.shape == VoxelShape::plane) {
-              if (sshape == VoxelShape::plane && std::abs((rot * snormal.cast<double>()).dot(m.dir)) < cos_max) continue;
               a = m.dir;
               res = a.dot(x - m.c);
             } else {
-              if (sshape == VoxelShape::plane) continue;  // a plane point does not match a line
               const Eigen::Vector3d y = x - m.c;
               const Eigen::Vector3d perp = y - m.dir * m.dir.dot(y);
               res = perp.norm();

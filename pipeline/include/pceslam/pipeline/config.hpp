@@ -63,7 +63,6 @@ struct MappingConfig {
   /// 2026-12-14: map searches per sweep on the demo drive -37 % at the median, -30 % at p99,
   /// the same accuracy (demo 0.0326 -> 0.0329 m, urban-loop 0.125 -> 0.113 m, KITTI within 1 mm).
   std::size_t coarse_stride = 4;
-  double max_normal_angle_deg = 30.0;    ///< pairs whose normals differ more are rejected
   double max_plane_rms_m = 0.1;          ///< map neighbourhoods less planar than this give no normal
   bool cached_fits = false;              ///< fit each map point's neighbourhood once per local map (1-NN pairs), not each query's
   std::size_t normal_neighbours = 5;     ///< map points per plane or line fit (at most 8)

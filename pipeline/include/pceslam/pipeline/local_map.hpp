@@ -9,8 +9,6 @@
 #include <mutex>
 #include <optional>
 #include <thread>
-#include <unordered_map>
-#include <unordered_set>
 #include <vector>
 
 #include <Eigen/Core>
@@ -56,36 +54,6 @@ struct MapSnapshot {
   };
   mutable std::vector<Fit> fits;
   mutable std::vector<std::uint8_t> fitted;
-};
-
-/// Voxel statistics of a point set (moments per voxel): the shape of the points in a voxel.
-class VoxelMap {
- public:
-  explicit VoxelMap(double voxel_m);
-  void insert(const std::vector<Eigen::Vector3f>& points);
-  /// The shape of the voxel holding `p` and its normal (plane) or direction (line).
-  [[nodiscard]] std::pair<VoxelShape, Eigen::Vector3f> shape_at(const Eigen::Vector3f& p) const;
-  /// shape_at() of every point, each voxel classified once.
-  [[nodiscard]] std::vector<std::pair<VoxelShape, Eigen::Vector3f>> shapes_at(const std::vector<Eigen::Vector3f>& points) const;
-
- private:
-  struct Moments {
-    Eigen::Vector3d sum = Eigen::Vector3d::Zero();
-    Eigen::Matrix3d outer = Eigen::Matrix3d::Zero();
-    Eigen::Vector3d origin = Eigen::Vector3d::Zero();
-    std::uint32_t count = 0;
-  };
-  struct KeyHash {
-    std::size_t operator()(const std::array<std::int32_t, 3>& k) const noexcept {
-      return (static_cast<std::size_t>(static_cast<std::uint32_t>(k[0])) * 73856093U) ^
-             (static_cast<std::size_t>(static_cast<std::uint32_t>(k[1])) * 19349663U) ^
-             (static_cast<std::size_t>(static_cast<std::uint32_t>(k[2])) * 83492791U);
-    }
-  };
-  [[nodiscard]] std::array<std::int32_t, 3> key(const Eigen::Vector3d& p) const;
-  static std::pair<VoxelShape, Eigen::Vector3d> classify(const Moments& m);
-  double voxel_;
-  std::unordered_map<std::array<std::int32_t, 3>, Moments, KeyHash> voxels_;
 };
 
 /// The local map's own thread (PCE-SLAM: the map search runs asynchronously). It owns the map:
