@@ -1,5 +1,7 @@
 #include "pceslam/pipeline/odometry.hpp"
 
+#include <tbb/blocked_range.h>
+#include <tbb/parallel_for.h>
 #include <tbb/task_group.h>
 
 #include <Eigen/Eigenvalues>
@@ -9,7 +11,6 @@
 #include <chrono>
 #include <cmath>
 #include <stdexcept>
-#include <unordered_set>
 
 namespace pceslam::pipeline {
 namespace {
@@ -143,9 +144,11 @@ SweepResult Odometry::process(const drivers::Sweep& sweep, const PoseSink& on_po
     }
     std::vector<SweepMotion> ms;
     for (std::size_t b = 0; b < nb; ++b) ms.emplace_back(per_batch && batch_ok[b] ? batch[b].motion : whole);
-    for (std::size_t i = 0; i < raw.size(); ++i) {
-      pts[i] = ms[batch_index[i]].to_end(times[i], raw[i].cast<double>()).cast<float>();
-    }
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, raw.size(), 512), [&](const tbb::blocked_range<std::size_t>& r) {
+      for (std::size_t i = r.begin(); i < r.end(); ++i) {
+        pts[i] = ms[batch_index[i]].to_end(times[i], raw[i].cast<double>()).cast<float>();
+      }
+    });
   };
   deskew_all(motion, config_.deskew == Deskew::batch);
   res.ms.deskew = ms_since(t0);
@@ -169,10 +172,10 @@ SweepResult Odometry::process(const drivers::Sweep& sweep, const PoseSink& on_po
   std::vector<float> src_times;
   {
     const double v = config_.mapping.source_voxel_m;
-    std::unordered_set<std::uint64_t> seen;
+    VoxelKeySet seen;
     seen.reserve(pts.size());
     for (std::size_t i = 0; i < pts.size(); ++i) {
-      if (v > 0 && !seen.insert(voxel_key(pts[i], v)).second) continue;
+      if (v > 0 && !seen.insert(voxel_key(pts[i], v))) continue;
       src.push_back(pts[i]);
       src_raw.push_back(raw[i]);
       src_times.push_back(times[i]);

@@ -23,7 +23,7 @@ std::size_t TiledMap::insert(const std::vector<Eigen::Vector3f>& points, const s
   for (std::size_t i = 0; i < points.size(); ++i) {
     const Eigen::Vector3f& p = points[i];
     if (!p.allFinite()) continue;
-    if (!occupied_.insert(voxel_key(p, voxel_)).second) continue;
+    if (!occupied_.insert(voxel_key(p, voxel_))) continue;
     const TileKey k = tile_of(p.x(), p.y(), tile_m_);
     if (last == nullptr || last->tile.key != k) last = &cell(k);
     if (std::find(touched.begin(), touched.end(), last) == touched.end()) touched.push_back(last);
@@ -44,7 +44,7 @@ std::size_t TiledMap::merge(const Tile& stored, std::vector<Eigen::Vector3f>* ad
   for (std::size_t i = 0; i < stored.points.size(); ++i) {
     const Eigen::Vector3f& p = stored.points[i];
     if (!p.allFinite() || tile_of(p.x(), p.y(), tile_m_) != stored.key) continue;
-    if (!occupied_.insert(voxel_key(p, voxel_)).second) continue;
+    if (!occupied_.insert(voxel_key(p, voxel_))) continue;
     c.tile.points.push_back(p);
     c.tile.intensity.push_back(i < stored.intensity.size() ? stored.intensity[i] : std::uint8_t{0});
     if (added) added->push_back(p);

@@ -7,6 +7,7 @@
 #include <optional>
 #include <cmath>
 #include <random>
+#include <unordered_set>
 
 #include "pceslam/pipeline/features.hpp"
 #include "pceslam/pipeline/geometry.hpp"
@@ -337,6 +338,43 @@ TEST_CASE("the KD-tree finds what a brute-force search finds", "[pipeline][kdtre
     std::sort(all.begin(), all.end());
     for (int k = 0; k < 5; ++k) CHECK(d2[k] == Approx(all[static_cast<std::size_t>(k)]));
   }
+}
+
+TEST_CASE("the voxel key set answers as std::unordered_set through inserts, erases and growth", "[pipeline][voxelset]") {
+  // Keys of a few hundred voxels (so that inserts repeat and erases hit), from the real key
+  // function; runs of neighbouring slots come from the table being at most half full.
+  std::mt19937 rng(11);
+  std::uniform_int_distribution<int> cell(-12, 12);
+  auto key = [&] { return pl::voxel_key(Vector3f(0.5F * static_cast<float>(cell(rng)), 0.5F * static_cast<float>(cell(rng)), 0.5F * static_cast<float>(cell(rng) / 4)), 0.5); };
+  pl::VoxelKeySet set;
+  std::unordered_set<std::uint64_t> ref;
+  std::bernoulli_distribution erase(0.4);
+  for (int op = 0; op < 200000; ++op) {
+    const std::uint64_t k = key();
+    if (erase(rng)) {
+      REQUIRE(set.erase(k) == (ref.erase(k) == 1));
+    } else {
+      REQUIRE(set.insert(k) == ref.insert(k).second);
+    }
+    REQUIRE(set.size() == ref.size());
+  }
+  // Every key still reachable after all the backward shifts; nothing else is there.
+  std::size_t found = 0;
+  for (int x = -12; x <= 12; ++x) {
+    for (int y = -12; y <= 12; ++y) {
+      for (int z = -3; z <= 3; ++z) {
+        const std::uint64_t k = pl::voxel_key(Vector3f(0.5F * static_cast<float>(x), 0.5F * static_cast<float>(y), 0.5F * static_cast<float>(z)), 0.5);
+        CHECK(set.contains(k) == (ref.count(k) == 1));
+        if (set.contains(k)) ++found;
+      }
+    }
+  }
+  CHECK(found == ref.size());
+  CHECK(ref.size() > 100);
+  set.clear();
+  CHECK(set.size() == 0);
+  CHECK_FALSE(set.contains(*ref.begin()));
+  CHECK(set.insert(*ref.begin()));
 }
 
 TEST_CASE("the local map's two trees answer as one brute-force search over the map", "[pipeline][kdtree][map]") {

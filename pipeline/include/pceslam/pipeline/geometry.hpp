@@ -1,5 +1,6 @@
 #pragma once
 /// Rigid motions: small-angle updates, interpolation along a motion, and a KD-tree over points.
+#include <cstdint>
 #include <memory>
 #include <limits>
 #include <vector>
@@ -57,6 +58,33 @@ class KdTree {
   struct Index;
   std::vector<Eigen::Vector3f> points_;
   std::unique_ptr<Index> index_;
+};
+
+/// A set of voxel keys (voxel_key(): 63 bits, never all ones): open addressing with linear
+/// probing in one array, erase by backward shift (no tombstones). It replaces std::unordered_set,
+/// whose node per key made the map's voxel filter and the sweep's source filter several times
+/// slower (BENCHMARK.md, "SLAM pipeline").
+class VoxelKeySet {
+ public:
+  /// True if `key` was not in the set (and is now).
+  bool insert(std::uint64_t key);
+  /// True if `key` was in the set (and is no longer).
+  bool erase(std::uint64_t key);
+  [[nodiscard]] bool contains(std::uint64_t key) const;
+  [[nodiscard]] std::size_t size() const noexcept { return size_; }
+  /// Room for `n` keys without growing.
+  void reserve(std::size_t n);
+  void clear();
+
+ private:
+  static constexpr std::uint64_t kEmpty = ~std::uint64_t{0};
+  [[nodiscard]] std::size_t slot(std::uint64_t key) const noexcept {
+    return static_cast<std::size_t>((key * 0x9E3779B97F4A7C15ULL) >> shift_);
+  }
+  void rehash(std::size_t slots);
+  std::vector<std::uint64_t> slots_;
+  std::size_t size_ = 0;
+  int shift_ = 64;
 };
 
 }  // namespace pceslam::pipeline

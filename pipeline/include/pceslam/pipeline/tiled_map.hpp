@@ -6,7 +6,6 @@
 #include <memory>
 #include <optional>
 #include <unordered_map>
-#include <unordered_set>
 #include <vector>
 
 #include <Eigen/Core>
@@ -75,14 +74,11 @@ class TiledMap {
     Tile tile;
     std::uint64_t handed = 0;  ///< the version last handed over (take_changed, evict)
   };
-  struct VoxelHash {
-    std::size_t operator()(std::uint64_t k) const noexcept { return static_cast<std::size_t>(k * 0x9E3779B97F4A7C15ULL >> 7); }
-  };
   Cell& cell(TileKey key);
   double voxel_;
   double tile_m_;
   std::unordered_map<TileKey, Cell, TileKeyHash> tiles_;
-  std::unordered_set<std::uint64_t, VoxelHash> occupied_;
+  VoxelKeySet occupied_;
   std::size_t points_ = 0;
 };
 
