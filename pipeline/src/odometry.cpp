@@ -150,11 +150,13 @@ SweepResult Odometry::process(const drivers::Sweep& sweep, const PoseSink& on_po
       }
     });
   };
-  deskew_all(motion, config_.deskew == Deskew::batch);
+  Pose prediction = pose_ * motion;
+  // Continuous: with the motion to the prediction written as ICP's first association writes it,
+  // so that ICP can start from these points (the same bits) instead of deskewing them again.
+  deskew_all(config_.deskew == Deskew::continuous ? Pose(pose_.inverse() * prediction) : motion, config_.deskew == Deskew::batch);
   res.ms.deskew = ms_since(t0);
 
   // 4. Sweep-to-map: wait for the local map searched since the last sweep, then ICP.
-  Pose prediction = pose_ * motion;
   res.prediction_motion = motion;
   t0 = Clock::now();
   double waited = 0.0;
@@ -191,7 +193,8 @@ SweepResult Odometry::process(const drivers::Sweep& sweep, const PoseSink& on_po
   if (snap && snap->size() >= 50) {
     // Continuous deskew: the points re-deskewed with the motion to the current estimate at every
     // association; otherwise as deskewed above.
-    const IcpDeskew continuous{src_times, pose_};
+    // The deskewed points hold for ICP's start unless the pose search moved the prediction.
+    const IcpDeskew continuous{src_times, pose_, res.searched == 0 ? &src : nullptr};
     const bool redeskew = config_.deskew == Deskew::continuous;
     // How wrong the prediction may be: the first registration starts from standing still.
     const double sigma = registrations_ == 0 ? config_.mapping.initial_prediction_sigma_m : std::sqrt(prediction_dev2_);

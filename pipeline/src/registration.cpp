@@ -270,7 +270,10 @@ IcpResult register_to_map(const std::vector<Eigen::Vector3f>& points, const MapS
   // A fifth (as for convergence) cost the 1 km urban loop 3 % of its ATE; a tenth nothing.
   std::size_t keep_stride = 0;
   auto associate = [&](const Pose& pose, bool redeskew) {
-    if (deskew && redeskew) {
+    if (deskew && redeskew && deskews == 0 && deskew->at_prediction && deskew->at_prediction->size() == n) {
+      ++deskews;  // the first deskew, at the prediction, is the caller's
+      pts = *deskew->at_prediction;
+    } else if (deskew && redeskew) {
       ++deskews;
       deskew_pose = pose;
       const SweepMotion motion(deskew->start.inverse() * pose);

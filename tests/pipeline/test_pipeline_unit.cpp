@@ -147,6 +147,22 @@ TEST_CASE("ICP with deskew: from 3 degrees off the coarse stage deskews again fi
   CHECK(error_deg(r) < 1.0);
   CHECK(r.searched_points <= n + (r.associations - 1) * coarse);
 
+  // Given the points already deskewed at the prediction (as Odometry does), ICP starts from
+  // them and ends where it ends without: the same pose, bit for bit. Points deskewed with
+  // another motion are taken as given, so the result moves.
+  const pl::SweepMotion to_prediction(start.inverse() * prediction);
+  std::vector<Vector3f> at_prediction(n), wrong(n);
+  for (std::size_t i = 0; i < n; ++i) {
+    at_prediction[i] = to_prediction.to_end(times[i], measured[i].cast<double>()).cast<float>();
+    wrong[i] = measured[i];  // not deskewed at all
+  }
+  const pl::IcpDeskew given{times, start, &at_prediction};
+  const auto g = pl::register_to_map(measured, *snap, prediction, cfg, &given);
+  CHECK(g.pose.matrix() == r.pose.matrix());
+  CHECK(g.searched_points == r.searched_points);
+  const pl::IcpDeskew given_wrong{times, start, &wrong};
+  CHECK(pl::register_to_map(measured, *snap, prediction, cfg, &given_wrong).pose.matrix() != r.pose.matrix());
+
   // From a prediction 5 mm off, the coarse stage settles next to it: its points keep their
   // neighbourhoods at the switch, and only the other three quarters are searched.
   pl::Pose close = truth;

@@ -63,6 +63,9 @@ struct IcpResult {
 struct IcpDeskew {
   const std::vector<float>& times;
   Pose start;
+  /// The points already deskewed with the motion from `start` to the prediction (optional):
+  /// the first association uses them instead of deskewing again.
+  const std::vector<Eigen::Vector3f>* at_prediction = nullptr;
 };
 
 /// Sweep-to-map point-to-plane ICP: `points` (in the sweep's end frame, or as measured with
