@@ -61,9 +61,9 @@ class KdTree {
 };
 
 /// A set of voxel keys (voxel_key(): 63 bits, never all ones): open addressing with linear
-/// probing in one array, erase by backward shift (no tombstones). It replaces std::unordered_set,
-/// whose node per key made the map's voxel filter and the sweep's source filter several times
-/// slower (BENCHMARK.md, "SLAM pipeline").
+/// probing in one array, erase by backward shift (no tombstones). Instead of std::unordered_set
+/// (a node per key) in the map's voxel filter and the sweep's source filter, it took the map
+/// thread's work per sweep from 1.3 to 0.8 ms (BENCHMARK.md, the daemon section).
 class VoxelKeySet {
  public:
   /// True if `key` was not in the set (and is now).
