@@ -151,9 +151,9 @@ SweepResult Odometry::process(const drivers::Sweep& sweep, const PoseSink& on_po
     });
   };
   Pose prediction = pose_ * motion;
-  // Continuous: with the motion to the prediction written as ICP's first association writes it,
-  // so that ICP can start from these points (the same bits) instead of deskewing them again.
-  deskew_all(config_.deskew == Deskew::continuous ? Pose(pose_.inverse() * prediction) : motion, config_.deskew == Deskew::batch);
+  // The motion to the prediction written as ICP's first association writes it, so that ICP can
+  // start from these points (the same bits) instead of deskewing them again.
+  deskew_all(pose_.inverse() * prediction, config_.deskew == Deskew::batch);
   res.ms.deskew = ms_since(t0);
 
   // 4. Sweep-to-map: wait for the local map searched since the last sweep, then ICP.

@@ -252,7 +252,10 @@ IcpResult register_to_map(const std::vector<Eigen::Vector3f>& points, const MapS
     Eigen::Vector3d dir = Eigen::Vector3d::UnitZ();
   };
   std::vector<Assoc> assoc(n);
-  std::vector<Eigen::Vector3f> pts = points;  // in the end frame (re-deskewed at each association)
+  // In the end frame, deskewed again at each association; the caller's points deskewed at the
+  // prediction stand for the first deskew.
+  const bool given = deskew && deskew->at_prediction && deskew->at_prediction->size() == n;
+  std::vector<Eigen::Vector3f> pts = given ? *deskew->at_prediction : points;
   std::vector<std::uint32_t> nearest;
   Pose assoc_pose = prediction;
   bool need_assoc = true;
@@ -270,9 +273,8 @@ IcpResult register_to_map(const std::vector<Eigen::Vector3f>& points, const MapS
   // A fifth (as for convergence) cost the 1 km urban loop 3 % of its ATE; a tenth nothing.
   std::size_t keep_stride = 0;
   auto associate = [&](const Pose& pose, bool redeskew) {
-    if (deskew && redeskew && deskews == 0 && deskew->at_prediction && deskew->at_prediction->size() == n) {
-      ++deskews;  // the first deskew, at the prediction, is the caller's
-      pts = *deskew->at_prediction;
+    if (given && redeskew && deskews == 0) {
+      ++deskews;  // the first deskew, at the prediction, is the caller's (pts holds it)
     } else if (deskew && redeskew) {
       ++deskews;
       deskew_pose = pose;
