@@ -11,7 +11,6 @@ endif()
 
 option(PCESLAM_WERROR "Treat warnings as errors (on in CI)" OFF)
 option(PCESLAM_BUILD_TESTS "Build the Catch2 tests" ON)
-option(PCESLAM_BUILD_FUZZERS "Build the libFuzzer targets (needs clang)" OFF)
 set(PCESLAM_SHARED_DATA "${CMAKE_CURRENT_SOURCE_DIR}/../shared/data" CACHE PATH
     "Folder of real captures used by the regression tests")
 

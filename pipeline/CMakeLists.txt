@@ -10,7 +10,8 @@ add_library(pceslam_pipeline STATIC
   src/tiled_map.cpp
   src/tiles.cpp
   src/odometry.cpp
-  src/registration.cpp
+  src/sweep_to_map.cpp
+  src/sweep_to_sweep.cpp
   src/relocalise.cpp)
 add_library(pceslam::pipeline ALIAS pceslam_pipeline)
 target_include_directories(pceslam_pipeline PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)

@@ -1,6 +1,8 @@
 #include "pceslam/pipeline/geometry.hpp"
 
 #include <nanoflann.hpp>
+#include <tbb/blocked_range.h>
+#include <tbb/parallel_for.h>
 
 #include <algorithm>
 #include <bit>
@@ -32,6 +34,17 @@ Pose scale_motion(const Pose& m, double s) {
   out.linear() = exp_so3(s * log_so3(m.linear()));
   out.translation() = s * m.translation();
   return out;
+}
+
+void deskew(const std::vector<Eigen::Vector3f>& raw, const std::vector<float>& times, const std::vector<SweepMotion>& motions,
+            const std::vector<std::uint8_t>& batch, std::vector<Eigen::Vector3f>& out) {
+  out.resize(raw.size());
+  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, raw.size(), 512), [&](const tbb::blocked_range<std::size_t>& r) {
+    for (std::size_t i = r.begin(); i < r.end(); ++i) {
+      const SweepMotion& m = motions[batch.empty() ? 0 : batch[i]];
+      out[i] = m.to_end(times[i], raw[i].cast<double>()).cast<float>();
+    }
+  });
 }
 
 namespace {

@@ -66,11 +66,7 @@ PoseSearchResult search_pose(const std::vector<Eigen::Vector3f>& points, const M
   quick.max_iterations = std::min<std::size_t>(config.max_iterations, 8);
   std::vector<IcpResult> coarse(candidates.size());
   auto run = [&](std::size_t c) { coarse[c] = register_to_map(points, map, candidates[c], quick, nullptr, step); };
-  if (config.cached_fits) {
-    for (std::size_t c = 0; c < candidates.size(); ++c) run(c);
-  } else {
-    tbb::parallel_for(std::size_t{0}, candidates.size(), run);
-  }
+  tbb::parallel_for(std::size_t{0}, candidates.size(), run);
   std::vector<std::size_t> order(candidates.size());
   std::iota(order.begin(), order.end(), 0);
   std::sort(order.begin(), order.end(), [&](std::size_t a, std::size_t b) { return better(coarse[a], coarse[b]); });

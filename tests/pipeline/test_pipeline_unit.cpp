@@ -15,7 +15,8 @@
 #include "pceslam/eval/trajectory.hpp"
 #include "pceslam/pipeline/odometry.hpp"
 #include "pceslam/pipeline/relocalise.hpp"
-#include "pceslam/pipeline/registration.hpp"
+#include "pceslam/pipeline/sweep_to_map.hpp"
+#include "pceslam/pipeline/sweep_to_sweep.hpp"
 #include "pceslam/sim/drive.hpp"
 #include "support/support.hpp"
 
@@ -218,12 +219,12 @@ TEST_CASE("deskew with the true motion puts a moving sensor's points on the surf
       return pl::Pose(p.iso());
     };
     const pl::Pose t_start = at(s.start_ns), t_end = at(s.end_ns);
-    const pl::Pose m = t_start.inverse() * t_end, m_inv = m.inverse();
+    const pl::SweepMotion m(t_start.inverse() * t_end);
     for (std::size_t i = 0; i < s.points.size(); i += 13) {
       const auto& p = s.points[i];
       const double f = static_cast<double>(p.stamp_ns - s.start_ns) / static_cast<double>(s.end_ns - s.start_ns);
       const Vector3d q(p.x, p.y, p.z);
-      fixed.push_back(drive.world().distance_to_surface(t_end * pl::to_end_frame(m_inv, m, f, q), 5.0));
+      fixed.push_back(drive.world().distance_to_surface(t_end * m.to_end(f, q), 5.0));
       raw.push_back(drive.world().distance_to_surface(t_end * q, 5.0));
     }
   }
@@ -249,13 +250,13 @@ TEST_CASE("sweep-to-map ICP against a map built from the true poses", "[pipeline
   for (std::size_t k = 0; k < d.sweeps.size(); ++k) {
     const auto& s = d.sweeps[k];
     const pl::Pose t_start = at(s.start_ns), t_end = at(s.end_ns);
-    const pl::Pose m = t_start.inverse() * t_end, m_inv = m.inverse();
+    const pl::SweepMotion m(t_start.inverse() * t_end);
     const auto f = pl::extract_features(s, 16, fc);
     std::vector<Vector3f> pts;
     std::vector<float> times;
     for (const auto* v : {&f.map_edges, &f.map_planes}) {
       for (const auto& p : *v) {
-        pts.push_back(pl::to_end_frame(m_inv, m, p.time, p.p.cast<double>()).cast<float>());
+        pts.push_back(m.to_end(p.time, p.p.cast<double>()).cast<float>());
         times.push_back(p.time);
       }
     }

@@ -11,6 +11,8 @@
 namespace pceslam::pipeline {
 
 using Pose = Eigen::Isometry3d;
+using Matrix6d = Eigen::Matrix<double, 6, 6>;
+using Vector6d = Eigen::Matrix<double, 6, 1>;  ///< a twist: rotation vector, then translation
 
 /// so(3) exponential (Rodrigues) of a rotation vector.
 [[nodiscard]] Eigen::Matrix3d exp_so3(const Eigen::Vector3d& w);
@@ -35,6 +37,12 @@ class SweepMotion {
   Eigen::Vector3d w_, t_;
   Pose inv_;
 };
+
+/// Motion correction (deskew): puts the points `raw`, measured at sweep fractions `times`, into
+/// the sweep's end frame, each with `motions[batch[i]]` (with `motions[0]` when `batch` is
+/// empty), in parallel. The one deskew of the pipeline: before ICP, inside it, and after it.
+void deskew(const std::vector<Eigen::Vector3f>& raw, const std::vector<float>& times, const std::vector<SweepMotion>& motions,
+            const std::vector<std::uint8_t>& batch, std::vector<Eigen::Vector3f>& out);
 
 /// A KD-tree (nanoflann) over a fixed set of float points; radius and k-nearest queries.
 class KdTree {

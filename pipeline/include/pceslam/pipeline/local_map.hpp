@@ -44,16 +44,6 @@ struct MapSnapshot {
   /// Up to k (at most 16) nearest over both trees closer than sqrt(max_sq_dist), nearest first.
   std::size_t knn(const Eigen::Vector3f& q, std::size_t k, std::size_t* indices, float* sq_dists,
                   float max_sq_dist = std::numeric_limits<float>::max()) const;
-
-  /// The plane or line fitted around a map point, computed the first time a registration needs it
-  /// (MappingConfig::cached_fits); one registration at a time fills it.
-  struct Fit {
-    std::uint8_t shape = 0;  ///< VoxelShape
-    Eigen::Vector3f centroid = Eigen::Vector3f::Zero();
-    Eigen::Vector3f dir = Eigen::Vector3f::UnitZ();
-  };
-  mutable std::vector<Fit> fits;
-  mutable std::vector<std::uint8_t> fitted;
 };
 
 /// The local map's own thread (PCE-SLAM: the map search runs asynchronously). It owns the map:

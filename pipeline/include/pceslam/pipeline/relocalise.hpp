@@ -9,7 +9,7 @@
 
 #include "pceslam/pipeline/config.hpp"
 #include "pceslam/pipeline/local_map.hpp"
-#include "pceslam/pipeline/registration.hpp"
+#include "pceslam/pipeline/sweep_to_map.hpp"
 
 namespace pceslam::pipeline {
 
@@ -35,8 +35,7 @@ struct PoseSearchResult {
 [[nodiscard]] std::optional<double> ground_height(const std::vector<Eigen::Vector3f>& points, double x_m, double y_m, double radius_m);
 
 /// `points` (sensor frame, at rest) against `map`, from every candidate around `guess`
-/// (T_world_sensor). Candidates run in parallel unless MappingConfig::cached_fits (which fills
-/// the snapshot's cache from one registration at a time).
+/// (T_world_sensor). Candidates run in parallel.
 [[nodiscard]] PoseSearchResult search_pose(const std::vector<Eigen::Vector3f>& points, const MapSnapshot& map, const Pose& guess,
                                            const PoseSearch& search, const MappingConfig& config);
 

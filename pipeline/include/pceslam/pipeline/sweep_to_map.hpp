@@ -1,46 +1,17 @@
 #pragma once
-/// The two solvers: sweep-to-sweep motion (Levenberg-Marquardt on point-to-line and point-to-plane
-/// distances to the previous sweep's features) and sweep-to-map point-to-plane ICP.
-#include <array>
+/// Sweep-to-map registration (PCE-SLAM step 4, after LOAM's mapping): point-to-plane (and
+/// point-to-line) ICP of the sweep's deskewed features against the local map, with the
+/// continuous-time deskew re-applied as the estimate moves.
+#include <cstddef>
 #include <vector>
 
 #include <Eigen/Core>
 
 #include "pceslam/pipeline/config.hpp"
-#include "pceslam/pipeline/features.hpp"
 #include "pceslam/pipeline/geometry.hpp"
 #include "pceslam/pipeline/local_map.hpp"
 
 namespace pceslam::pipeline {
-
-using Matrix6d = Eigen::Matrix<double, 6, 6>;
-using Vector6d = Eigen::Matrix<double, 6, 1>;
-
-/// The previous sweep's mapping features, in its end frame (= this sweep's start frame).
-struct SweepModel {
-  KdTree edges, planes;
-};
-[[nodiscard]] SweepModel make_sweep_model(const std::vector<Eigen::Vector3f>& edges, const std::vector<Eigen::Vector3f>& planes);
-
-/// A motion over one sweep: the sweep's end frame in its start frame.
-struct MotionEstimate {
-  Pose motion = Pose::Identity();
-  Matrix6d information = Matrix6d::Zero();  ///< J^T W J at the solution (rotation, translation)
-  std::size_t correspondences = 0;
-  std::size_t iterations = 0;
-  double rms = 0.0;
-  int degenerate = 0;                       ///< directions kept from the initial guess
-};
-
-/// One batch of rings: `edges` and `planes` (sensor frame, their own times) against `model`.
-[[nodiscard]] MotionEstimate estimate_sweep_motion(const std::vector<FeaturePoint>& edges,
-                                                   const std::vector<FeaturePoint>& planes, const SweepModel& model,
-                                                   const Pose& initial, const SweepToSweepConfig& config);
-
-/// The point `p` measured at sweep fraction `s`, in the sweep's end frame, for the sweep motion `m`.
-[[nodiscard]] inline Eigen::Vector3d to_end_frame(const Pose& m_inverse, const Pose& m, double s, const Eigen::Vector3d& p) {
-  return m_inverse * (scale_motion(m, s) * p);
-}
 
 struct IcpResult {
   Pose pose = Pose::Identity();   ///< T_world_end
@@ -48,10 +19,10 @@ struct IcpResult {
   std::size_t correspondences = 0;
   double mean_error = 0.0;        ///< mean absolute residual of the used pairs (m)
   int degenerate = 0;             ///< directions kept from the prediction
-  Eigen::Matrix<double, 6, 1> eigenvalues = Eigen::Matrix<double, 6, 1>::Zero();
+  Vector6d eigenvalues = Vector6d::Zero();
   /// The last normal matrix J^T W J (rotation about the sensor, then translation; world axes):
   /// the pose's covariance is about sigma^2 times its inverse.
-  Eigen::Matrix<double, 6, 6> information = Eigen::Matrix<double, 6, 6>::Zero();
+  Matrix6d information = Matrix6d::Zero();
   bool converged = false;
   std::size_t associations = 0;   ///< how many times the map neighbourhoods were searched
   std::size_t searched_points = 0;  ///< map searches made, over all associations (the main cost)
