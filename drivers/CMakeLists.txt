@@ -1,5 +1,6 @@
 
 add_library(pceslam_drivers STATIC
+  src/capture_edit.cpp
   src/counters.cpp
   src/data_packet.cpp
   src/kitti_source.cpp

@@ -37,7 +37,8 @@ pceslam_test(test_drivers_unit
   unit/test_pcap_source.cpp
   unit/test_spsc_queue.cpp
   unit/test_sweep_files.cpp
-  unit/test_bad_input.cpp)
+  unit/test_bad_input.cpp
+  unit/test_capture_edit.cpp)
 pceslam_test(test_drivers_regression
   regression/test_veloview.cpp
   regression/test_captures.cpp

@@ -17,6 +17,7 @@
 #include "jitter.hpp"
 #include "latency.hpp"
 #include "rss.hpp"
+#include "pceslam/drivers/capture_edit.hpp"
 #include "pceslam/drivers/packet_writer.hpp"
 #include "pceslam/pipeline/memory.hpp"
 #include "pceslam/pipeline/odometry.hpp"
@@ -336,8 +337,28 @@ int main(int argc, char** argv) {
   jitter->add_option("--work-ms", jitter_ms, "the computation's time on one core (default 6: the pipeline's median)")->check(CLI::Range(0.1, 90.0));
   jitter->add_option("--periods", jitter_periods, "how many (default 600: the demo drive's sweeps)")->check(CLI::Range(10, 100000));
   jitter->add_option("--threads", jitter_threads, "then split over this many threads (default 2)")->check(CLI::Range(1, 64));
+  auto* lossy = app.add_subcommand("lossy", "a copy of a capture with packets removed: lost data made to order, to run the pipeline on");
+  std::string lossy_in, lossy_out, lossy_spec;
+  lossy->add_option("input", lossy_in, "capture (classic pcap, Ethernet)")->required()->check(CLI::ExistingFile);
+  lossy->add_option("output", lossy_out, "the copy")->required();
+  lossy->add_option("--loss", lossy_spec,
+                    "burst:COUNT/EVERY_S[@AT_S], random:P[/SEED], window:DURATION_S/EVERY_S[@AT_S] or silence:DURATION_S@AT_S")
+      ->required();
   CLI11_PARSE(app, argc, argv);
   try {
+    if (lossy->parsed()) {
+      pceslam::drivers::PacketLoss loss;
+      try {
+        loss = pceslam::drivers::parse_packet_loss(lossy_spec);
+      } catch (const std::invalid_argument& e) {
+        std::fprintf(stderr, "pceslam-bench lossy: --loss: %s\n", e.what());
+        return 2;
+      }
+      const auto st = pceslam::drivers::remove_packets(lossy_in, lossy_out, loss);
+      std::printf("data_packets=%llu\ndata_removed=%llu\nposition_removed=%llu\n", static_cast<unsigned long long>(st.data_packets),
+                  static_cast<unsigned long long>(st.data_removed), static_cast<unsigned long long>(st.position_removed));
+      return 0;
+    }
     if (rss->parsed()) return pceslam::bench::bench_rss(rss_options);
     if (jitter->parsed()) return pceslam::bench::bench_jitter(jitter_ms, jitter_periods, jitter_threads);
     if (slam->parsed()) return bench_slam(slam_input, release_memory);
