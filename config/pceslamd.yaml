@@ -107,8 +107,6 @@ pipeline:
     deskew_passes: 2
     # map neighbourhoods less planar than this give no plane, m (real [0, 10])
     max_plane_rms_m: 0.1
-    # fit each map point's neighbourhood once per local map (1-NN pairs) (boolean)
-    cached_fits: false
     # map points per plane or line fit (integer [4, 8])
     normal_neighbours: 5
     # ICP normal-matrix eigenvalue below which a direction keeps the prediction (real [0, inf])
@@ -119,6 +117,35 @@ pipeline:
     tile_m: 50
     # tiles farther than this leave RAM (at least 1.2 local radii), m (real [1, 100000])
     ram_radius_m: 150
+  tracking:
+    # ICP pairs below which a registration is not taken (integer [3, 100000])
+    min_pairs: 30
+    # share of the registered points paired with the map below which a registration is not taken (real [0, 1])
+    min_inlier_fraction: 0.4
+    # a registration farther than this from the prediction (plus 3 sigma) is not taken, m (real [0, 1000])
+    max_jump_m: 2
+    # ... or turned this much more than predicted (plus 3 sigma), deg (real [0, 180])
+    max_jump_deg: 10
+    # how fast the velocity may change unseen: the prediction's uncertainty grows by a t^2/2 over a gap, m/s^2 (real [0, 100])
+    accel_mps2: 3
+    # the same for the heading, deg/s^2 (real [0, 10000])
+    yaw_accel_dps2: 20
+    # ICP starts from the prediction while its uncertainty is below this; beyond it the pose is searched for, m (real [0, 1000])
+    max_icp_sigma_m: 1
+    # over a longer gap the heading turns on no further than over this, s (real [0, 3600])
+    turn_hold_s: 1.5
+    # a registration whose mean residual is over this many times the recent ones' is not taken (real [1, 1000])
+    max_error_ratio: 10
+    # the residual gate is at least this, m (real [0, 100])
+    min_error_gate_m: 0.1
+    # the pose search covers 3 sigma of the prediction, at most this far, m (real [0, 1000])
+    max_search_radius_m: 12
+    # ... and headings this far either way at most, deg (real [0, 180])
+    max_search_yaw_deg: 45
+    # while lost, a pose search at most this often (data time), s (real [0, 3600])
+    search_interval_s: 1
+    # the pose search's grid is coarsened to stay within this many starts (integer [1, 1000000])
+    max_search_candidates: 150
   # pin the pipeline thread to this CPU (0-based); -1: any (integer [-1, 1023])
   cpu: -1
   # SCHED_FIFO priority of the pipeline thread; 0: normal scheduling (needs CAP_SYS_NICE, else a warning) (integer [0, 99])

@@ -64,11 +64,13 @@ void setup_thread(const char* name, const ThreadConfig& t, spdlog::logger& log) 
 
 /// Pose covariance from ICP's normal matrix: sigma^2 H^-1, with sigma the residual's standard
 /// deviation (1.25 x the mean absolute residual for a normal distribution, at least 1 cm).
-/// H is in (rotation, translation) order; ROS wants x y z roll pitch yaw.
-std::array<double, 36> covariance(const pipeline::IcpResult& icp, bool registered) {
+/// H is in (rotation, translation) order; ROS wants x y z roll pitch yaw. The first sweep
+/// defines the map frame (zero); a pose not registered is the prediction, as uncertain as it.
+std::array<double, 36> covariance(const pipeline::SweepResult& r) {
   std::array<double, 36> out{};
   Eigen::Matrix<double, 6, 6> cov = Eigen::Matrix<double, 6, 6>::Zero();
-  if (registered && icp.correspondences > 0) {
+  if (r.registered && r.icp.correspondences > 0) {
+    const auto& icp = r.icp;
     const double sigma = std::max(0.01, 1.25 * icp.mean_error);
     Eigen::SelfAdjointEigenSolver<Eigen::Matrix<double, 6, 6>> es(icp.information);
     Eigen::Matrix<double, 6, 1> inv = Eigen::Matrix<double, 6, 1>::Zero();
@@ -78,10 +80,11 @@ std::array<double, 36> covariance(const pipeline::IcpResult& icp, bool registere
     for (int i = 0; i < 6; ++i) {
       for (int j = 0; j < 6; ++j) cov((i + 3) % 6, (j + 3) % 6) = c(i, j);
     }
-  } else if (!registered) {
-    cov.setZero();  // the first sweep defines the map frame
-  } else {
-    cov = Eigen::Matrix<double, 6, 6>::Identity() * 1e6;  // unregistered: nothing known
+  } else if (r.track != pipeline::Track::starting) {
+    // Dead reckoning: the prediction's uncertainty (its rotation part as the displacement at 20 m).
+    const double s = std::max(0.01, r.prediction_sigma_m);
+    const double a = s / 20.0;
+    cov.diagonal() << s * s, s * s, s * s, a * a, a * a, a * a;
   }
   for (int i = 0; i < 6; ++i) {
     for (int j = 0; j < 6; ++j) out[static_cast<std::size_t>(i * 6 + j)] = cov(i, j);
@@ -130,6 +133,8 @@ struct Daemon::Impl {
   std::atomic<bool> stop{false};
   std::atomic<bool> signalled{false};  // SIGTERM or SIGINT (else the capture ended)
   std::atomic<bool> pipeline_done{false};
+  std::atomic<bool> track_lost{false};              ///< the last sweep's track was lost
+  std::atomic<std::uint64_t> lost_sweeps{0};
   std::atomic<bool> publisher_done{false};
   std::atomic<bool> map_flushed{false};  // the last tiles are handed over: publish them and end
   std::atomic<std::uint64_t> sweeps{0};
@@ -358,7 +363,7 @@ struct Daemon::Impl {
           const Eigen::Quaterniond q(r.pose.linear());
           p.position = {t.x(), t.y(), t.z()};
           p.orientation = {q.x(), q.y(), q.z(), q.w()};
-          p.covariance = covariance(r.icp, r.registered);
+          p.covariance = covariance(r);
           const double dt = std::max(1e-3, static_cast<double>(s.end_ns - s.start_ns) * 1e-9);
           // Velocity in the sensor frame (ROS twist convention: child frame).
           const Eigen::Vector3d v = r.motion.translation() / dt;
@@ -366,7 +371,9 @@ struct Daemon::Impl {
           const Eigen::Vector3d w = aa.axis() * aa.angle() / dt;
           p.linear_velocity = {v.x(), v.y(), v.z()};
           p.angular_velocity = {w.x(), w.y(), w.z()};
-          p.flags = (r.icp.converged ? tr::pose_flags::converged : 0U) | (r.icp.degenerate > 0 ? tr::pose_flags::degenerate : 0U);
+          p.flags = (r.converged() ? tr::pose_flags::converged : 0U) | (r.registered && r.icp.degenerate > 0 ? tr::pose_flags::degenerate : 0U) |
+                    (r.track == pipeline::Track::lost ? tr::pose_flags::lost : 0U) |
+                    (r.track == pipeline::Track::relocalised ? tr::pose_flags::relocalised : 0U);
           poses.push(p);
           latency_ms = live && s.completed_receive_ns > 0 ? static_cast<double>(realtime_ns() - s.completed_receive_ns) * 1e-6
                                                           : std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
@@ -377,12 +384,26 @@ struct Daemon::Impl {
           geo_fit->add_pose(r.stamp_ns, r.pose);
           place_map();
         }
-        if (r.searched > 0) {
-          const Eigen::Vector3d at = r.pose.translation();
-          const double yaw = std::atan2(r.pose.linear()(1, 0), r.pose.linear()(0, 0)) * 180.0 / M_PI;
+        const Eigen::Vector3d at = r.pose.translation();
+        const double yaw = std::atan2(r.pose.linear()(1, 0), r.pose.linear()(0, 0)) * 180.0 / M_PI;
+        if (r.searched > 0 && r.registered) {
           log.logger().info("map: found at ({:.2f}, {:.2f}, {:.2f}) m, heading {:.1f} deg, among {} candidates ({} points paired)", at.x(),
                             at.y(), at.z(), yaw, r.searched, r.icp.correspondences);
         }
+        // The track: a loss is warned once, and its end.
+        const bool was_lost = track_lost.load();
+        if (r.track == pipeline::Track::lost && !was_lost) {
+          log.logger().warn("track lost at sweep {} ({:.2f} s without data before it, {} of {} points paired): poses are dead-reckoned "
+                            "(flagged lost) until the map search finds the vehicle again",
+                            r.index, r.gap_s, r.icp.correspondences, r.source_points);
+        } else if (r.track != pipeline::Track::lost && was_lost) {
+          log.logger().info("track found again at sweep {}: ({:.2f}, {:.2f}, {:.2f}) m, heading {:.1f} deg ({})", r.index, at.x(), at.y(),
+                            at.z(), yaw, pipeline::to_string(r.track));
+        } else if (r.track == pipeline::Track::relocalised) {
+          log.logger().info("sweep {}: relocalised after {:.2f} s without data", r.index, r.gap_s);
+        }
+        if (r.track == pipeline::Track::lost) lost_sweeps.fetch_add(1);
+        track_lost = r.track == pipeline::Track::lost;
         const double took_ms = std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
         const double period_ms = static_cast<double>(s.end_ns - s.start_ns) * 1e-6;
         if (took_ms > 0.5 * period_ms) {
@@ -447,7 +468,9 @@ struct Daemon::Impl {
     st.return_mode = ds.return_mode ? std::string(drv::to_string(*ds.return_mode)) : "unknown";
     st.rpm = ds.rpm;
     st.gps_state = gps_state(&st.satellites);
-    st.state = signalled.load() ? "stopping" : pipeline_done.load() ? "finished" : "running";
+    st.state = signalled.load() ? "stopping" : pipeline_done.load() ? "finished" : track_lost.load() ? "lost" : "running";
+    // Sweeps the track was lost for: not registered, so their points are not in the map.
+    if (lost_sweeps.load() > 0) st.drops.push_back({"sweep_not_registered", lost_sweeps.load()});
     return st;
   }
 

@@ -1,13 +1,10 @@
 #include "pceslam/pipeline/odometry.hpp"
 
-#include <tbb/blocked_range.h>
-#include <tbb/parallel_for.h>
 #include <tbb/task_group.h>
 
 #include <Eigen/Eigenvalues>
 
 #include <algorithm>
-#include <array>
 #include <chrono>
 #include <cmath>
 #include <stdexcept>
@@ -16,7 +13,29 @@ namespace pceslam::pipeline {
 namespace {
 
 using Clock = std::chrono::steady_clock;
-double ms_since(Clock::time_point t0) { return std::chrono::duration<double, std::milli>(Clock::now() - t0).count(); }
+
+/// Milliseconds since the last lap.
+class Stopwatch {
+ public:
+  double lap() {
+    const auto now = Clock::now();
+    const double ms = std::chrono::duration<double, std::milli>(now - t_).count();
+    t_ = now;
+    return ms;
+  }
+
+ private:
+  Clock::time_point t_ = Clock::now();
+};
+
+constexpr double kPi = 3.14159265358979;
+/// Rotation errors weigh as the displacement they cause at this range (m): the range of most
+/// of the features the map registration pairs.
+constexpr double kLeverM = 20.0;
+/// A local map this small holds nothing to register against (the first sweeps of a new map).
+constexpr std::size_t kMinMapPoints = 50;
+/// A ring batch with fewer sweep-to-sweep pairs than this says nothing (6 unknowns, noisy pairs).
+constexpr std::size_t kMinBatchPairs = 12;
 
 Vector6d twist(const Pose& m) {
   Vector6d x;
@@ -32,14 +51,6 @@ Pose from_twist(const Vector6d& x) {
   return m;
 }
 
-/// An ICP result is taken only if finite and within what a vehicle can move away from the
-/// prediction in one sweep (2 m, 10 degrees); otherwise the prediction stands.
-bool plausible(const Pose& p, const Pose& prediction) {
-  if (!p.matrix().allFinite()) return false;
-  const Pose d = prediction.inverse() * p;
-  return d.translation().norm() < 2.0 && Eigen::AngleAxisd(d.linear()).angle() < 10.0 * 3.14159265358979 / 180.0;
-}
-
 /// Re-orthonormalises the rotation (products of many poses drift from SO(3)).
 Pose normalised(const Pose& p) {
   Pose out = p;
@@ -47,7 +58,45 @@ Pose normalised(const Pose& p) {
   return out;
 }
 
+double angle_of(const Pose& d) { return Eigen::AngleAxisd(d.linear()).angle(); }
+
+/// A pose's error as one length: translation plus rotation as the displacement at kLeverM.
+double deviation(const Pose& from, const Pose& to) {
+  const Pose d = from.inverse() * to;
+  return d.translation().norm() + kLeverM * angle_of(d);
+}
+
 }  // namespace
+
+const char* to_string(Track t) {
+  switch (t) {
+    case Track::starting: return "starting";
+    case Track::tracking: return "tracking";
+    case Track::bridged: return "bridged";
+    case Track::relocalised: return "relocalised";
+    case Track::lost: return "lost";
+  }
+  return "?";
+}
+
+/// Where this sweep's end is expected, and how sure that is.
+struct Odometry::Prediction {
+  Pose motion = Pose::Identity();  ///< from the last sweep's end to this one's
+  Pose pose = Pose::Identity();    ///< T_world_sensor at this sweep's end: pose_ * motion
+  double sigma_m = 0.0;            ///< how wrong its position may be (m; the recent errors with rotation as the displacement at kLeverM)
+  double sigma_icp_m = 0.0;        ///< ... and the points ICP pairs, its heading's error as the displacement at kLeverM added
+  double sigma_yaw_deg = 0.0;      ///< how wrong its heading may be
+  double unseen_s = 0.0;           ///< time since the last registration taken, beyond this sweep's own
+  double sweeps_since_good = 1.0;  ///< that time in sweeps (1: the last sweep was registered, no gap)
+  std::vector<MotionEstimate> batches;  ///< the ring batches' sweep-to-sweep estimates (Deskew::batch)
+  std::vector<bool> batch_ok;
+};
+
+/// The points registered: one per source voxel, deskewed at the prediction, and as measured.
+struct Odometry::Source {
+  std::vector<Eigen::Vector3f> deskewed, raw;
+  std::vector<float> times;
+};
 
 Odometry::Odometry(const PipelineConfig& config, std::size_t rings, TileBackend* tiles)
     : config_(config), rings_(rings), map_(std::make_unique<LocalMap>(config.mapping, tiles)) {}
@@ -63,42 +112,93 @@ void Odometry::start_at(const Pose& T_world_sensor, const std::optional<PoseSear
 Odometry::~Odometry() = default;
 
 SweepResult Odometry::process(const drivers::Sweep& sweep, const PoseSink& on_pose) {
-  const auto t_all = Clock::now();
+  Stopwatch total, step;
   SweepResult res;
   res.index = count_;
   res.stamp_ns = sweep.end_ns;
+  if (count_ > 0) res.gap_s = static_cast<double>(std::max<std::int64_t>(0, sweep.start_ns - last_end_ns_)) * 1e-9;
 
-  // 1. Features.
-  auto t0 = Clock::now();
+  FeatureSet f = extract(sweep, res);
+  res.ms.features = step.lap();
+  const Prediction pred = predict(sweep, f, res);
+  res.ms.sweep_to_sweep = step.lap();
+  std::vector<Eigen::Vector3f> deskewed = deskew_features(f, pred);
+  res.ms.deskew = step.lap();
+  const std::shared_ptr<MapSnapshot> snap = count_ > 0 || seeded_ ? map_->take(&res.ms.map_wait) : nullptr;
+  if (snap) {
+    res.ms.map_build = snap->build_ms;
+    res.ms.map_base_build = snap->base_build_ms;
+    res.map_points = snap->size();
+  }
+  step.lap();
+  const Source src = source_filter(f, deskewed);
+  register_sweep(src, snap, pred, res);
+  res.ms.sweep_to_map = step.lap();
+  if (on_pose) on_pose(res);  // the pose is out; the map update follows
+  update(f, std::move(deskewed), pred, res);
+  res.ms.map_update = step.lap();
+  ++count_;
+  res.ms.total = total.lap();
+  return res;
+}
+
+/// Features (LOAM's smoothness per ring); each point's time becomes its fraction of the interval
+/// from the last sweep's end to this one's, so that after a gap the motion model spans the gap.
+FeatureSet Odometry::extract(const drivers::Sweep& sweep, SweepResult& res) const {
   FeatureSet f = extract_features(sweep, rings_, config_.features);
-  if (config_.deskew == Deskew::none) {
-    // Already motion-compensated: every point is taken as measured at the sweep's end.
-    for (auto* v : {&f.edges, &f.planes, &f.map_edges, &f.map_planes}) {
-      for (auto& p : *v) p.time = 1.0F;
+  const double interval = count_ > 0 ? static_cast<double>(sweep.end_ns - last_end_ns_) : 0.0;
+  const double span = static_cast<double>(sweep.end_ns - sweep.start_ns);
+  const bool gap = count_ > 0 && sweep.start_ns > last_end_ns_ && interval > span;
+  const auto u0 = static_cast<float>(gap ? 1.0 - span / interval : 0.0);
+  for (auto* v : {&f.edges, &f.planes, &f.map_edges, &f.map_planes}) {
+    for (auto& p : *v) {
+      if (config_.deskew == Deskew::none) p.time = 1.0F;  // already motion-compensated: as measured at the end
+      else if (gap) p.time = u0 + p.time * (1.0F - u0);
     }
   }
   res.edges = f.edges.size();
   res.planes = f.planes.size();
-  res.ms.features = ms_since(t0);
+  return f;
+}
 
-  // 2. Sweep-to-sweep in ring batches, one oneTBB task each; fused by their information.
-  t0 = Clock::now();
+/// The prediction: constant velocity scaled to the time since the last sweep, or the ring
+/// batches' sweep-to-sweep estimates (one oneTBB task each) fused by their information; its
+/// uncertainty grows with the time no registration was taken.
+Odometry::Prediction Odometry::predict(const drivers::Sweep& sweep, FeatureSet& f, SweepResult& res) {
+  Prediction pred;
+  const std::int64_t interval = res.stamp_ns - last_end_ns_;
+  const TrackingConfig& tc = config_.tracking;
+  // The last motion scaled to the time since the last sweep: after a dropped sweep or lost
+  // packets the vehicle moved for longer. An interval within 1 % of the last one (the cut's
+  // jitter of a firing or two, 0.05-0.1 %) keeps the motion as it is: the difference is below
+  // what ICP resolves, and the clean path's trajectory stays the same bits.
+  if (count_ > 0 && velocity_ns_ > 0 && std::abs(static_cast<double>(interval - velocity_ns_)) > 0.01 * static_cast<double>(velocity_ns_)) {
+    pred.motion = scale_motion(velocity_, static_cast<double>(interval) / static_cast<double>(velocity_ns_));
+    // Over a gap longer than can be bridged the heading turns no further than over the bridge:
+    // a car's turn does not last (its yaw rate held for 10 s turned the demo drive 35 degrees off).
+    const double bridge_ns = tc.turn_hold_s * 1e9;
+    if (static_cast<double>(interval - velocity_ns_) > bridge_ns) {
+      pred.motion.linear() = scale_motion(velocity_, (bridge_ns + static_cast<double>(velocity_ns_)) / static_cast<double>(velocity_ns_)).linear();
+    }
+  } else {
+    pred.motion = velocity_;
+  }
   const std::size_t nb = std::max<std::size_t>(1, config_.sweep_to_sweep.batches);
-  std::vector<MotionEstimate> batch(nb);
-  std::vector<bool> batch_ok(nb, false);
-  Pose motion = velocity_;
   if (previous_ && config_.sweep_to_sweep.enabled) {
+    pred.batches.resize(nb);
+    pred.batch_ok.assign(nb, false);
     std::vector<std::vector<FeaturePoint>> be(nb), bp(nb);
     auto batch_of = [&](std::uint16_t ring) { return std::min(nb - 1, static_cast<std::size_t>(ring) * nb / rings_); };
     for (const auto& p : f.edges) be[batch_of(p.ring)].push_back(p);
     for (const auto& p : f.planes) bp[batch_of(p.ring)].push_back(p);
     std::vector<double> took(nb, 0.0);
     tbb::task_group tasks;
+    const Pose initial = pred.motion;
     for (std::size_t b = 0; b < nb; ++b) {
       tasks.run([&, b] {
-        const auto tb = Clock::now();
-        batch[b] = estimate_sweep_motion(be[b], bp[b], *previous_, velocity_, config_.sweep_to_sweep);
-        took[b] = ms_since(tb);
+        Stopwatch tb;
+        pred.batches[b] = estimate_sweep_motion(be[b], bp[b], *previous_, initial, config_.sweep_to_sweep);
+        took[b] = tb.lap();
       });
     }
     tasks.wait();
@@ -107,137 +207,227 @@ SweepResult Odometry::process(const drivers::Sweep& sweep, const PoseSink& on_po
     for (std::size_t b = 0; b < nb; ++b) {
       res.ms.batch_max = std::max(res.ms.batch_max, took[b]);
       res.ms.batch_sum += took[b];
-      batch_ok[b] = batch[b].correspondences >= 12;
-      if (!batch_ok[b]) continue;
-      h += batch[b].information;
-      hx += batch[b].information * twist(batch[b].motion);
-      res.s2s_degenerate = std::max(res.s2s_degenerate, batch[b].degenerate);
+      pred.batch_ok[b] = pred.batches[b].correspondences >= kMinBatchPairs;
+      if (!pred.batch_ok[b]) continue;
+      h += pred.batches[b].information;
+      hx += pred.batches[b].information * twist(pred.batches[b].motion);
+      res.s2s_degenerate = std::max(res.s2s_degenerate, pred.batches[b].degenerate);
     }
-    // Information-weighted mean of the batch motions; the prediction where they say nothing.
+    // Information-weighted mean of the batch motions; the constant velocity where they say nothing.
     const Eigen::SelfAdjointEigenSolver<Matrix6d> es(h + 1e-6 * Matrix6d::Identity());
-    if (es.eigenvalues()(0) > config_.sweep_to_sweep.degeneracy_eigenvalue) motion = from_twist(h.ldlt().solve(hx));
+    if (es.eigenvalues()(0) > config_.sweep_to_sweep.degeneracy_eigenvalue) pred.motion = from_twist(h.ldlt().solve(hx));
   }
-  res.ms.sweep_to_sweep = ms_since(t0);
+  pred.pose = pose_ * pred.motion;
+  res.prediction_motion = pred.motion;
 
-  // 3. Deskew the mapping features to the sweep's end: batch with each ring batch's own
-  // sweep-to-sweep motion at the point's time; continuous with one motion for the whole sweep
-  // (the fused estimate), re-applied with the refined motion after ICP.
-  t0 = Clock::now();
-  std::vector<Eigen::Vector3f> raw;
+  // Uncertainty: the recent prediction errors per sweep (the first registration starts from
+  // standing still: the configured guess), times the sweeps since the last registration taken,
+  // plus what an unseen change of velocity adds (a t^2 / 2) over the time beyond this sweep.
+  const double steady = registrations_ == 0 ? config_.mapping.initial_prediction_sigma_m : std::sqrt(prediction_dev2_);
+  const auto span = static_cast<double>(sweep.end_ns - sweep.start_ns);
+  const double since_good = count_ > 0 ? static_cast<double>(res.stamp_ns - good_end_ns_) : span;
+  pred.sweeps_since_good = span > 0 ? std::max(1.0, since_good / span) : 1.0;
+  pred.unseen_s = std::max(0.0, since_good - span) * 1e-9;
+  const double t2 = 0.5 * pred.unseen_s * pred.unseen_s;
+  pred.sigma_m = steady * pred.sweeps_since_good + tc.accel_mps2 * t2;
+  pred.sigma_icp_m = pred.sigma_m + kLeverM * tc.yaw_accel_dps2 * t2 * kPi / 180.0;
+  pred.sigma_yaw_deg = steady * pred.sweeps_since_good / kLeverM * 180.0 / kPi + tc.yaw_accel_dps2 * t2;
+  res.prediction_sigma_m = pred.sigma_icp_m;
+  return pred;
+}
+
+/// Motion correction of the mapping features to the sweep's end, with the motion to the
+/// prediction (written as ICP's first association writes it, so that ICP starts from these
+/// points, the same bits); Deskew::batch with each ring batch's own sweep-to-sweep motion.
+std::vector<Eigen::Vector3f> Odometry::deskew_features(const FeatureSet& f, const Prediction& pred) const {
+  std::vector<Eigen::Vector3f> raw, out;
+  if (config_.deskew == Deskew::none) {
+    for (const auto* v : {&f.map_edges, &f.map_planes}) {
+      for (const auto& p : *v) out.push_back(p.p);
+    }
+    return out;
+  }
   std::vector<float> times;
-  std::vector<std::size_t> batch_index;
-  std::vector<std::uint8_t> intensity;
+  std::vector<std::uint8_t> batch;
+  const std::size_t nb = std::max<std::size_t>(1, config_.sweep_to_sweep.batches);
+  const bool per_batch = config_.deskew == Deskew::batch && !pred.batches.empty();
   raw.reserve(f.map_edges.size() + f.map_planes.size());
   for (const auto* v : {&f.map_edges, &f.map_planes}) {
     for (const auto& p : *v) {
       raw.push_back(p.p);
-      intensity.push_back(p.intensity);
       times.push_back(p.time);
-      batch_index.push_back(std::min(nb - 1, static_cast<std::size_t>(p.ring) * nb / rings_));
+      if (per_batch) batch.push_back(static_cast<std::uint8_t>(std::min(nb - 1, static_cast<std::size_t>(p.ring) * nb / rings_)));
     }
   }
-  std::vector<Eigen::Vector3f> pts(raw.size());
-  auto deskew_all = [&](const Pose& whole, bool per_batch) {
-    if (config_.deskew == Deskew::none) {
-      pts = raw;
-      return;
-    }
-    std::vector<SweepMotion> ms;
-    for (std::size_t b = 0; b < nb; ++b) ms.emplace_back(per_batch && batch_ok[b] ? batch[b].motion : whole);
-    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, raw.size(), 512), [&](const tbb::blocked_range<std::size_t>& r) {
-      for (std::size_t i = r.begin(); i < r.end(); ++i) {
-        pts[i] = ms[batch_index[i]].to_end(times[i], raw[i].cast<double>()).cast<float>();
-      }
-    });
-  };
-  Pose prediction = pose_ * motion;
-  // The motion to the prediction written as ICP's first association writes it, so that ICP can
-  // start from these points (the same bits) instead of deskewing them again.
-  deskew_all(pose_.inverse() * prediction, config_.deskew == Deskew::batch);
-  res.ms.deskew = ms_since(t0);
+  const Pose whole = pose_.inverse() * pred.pose;
+  std::vector<SweepMotion> motions;
+  if (per_batch) {
+    for (std::size_t b = 0; b < nb; ++b) motions.emplace_back(pred.batch_ok[b] ? pred.batches[b].motion : whole);
+  } else {
+    motions.emplace_back(whole);
+  }
+  deskew(raw, times, motions, batch, out);
+  return out;
+}
 
-  // 4. Sweep-to-map: wait for the local map searched since the last sweep, then ICP.
-  res.prediction_motion = motion;
-  t0 = Clock::now();
-  double waited = 0.0;
-  const std::shared_ptr<MapSnapshot> snap = count_ > 0 || seeded_ ? map_->take(&waited) : nullptr;
-  res.ms.map_wait = waited;
-  if (snap) {
-    res.ms.map_build = snap->build_ms;
-    res.ms.map_base_build = snap->base_build_ms;
-    res.map_points = snap->size();
-  }
-  t0 = Clock::now();
-  Pose pose = prediction;
-  // The points registered: one per voxel (the first), so dense near surfaces close by do not dominate.
-  std::vector<Eigen::Vector3f> src, src_raw;
-  std::vector<float> src_times;
-  {
-    const double v = config_.mapping.source_voxel_m;
-    VoxelKeySet seen;
-    seen.reserve(pts.size());
-    for (std::size_t i = 0; i < pts.size(); ++i) {
-      if (v > 0 && !seen.insert(voxel_key(pts[i], v))) continue;
-      src.push_back(pts[i]);
-      src_raw.push_back(raw[i]);
-      src_times.push_back(times[i]);
+/// The points registered: one per voxel (the first), so that dense surfaces close by do not dominate.
+Odometry::Source Odometry::source_filter(const FeatureSet& f, const std::vector<Eigen::Vector3f>& deskewed) const {
+  Source src;
+  const double v = config_.mapping.source_voxel_m;
+  VoxelKeySet seen;
+  seen.reserve(deskewed.size());
+  std::size_t i = 0;
+  for (const auto* vec : {&f.map_edges, &f.map_planes}) {
+    for (const auto& p : *vec) {
+      const Eigen::Vector3f& x = deskewed[i++];
+      if (v > 0 && !seen.insert(voxel_key(x, v))) continue;
+      src.deskewed.push_back(x);
+      src.raw.push_back(p.p);
+      src.times.push_back(p.time);
     }
   }
-  if (snap && snap->size() >= 50 && search_ && registrations_ == 0) {
+  return src;
+}
+
+/// Whether a registration is taken: enough pairs, enough of the points explained by the map,
+/// and no farther from the prediction than the vehicle can have moved away from it.
+bool Odometry::acceptable(const IcpResult& icp, const Prediction& pred, std::size_t points) const {
+  const TrackingConfig& tc = config_.tracking;
+  if (!icp.pose.matrix().allFinite() || icp.correspondences < tc.min_pairs) return false;
+  // A registration into the wrong place leaves larger residuals than the recent ones: 2 m on the
+  // demo drive after a 1 s gap (ICP from a prediction 7 m uncertain), against 3 cm. (Not
+  // converging is no reason by itself: a few good sweeps a minute end at the iteration limit.)
+  if (registrations_ > 0 && icp.mean_error > std::max(tc.min_error_gate_m, tc.max_error_ratio * error_mean_)) return false;
+  if (static_cast<double>(icp.correspondences) < tc.min_inlier_fraction * static_cast<double>(points)) return false;
+  const Pose d = pred.pose.inverse() * icp.pose;
+  return d.translation().norm() < tc.max_jump_m + 3.0 * pred.sigma_m &&
+         angle_of(d) * 180.0 / kPi < tc.max_jump_deg + 3.0 * pred.sigma_yaw_deg;
+}
+
+/// The pose search around the prediction, over 3 sigma of it (bounded), on a grid coarsened to
+/// stay within the candidate budget.
+PoseSearchResult Odometry::search_around(const Source& src, const MapSnapshot& snap, const Prediction& pred) const {
+  const TrackingConfig& tc = config_.tracking;
+  PoseSearch s;
+  s.radius_m = std::clamp(3.0 * pred.sigma_m, s.step_m, std::max(s.step_m, tc.max_search_radius_m));
+  s.yaw_range_deg = std::min(tc.max_search_yaw_deg, std::max(5.0, 3.0 * pred.sigma_yaw_deg));
+  const auto count = [&] {
+    const double n = 2.0 * std::floor(s.radius_m / s.step_m) + 1.0;
+    return n * n * (2.0 * std::floor(s.yaw_range_deg / s.yaw_step_deg) + 1.0);
+  };
+  // Coarser in both until within the budget (at the end: the prediction alone). ICP from each
+  // candidate pairs as far as the grid's spacing, so a coarser grid still covers the area.
+  while (count() > static_cast<double>(tc.max_search_candidates)) {
+    if (s.step_m <= s.radius_m) s.step_m *= 1.25;
+    if (s.yaw_step_deg <= s.yaw_range_deg) s.yaw_step_deg *= 1.25;
+    if (s.step_m > s.radius_m && s.yaw_step_deg > s.yaw_range_deg) break;
+  }
+  return search_pose(src.deskewed, snap, pred.pose, s, config_.mapping);
+}
+
+/// Sweep-to-map: ICP from the prediction, with the points deskewed again as it moves
+/// (Deskew::continuous); the pose searched for at the start in a stored map, when the
+/// prediction is too uncertain for ICP's basin (a long gap), or when ICP's result is not
+/// taken. Sets the pose and the track.
+void Odometry::register_sweep(const Source& src, const std::shared_ptr<MapSnapshot>& snap, const Prediction& pred,
+                              SweepResult& res) {
+  res.source_points = src.deskewed.size();
+  res.pose = pred.pose;
+  if (!snap || snap->size() < kMinMapPoints) {
+    res.track = count_ == 0 || (registrations_ == 0 && !seeded_) ? Track::starting : Track::lost;
+    return;
+  }
+  Prediction from = pred;
+  if (search_ && registrations_ == 0) {
     // Starting in a stored map from a rough pose: search around it; the sweep starts there too
     // (the first sweep is taken as still: no motion to deskew with).
-    const PoseSearchResult found = search_pose(src, *snap, prediction, *search_, config_.mapping);
+    const PoseSearchResult found = search_pose(src.deskewed, *snap, pred.pose, *search_, config_.mapping);
     res.searched = found.candidates;
-    if (found.best.correspondences >= 30 && found.best.pose.matrix().allFinite()) prediction = pose_ = normalised(found.best.pose);
-  }
-  if (snap && snap->size() >= 50) {
-    // Continuous deskew: the points re-deskewed with the motion to the current estimate at every
-    // association; otherwise as deskewed above.
-    // The deskewed points hold for ICP's start unless the pose search moved the prediction.
-    const IcpDeskew continuous{src_times, pose_, res.searched == 0 ? &src : nullptr};
-    const bool redeskew = config_.deskew == Deskew::continuous;
-    // How wrong the prediction may be: the first registration starts from standing still.
-    const double sigma = registrations_ == 0 ? config_.mapping.initial_prediction_sigma_m : std::sqrt(prediction_dev2_);
-    res.icp = register_to_map(redeskew ? src_raw : src, *snap, prediction, config_.mapping, redeskew ? &continuous : nullptr,
-                              sigma);
-    if (res.icp.correspondences >= 30 && plausible(res.icp.pose, prediction)) {
-      pose = res.icp.pose;
-      res.registered = true;
-      // The prediction's error: translation plus rotation as the displacement at 20 m.
-      const Pose d = prediction.inverse() * pose;
-      const double dev = d.translation().norm() + 20.0 * Eigen::AngleAxisd(d.linear()).angle();
-      prediction_dev2_ = registrations_ == 0 ? dev * dev : 0.7 * prediction_dev2_ + 0.3 * dev * dev;
-      ++registrations_;
+    if (found.best.correspondences >= config_.tracking.min_pairs && found.best.pose.matrix().allFinite()) {
+      from.pose = pose_ = normalised(found.best.pose);
     }
   }
-  res.ms.sweep_to_map = ms_since(t0);
+  const bool redeskew = config_.deskew == Deskew::continuous;
+  auto icp_from = [&](const Pose& start, double sigma, bool deskewed_at_start) {
+    const IcpDeskew continuous{src.times, pose_, deskewed_at_start ? &src.deskewed : nullptr};
+    return register_to_map(redeskew ? src.raw : src.deskewed, *snap, start, config_.mapping, redeskew ? &continuous : nullptr,
+                           sigma);
+  };
+  // After a gap or a search ICP ran with a widened reach, whose residuals are not comparable with
+  // the recent ones: it settles again at the usual reach before the residual gate.
+  const double usual_sigma = std::sqrt(prediction_dev2_);
+  auto settled = [&](const IcpResult& wide) { return icp_from(wide.pose, usual_sigma, false); };
+  const bool unusual = registrations_ > 0 && (res.gap_s > 0.0 || lost_);
+  const bool long_gap = count_ > 0 && pred.sigma_icp_m > config_.tracking.max_icp_sigma_m;
+  bool taken = false;
+  if (!long_gap) {
+    res.icp = icp_from(from.pose, from.sigma_icp_m, res.searched == 0);
+    if (unusual && res.icp.pose.matrix().allFinite()) res.icp = settled(res.icp);
+    taken = acceptable(res.icp, from, src.deskewed.size());
+    if (taken) res.track = count_ == 0 ? Track::starting : res.gap_s > 0.0 ? Track::bridged : Track::tracking;
+  }
+  // While lost, a search at most every search_interval_s of data: each costs seconds, and the
+  // sweeps between are dead-reckoned.
+  const bool may_search = !lost_ || res.stamp_ns - last_search_ns_ >= static_cast<std::int64_t>(config_.tracking.search_interval_s * 1e9);
+  if (!taken && count_ > 0 && may_search) {
+    // Found again by searching around the prediction, then ICP from the best candidate.
+    last_search_ns_ = res.stamp_ns;
+    const PoseSearchResult found = search_around(src, *snap, pred);
+    res.searched += found.candidates;
+    res.icp = settled(found.best);
+    taken = acceptable(res.icp, pred, src.deskewed.size());
+    if (taken) res.track = Track::relocalised;
+  }
+  if (!taken) {
+    // Until a first registration is taken, a new map is still starting (too few points, a
+    // sensor that sees little): the sweep adds to it. Later, or in a stored map, the track is lost.
+    res.track = count_ == 0 || (registrations_ == 0 && !seeded_) ? Track::starting : Track::lost;
+    return;
+  }
+  res.registered = true;
+  res.pose = res.icp.pose;
+  // The prediction's error per sweep, for the next uncertainty (a gap's error spread over it).
+  const double dev = deviation(pred.pose, res.pose) / pred.sweeps_since_good;
+  prediction_dev2_ = registrations_ == 0 ? dev * dev : 0.7 * prediction_dev2_ + 0.3 * dev * dev;
+  error_mean_ = registrations_ == 0 ? res.icp.mean_error : 0.9 * error_mean_ + 0.1 * res.icp.mean_error;
+  ++registrations_;
+}
 
-  // 5. The pose is out; then integration and map update (the search for the next sweep's local
-  // map starts at once).
-  const Pose m = pose_.inverse() * pose;
-  res.pose = pose;
+/// Transform integration and the map update: the map thread inserts the points and prepares the
+/// local map around the next sweep's predicted position while this thread goes on. A lost
+/// sweep adds nothing to the map.
+void Odometry::update(const FeatureSet& f, std::vector<Eigen::Vector3f> deskewed, const Prediction& pred, SweepResult& res) {
+  const Pose m = pose_.inverse() * res.pose;
   res.motion = m;
-  if (on_pose) on_pose(res);
-  t0 = Clock::now();
-  if (config_.deskew == Deskew::continuous) deskew_all(m, false);
-  std::vector<Eigen::Vector3f> world(pts.size());
-  const Eigen::Matrix3f r = pose.linear().cast<float>();
-  const Eigen::Vector3f t = pose.translation().cast<float>();
-  for (std::size_t i = 0; i < pts.size(); ++i) world[i] = r * pts[i] + t;
+  if (config_.deskew == Deskew::continuous) {
+    Prediction at_result = pred;
+    at_result.pose = res.pose;
+    at_result.batches.clear();
+    deskewed = deskew_features(f, at_result);
+  }
+  const std::int64_t interval = res.stamp_ns - last_end_ns_;
   velocity_ = m.matrix().allFinite() ? normalised(m) : Pose::Identity();
-  pose_ = normalised(pose);
-  // The map thread inserts the points and prepares the local map around the next sweep's
-  // predicted position while this thread goes on.
-  map_->update(std::move(world), (pose * velocity_).translation(), std::move(intensity));
+  velocity_ns_ = count_ > 0 ? interval : 0;
+  pose_ = normalised(res.pose);
+  last_end_ns_ = res.stamp_ns;
+  lost_ = res.track == Track::lost;
+  if (!lost_) good_end_ns_ = res.stamp_ns;
   if (config_.sweep_to_sweep.enabled) {
     // The previous-sweep model for the next sweep-to-sweep: this sweep's features in its end frame.
-    const auto split = pts.begin() + static_cast<std::ptrdiff_t>(f.map_edges.size());
-    previous_ = make_sweep_model({pts.begin(), split}, {split, pts.end()});
+    const auto split = deskewed.begin() + static_cast<std::ptrdiff_t>(f.map_edges.size());
+    previous_ = make_sweep_model({deskewed.begin(), split}, {split, deskewed.end()});
   }
-  res.ms.map_update = ms_since(t0);
-  ++count_;
-  res.ms.total = ms_since(t_all);
-  return res;
+  if (lost_) return;
+  std::vector<Eigen::Vector3f> world(deskewed.size());
+  const Eigen::Matrix3f r = res.pose.linear().cast<float>();
+  const Eigen::Vector3f t = res.pose.translation().cast<float>();
+  for (std::size_t i = 0; i < deskewed.size(); ++i) world[i] = r * deskewed[i] + t;
+  std::vector<std::uint8_t> intensity;
+  intensity.reserve(deskewed.size());
+  for (const auto* v : {&f.map_edges, &f.map_planes}) {
+    for (const auto& p : *v) intensity.push_back(p.intensity);
+  }
+  map_->update(std::move(world), (res.pose * velocity_).translation(), std::move(intensity));
 }
 
 }  // namespace pceslam::pipeline

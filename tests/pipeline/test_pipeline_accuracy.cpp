@@ -6,6 +6,7 @@
 #include <filesystem>
 #include <string>
 
+#include "pceslam/drivers/capture_edit.hpp"
 #include "pceslam/eval/trajectory.hpp"
 #include "pceslam/pipeline/odometry.hpp"
 #include "pceslam/run/feed.hpp"
@@ -21,6 +22,8 @@ namespace {
 
 struct Run {
   ev::Trajectory trajectory;
+  std::size_t lost = 0, relocalised = 0, bridged = 0;
+  std::size_t converged_while_lost = 0;  ///< sweeps flagged converged though lost (must stay 0)
   double worst_step_m = 0.0, worst_turn_deg = 0.0;  ///< per second of input time
   std::size_t sweeps = 0;
 };
@@ -48,6 +51,10 @@ Run run_pipeline(const std::string& input) {
     }
     out.trajectory.push_back({t, r.pose});
     ++out.sweeps;
+    out.lost += r.track == pl::Track::lost ? 1 : 0;
+    out.relocalised += r.track == pl::Track::relocalised ? 1 : 0;
+    out.bridged += r.track == pl::Track::bridged ? 1 : 0;
+    if (r.track == pl::Track::lost && r.converged()) ++out.converged_while_lost;
   }
   return out;
 }
@@ -134,4 +141,41 @@ TEST_CASE("urban-loop: 1 km without loop closure within the KITTI-metric targets
   CHECK(m.kitti_trans_pct < 0.5);
   CHECK(m.kitti_rot_deg_per_100m < 0.3);
   CHECK(m.ate_rmse_m < 0.5);
+}
+
+TEST_CASE("lost data does not lose the track: the demo drive with packets removed", "[pipeline][sim][loss]") {
+  // The demo drive (as tools/demo.sh makes it), then copies of it with data removed as a
+  // network or a sensor would remove it; each run within twice the loss-free ATE (issue 16).
+  const auto dir = pceslam::test::scratch_dir("pipeline-loss");
+  pceslam::sim::Drive(*pceslam::sim::scenario_defaults("demo")).write(dir);
+  const auto truth = ev::read_trajectory(dir / "groundtruth.tum");
+  const auto clean = run_pipeline("pcap:" + (dir / "drive.pcap").string());
+  const double clean_ate = ev::evaluate(ev::associate(clean.trajectory, truth, false)).ate_rmse_m;
+  INFO("loss-free ATE " << clean_ate << " m");
+  REQUIRE(clean_ate < 0.05);
+  CHECK(clean.lost == 0);
+  CHECK(clean.relocalised == 0);
+  struct Case {
+    const char* loss;
+    bool gaps;  ///< the loss leaves sweeps out (else it only thins them)
+  };
+  // 50 consecutive data packets every 2 s (two thirds of a sweep: 1-2 sweeps dropped; 3.7 m ATE
+  // before the prediction was scaled to the time passed); 10 % at random; the sensor silent for
+  // 10 s (8-15 m ATE before, with no warning and poses flagged converged).
+  const Case cases[] = {{"burst:50/2", true}, {"random:0.1", false}, {"silence:10@20", true}};
+  for (const auto& c : cases) {
+    const auto lossy = dir / (std::string("lossy-") + c.loss[0] + ".pcap");
+    const auto st = pceslam::drivers::remove_packets(dir / "drive.pcap", lossy, pceslam::drivers::parse_packet_loss(c.loss));
+    const auto run = run_pipeline("pcap:" + lossy.string());
+    const auto m = ev::evaluate(ev::associate(run.trajectory, truth, false));
+    INFO(c.loss << ": " << st.data_removed << " of " << st.data_packets << " data packets removed, " << run.sweeps << " sweeps, ATE "
+                << m.ate_rmse_m << " m, bridged " << run.bridged << ", relocalised " << run.relocalised << ", lost " << run.lost);
+    CHECK(st.data_removed > 0);
+    CHECK(m.ate_rmse_m < 2.0 * clean_ate);
+    CHECK(run.converged_while_lost == 0);
+    if (c.gaps) {
+      CHECK(run.sweeps < clean.sweeps);
+      CHECK(run.bridged + run.relocalised > 0);  // the gaps were seen and bridged or searched across
+    }
+  }
 }

@@ -64,7 +64,6 @@ struct MappingConfig {
   /// the same accuracy (demo 0.0326 -> 0.0329 m, urban-loop 0.125 -> 0.113 m, KITTI within 1 mm).
   std::size_t coarse_stride = 4;
   double max_plane_rms_m = 0.1;          ///< map neighbourhoods less planar than this give no normal
-  bool cached_fits = false;              ///< fit each map point's neighbourhood once per local map (1-NN pairs), not each query's
   std::size_t normal_neighbours = 5;     ///< map points per plane or line fit (at most 8)
   double degeneracy_eigenvalue = 50.0;   ///< directions of the ICP normal matrix below this keep the prediction
   bool async_search = true;              ///< search the next local map on its own thread
@@ -73,10 +72,43 @@ struct MappingConfig {
   bool update_map = true;                ///< add each sweep's points to the map (false: localise in it)
 };
 
+/// Keeping the track through lost data, silent sensors and failed registrations
+/// (Odometry::predict and Odometry::register_sweep).
+struct TrackingConfig {
+  std::size_t min_pairs = 30;            ///< ICP pairs below which a registration is not taken
+  /// Of the registered points, the share paired with the map at the result; below it the
+  /// registration is not taken (on the demo drive and urban-loop the share is 0.75-0.95; a
+  /// registration into the wrong place pairs few).
+  double min_inlier_fraction = 0.4;
+  double max_jump_m = 2.0;               ///< a result farther than this from the prediction (plus 3 sigma of it) is not taken
+  double max_jump_deg = 10.0;            ///< ... or turned this much more than the prediction (plus 3 sigma)
+  /// How fast the velocity may change while no data arrives (a car braking hard, 3-5 m/s^2): the
+  /// prediction's uncertainty grows by a t^2 / 2 over a gap of t seconds.
+  double accel_mps2 = 3.0;
+  double yaw_accel_dps2 = 20.0;          ///< the same for the heading (deg/s^2): a car entering a turn
+  /// ICP starts from the prediction while its uncertainty is below this (ICP's basin is about
+  /// 2 m and 10 degrees wide); beyond it (after a gap of about half a second) the pose is searched for.
+  double max_icp_sigma_m = 1.0;
+  double turn_hold_s = 1.5;              ///< over a longer gap the heading turns on no further than over this
+  /// A registration whose mean residual is over this many times the recent ones' (and over
+  /// min_error_gate_m) is not taken: 3.0 on the demo drive and 5.8 on urban-loop are the
+  /// largest ratios of good sweeps (moving traffic); a registration into the wrong place after
+  /// a 1 s gap left 65 times.
+  double max_error_ratio = 10.0;
+  double min_error_gate_m = 0.1;
+  double max_search_radius_m = 12.0;     ///< the search covers 3 sigma of the prediction, at most this far
+  double max_search_yaw_deg = 45.0;      ///< ... and headings this far either way at most
+  double search_interval_s = 1.0;        ///< while lost, a search at most this often (of data time); the sweeps between are dead-reckoned
+  /// The search's grid is coarsened to stay within this many starts (about 10 ms each on the
+  /// demo drive's sweeps, 2 cores).
+  std::size_t max_search_candidates = 150;
+};
+
 struct PipelineConfig {
   FeatureConfig features;
   SweepToSweepConfig sweep_to_sweep;
   MappingConfig mapping;
+  TrackingConfig tracking;
   Deskew deskew = Deskew::continuous;
 };
 

@@ -12,7 +12,8 @@
 #include "pceslam/pipeline/features.hpp"
 #include "pceslam/pipeline/geometry.hpp"
 #include "pceslam/pipeline/local_map.hpp"
-#include "pceslam/pipeline/registration.hpp"
+#include "pceslam/pipeline/sweep_to_map.hpp"
+#include "pceslam/pipeline/sweep_to_sweep.hpp"
 #include "pceslam/pipeline/relocalise.hpp"
 
 namespace pceslam::pipeline {
@@ -25,18 +26,34 @@ struct StageTimes {
   double batch_max = 0, batch_sum = 0;  ///< the slowest batch and the sum of all (overlap = sum / max)
 };
 
+/// How the track stands after a sweep.
+enum class Track : std::uint8_t {
+  starting,     ///< the first sweep: the map starts at its pose
+  tracking,     ///< registered against the map from the prediction
+  bridged,      ///< registered from a prediction over a gap in the data (its uncertainty widened)
+  relocalised,  ///< found again by the pose search (after a long gap, or when ICP was not taken)
+  lost,         ///< not registered: the pose is the prediction (dead reckoning); the map is not updated
+};
+[[nodiscard]] const char* to_string(Track t);
+
 struct SweepResult {
   std::uint64_t index = 0;
   std::int64_t stamp_ns = 0;      ///< the sweep's end: the time `pose` refers to
   Pose pose = Pose::Identity();   ///< T_world_sensor at stamp_ns
-  Pose motion = Pose::Identity(); ///< over this sweep (end frame in start frame), after ICP
+  Pose motion = Pose::Identity(); ///< since the last sweep's end (end frame in that frame), after ICP
   std::size_t edges = 0, planes = 0, map_points = 0;
+  std::size_t source_points = 0;  ///< the points registered (one per source voxel)
   IcpResult icp;
   int s2s_degenerate = 0;
   Pose prediction_motion = Pose::Identity();  ///< the motion ICP started from (sweep-to-sweep, or constant velocity)
-  bool registered = false;        ///< ICP ran against a map (false for the first sweep)
-  std::size_t searched = 0;       ///< candidates tried by the initial pose search (first sweep only)
+  double prediction_sigma_m = 0.0;  ///< how wrong the prediction may be (translation, rotation as displacement at 20 m)
+  double gap_s = 0.0;             ///< silence before this sweep: its start after the last sweep's end (lost packets, dropped sweeps)
+  Track track = Track::starting;
+  bool registered = false;        ///< ICP's result was taken (tracking, bridged, relocalised)
+  std::size_t searched = 0;       ///< candidates tried by a pose search (at the start, or to find the track again)
   StageTimes ms;
+  /// Registered, and ICP converged: the pose is what the map says.
+  [[nodiscard]] bool converged() const noexcept { return registered && icp.converged; }
 };
 
 class Odometry {
@@ -64,17 +81,35 @@ class Odometry {
   [[nodiscard]] const PipelineConfig& config() const noexcept { return config_; }
 
  private:
+  struct Prediction;
+  struct Source;
+  // The steps of process(), in order.
+  FeatureSet extract(const drivers::Sweep& sweep, SweepResult& res) const;
+  Prediction predict(const drivers::Sweep& sweep, FeatureSet& f, SweepResult& res);
+  std::vector<Eigen::Vector3f> deskew_features(const FeatureSet& f, const Prediction& pred) const;
+  Source source_filter(const FeatureSet& f, const std::vector<Eigen::Vector3f>& deskewed) const;
+  void register_sweep(const Source& src, const std::shared_ptr<MapSnapshot>& snap, const Prediction& pred, SweepResult& res);
+  void update(const FeatureSet& f, std::vector<Eigen::Vector3f> deskewed, const Prediction& pred, SweepResult& res);
+  // Helpers of register_sweep.
+  bool acceptable(const IcpResult& icp, const Prediction& pred, std::size_t points) const;
+  PoseSearchResult search_around(const Source& src, const MapSnapshot& snap, const Prediction& pred) const;
+
   PipelineConfig config_;
   std::size_t rings_;
   std::unique_ptr<LocalMap> map_;
-  std::optional<SweepModel> previous_;
-  Pose pose_ = Pose::Identity();
-  Pose velocity_ = Pose::Identity();  ///< last sweep's motion: the constant-velocity prediction
+  std::optional<SweepModel> previous_;   ///< the last sweep's features, for sweep-to-sweep
+  Pose pose_ = Pose::Identity();         ///< T_world_sensor at the last sweep's end (last_end_ns_)
+  Pose velocity_ = Pose::Identity();     ///< the last motion, over velocity_ns_: the constant-velocity prediction
+  std::int64_t last_end_ns_ = 0, velocity_ns_ = 0;
+  std::int64_t good_end_ns_ = 0;         ///< the end of the last sweep whose registration was taken
+  std::int64_t last_search_ns_ = 0;      ///< the last sweep that searched for the track
   std::uint64_t count_ = 0;
   bool seeded_ = false;
-  std::optional<PoseSearch> search_;
+  std::optional<PoseSearch> search_;     ///< the start's search (start_at)
   std::uint64_t registrations_ = 0;
-  double prediction_dev2_ = 0.0;  ///< running mean square of the prediction's error (m^2)
+  double prediction_dev2_ = 0.0;         ///< running mean square of the prediction's error per sweep (m^2)
+  double error_mean_ = 0.0;              ///< running mean of the taken registrations' mean residual (m)
+  bool lost_ = false;
 };
 
 }  // namespace pceslam::pipeline

@@ -42,6 +42,8 @@ namespace pose_flags {
 constexpr std::uint32_t converged = 1;   ///< registration converged
 constexpr std::uint32_t degenerate = 2;  ///< the geometry constrains some direction poorly
 constexpr std::uint32_t gps = 4;         ///< geo-referenced through GPS
+constexpr std::uint32_t lost = 8;        ///< track lost: the pose is the prediction (dead reckoning), not registered
+constexpr std::uint32_t relocalised = 16;  ///< found again by a pose search: the pose may jump from the last one
 }  // namespace pose_flags
 
 /// A drop counter: why samples or packets were dropped, and how many since start.
