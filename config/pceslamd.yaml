@@ -120,8 +120,8 @@ pipeline:
   tracking:
     # ICP pairs below which a registration is not taken (integer [3, 100000])
     min_pairs: 30
-    # share of the registered points paired with the map below which a registration is not taken (real [0, 1])
-    min_inlier_fraction: 0.4
+    # a registration pairing less of its points than this ratio of the recent registrations' share is not taken (real [0, 1])
+    min_paired_ratio: 0.5
     # a registration farther than this from the prediction (plus 3 sigma) is not taken, m (real [0, 1000])
     max_jump_m: 2
     # ... or turned this much more than predicted (plus 3 sigma), deg (real [0, 180])

@@ -81,7 +81,7 @@ const std::vector<Entry>& table() {
     real("mapping.tile_m", "m", 1, 600, "edge of the map's tiles (a fixed world grid)", [](PipelineConfig& c) { return &c.mapping.tile_m; });
     real("mapping.ram_radius_m", "m", 1, 100000, "tiles farther than this leave RAM (at least 1.2 local radii)", [](PipelineConfig& c) { return &c.mapping.ram_radius_m; });
     count("tracking.min_pairs", 3, 100000, "ICP pairs below which a registration is not taken", [](PipelineConfig& c) { return &c.tracking.min_pairs; });
-    real("tracking.min_inlier_fraction", "", 0, 1, "share of the registered points paired with the map below which a registration is not taken", [](PipelineConfig& c) { return &c.tracking.min_inlier_fraction; });
+    real("tracking.min_paired_ratio", "", 0, 1, "a registration pairing less of its points than this ratio of the recent registrations' share is not taken", [](PipelineConfig& c) { return &c.tracking.min_paired_ratio; });
     real("tracking.max_jump_m", "m", 0, 1000, "a registration farther than this from the prediction (plus 3 sigma) is not taken", [](PipelineConfig& c) { return &c.tracking.max_jump_m; });
     real("tracking.max_jump_deg", "deg", 0, 180, "... or turned this much more than predicted (plus 3 sigma)", [](PipelineConfig& c) { return &c.tracking.max_jump_deg; });
     real("tracking.accel_mps2", "m/s^2", 0, 100, "how fast the velocity may change unseen: the prediction's uncertainty grows by a t^2/2 over a gap", [](PipelineConfig& c) { return &c.tracking.accel_mps2; });

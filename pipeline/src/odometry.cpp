@@ -58,6 +58,11 @@ Pose normalised(const Pose& p) {
   return out;
 }
 
+/// The share of the registered points ICP paired with the map.
+double paired_share(const IcpResult& icp, std::size_t points) {
+  return points > 0 ? static_cast<double>(icp.correspondences) / static_cast<double>(points) : 0.0;
+}
+
 double angle_of(const Pose& d) { return Eigen::AngleAxisd(d.linear()).angle(); }
 
 /// A pose's error as one length: translation plus rotation as the displacement at kLeverM.
@@ -75,6 +80,18 @@ const char* to_string(Track t) {
     case Track::bridged: return "bridged";
     case Track::relocalised: return "relocalised";
     case Track::lost: return "lost";
+  }
+  return "?";
+}
+
+const char* to_string(Refusal r) {
+  switch (r) {
+    case Refusal::none: return "none";
+    case Refusal::basin: return "basin";
+    case Refusal::pairs: return "pairs";
+    case Refusal::residual: return "residual";
+    case Refusal::paired: return "paired";
+    case Refusal::jump: return "jump";
   }
   return "?";
 }
@@ -289,19 +306,21 @@ Odometry::Source Odometry::source_filter(const FeatureSet& f, const std::vector<
   return src;
 }
 
-/// Whether a registration is taken: enough pairs, enough of the points explained by the map,
-/// and no farther from the prediction than the vehicle can have moved away from it.
-bool Odometry::acceptable(const IcpResult& icp, const Prediction& pred, std::size_t points) const {
+/// Why a registration is not taken (Refusal::none: it is): too few pairs, a residual or a share
+/// of points paired unlike the recent registrations', or farther from the prediction than the
+/// vehicle can have moved away from it.
+Refusal Odometry::refusal(const IcpResult& icp, const Prediction& pred, std::size_t points) const {
   const TrackingConfig& tc = config_.tracking;
-  if (!icp.pose.matrix().allFinite() || icp.correspondences < tc.min_pairs) return false;
+  if (!icp.pose.matrix().allFinite() || icp.correspondences < tc.min_pairs) return Refusal::pairs;
   // A registration into the wrong place leaves larger residuals than the recent ones: 2 m on the
   // demo drive after a 1 s gap (ICP from a prediction 7 m uncertain), against 3 cm. (Not
   // converging is no reason by itself: a few good sweeps a minute end at the iteration limit.)
-  if (registrations_ > 0 && icp.mean_error > std::max(tc.min_error_gate_m, tc.max_error_ratio * error_mean_)) return false;
-  if (static_cast<double>(icp.correspondences) < tc.min_inlier_fraction * static_cast<double>(points)) return false;
+  if (registrations_ > 0 && icp.mean_error > std::max(tc.min_error_gate_m, tc.max_error_ratio * error_mean_)) return Refusal::residual;
+  if (registrations_ > 0 && paired_share(icp, points) < tc.min_paired_ratio * paired_mean_) return Refusal::paired;
   const Pose d = pred.pose.inverse() * icp.pose;
-  return d.translation().norm() < tc.max_jump_m + 3.0 * pred.sigma_m &&
-         angle_of(d) * 180.0 / kPi < tc.max_jump_deg + 3.0 * pred.sigma_yaw_deg;
+  const bool near = d.translation().norm() < tc.max_jump_m + 3.0 * pred.sigma_m &&
+                    angle_of(d) * 180.0 / kPi < tc.max_jump_deg + 3.0 * pred.sigma_yaw_deg;
+  return near ? Refusal::none : Refusal::jump;
 }
 
 /// The pose search around the prediction, over 3 sigma of it (bounded), on a grid coarsened to
@@ -358,14 +377,17 @@ void Odometry::register_sweep(const Source& src, const std::shared_ptr<MapSnapsh
   const double usual_sigma = std::sqrt(prediction_dev2_);
   auto settled = [&](const IcpResult& wide) { return icp_from(wide.pose, usual_sigma, false); };
   const bool unusual = registrations_ > 0 && (res.gap_s > 0.0 || lost_);
-  const bool long_gap = count_ > 0 && pred.sigma_icp_m > config_.tracking.max_icp_sigma_m;
-  bool taken = false;
+  // Beyond ICP's basin after a gap in the data: ICP from the prediction is not tried. (A
+  // prediction as uncertain from the recent errors alone, a swerve with no gap, is tried first.)
+  const bool long_gap = count_ > 0 && pred.unseen_s > 0.0 && pred.sigma_icp_m > config_.tracking.max_icp_sigma_m;
+  res.refused = Refusal::basin;
   if (!long_gap) {
     res.icp = icp_from(from.pose, from.sigma_icp_m, res.searched == 0);
     if (unusual && res.icp.pose.matrix().allFinite()) res.icp = settled(res.icp);
-    taken = acceptable(res.icp, from, src.deskewed.size());
-    if (taken) res.track = count_ == 0 ? Track::starting : res.gap_s > 0.0 ? Track::bridged : Track::tracking;
+    res.refused = refusal(res.icp, from, src.deskewed.size());
   }
+  bool taken = res.refused == Refusal::none;
+  if (taken) res.track = count_ == 0 ? Track::starting : res.gap_s > 0.0 ? Track::bridged : Track::tracking;
   // While lost, a search at most every search_interval_s of data: each costs seconds, and the
   // sweeps between are dead-reckoned.
   const bool may_search = !lost_ || res.stamp_ns - last_search_ns_ >= static_cast<std::int64_t>(config_.tracking.search_interval_s * 1e9);
@@ -375,7 +397,7 @@ void Odometry::register_sweep(const Source& src, const std::shared_ptr<MapSnapsh
     const PoseSearchResult found = search_around(src, *snap, pred);
     res.searched += found.candidates;
     res.icp = settled(found.best);
-    taken = acceptable(res.icp, pred, src.deskewed.size());
+    taken = refusal(res.icp, pred, src.deskewed.size()) == Refusal::none;
     if (taken) res.track = Track::relocalised;
   }
   if (!taken) {
@@ -390,6 +412,8 @@ void Odometry::register_sweep(const Source& src, const std::shared_ptr<MapSnapsh
   const double dev = deviation(pred.pose, res.pose) / pred.sweeps_since_good;
   prediction_dev2_ = registrations_ == 0 ? dev * dev : 0.7 * prediction_dev2_ + 0.3 * dev * dev;
   error_mean_ = registrations_ == 0 ? res.icp.mean_error : 0.9 * error_mean_ + 0.1 * res.icp.mean_error;
+  const double share = paired_share(res.icp, src.deskewed.size());
+  paired_mean_ = registrations_ == 0 ? share : 0.9 * paired_mean_ + 0.1 * share;
   ++registrations_;
 }
 

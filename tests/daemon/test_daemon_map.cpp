@@ -50,6 +50,33 @@ std::size_t check_consistent(const fs::path& map_dir) {
   return store.entries().size();
 }
 
+/// The stored tiles' versions, by key.
+std::map<std::pair<std::int32_t, std::int32_t>, std::uint64_t> stored_versions(const fs::path& map_dir) {
+  std::map<std::pair<std::int32_t, std::int32_t>, std::uint64_t> out;
+  const pl::TileStore store = open_map(map_dir);
+  for (const auto& [key, entry] : store.entries()) out[{key.x, key.y}] = entry.version;
+  return out;
+}
+
+/// Waits until the stored map has not changed for `quiet` (the daemon has worked off its
+/// queue and saved the last tiles), at most `limit`; whether it settled.
+bool wait_map_settled(const fs::path& map_dir, std::chrono::milliseconds quiet, std::chrono::milliseconds limit) {
+  const auto end = std::chrono::steady_clock::now() + limit;
+  auto last = stored_versions(map_dir);
+  auto since = std::chrono::steady_clock::now();
+  while (std::chrono::steady_clock::now() < end) {
+    std::this_thread::sleep_for(100ms);
+    auto now = stored_versions(map_dir);
+    if (now != last) {
+      last = std::move(now);
+      since = std::chrono::steady_clock::now();
+    } else if (!last.empty() && std::chrono::steady_clock::now() - since >= quiet) {
+      return true;
+    }
+  }
+  return false;
+}
+
 /// Files a write in progress leaves: temporary files, and tile files the index does not name yet.
 std::size_t unfinished_files(const fs::path& map_dir) {
   const pl::TileStore store = open_map(map_dir);
@@ -134,8 +161,9 @@ TEST_CASE("a subscriber that joins after pceslamd has mapped receives every tile
   const auto replay = pceslam::test::run_command(kReplay + " " + pcap.string() + " --to 127.0.0.1 --data-port " + std::to_string(data) +
                                                  " --position-port " + std::to_string(position) + " --rate 3 2>&1");
   REQUIRE(replay.status == 0);
-  // The source falls silent: after a second the last tiles are handed over, saved and published.
-  std::this_thread::sleep_for(2500ms);
+  // The source falls silent: once the daemon has worked off its queue (a loaded machine may hold
+  // it behind), within a second the last tiles are handed over, saved and published.
+  REQUIRE(wait_map_settled(map_dir, 2500ms, 30s));
   const pl::TileStore stored = open_map(map_dir);
   const std::size_t n = stored.entries().size();
   INFO(d.output());

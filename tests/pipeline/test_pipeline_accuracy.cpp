@@ -4,6 +4,7 @@
 
 #include <cmath>
 #include <filesystem>
+#include <functional>
 #include <string>
 
 #include "pceslam/drivers/capture_edit.hpp"
@@ -25,11 +26,13 @@ struct Run {
   std::size_t lost = 0, relocalised = 0, bridged = 0;
   std::size_t converged_while_lost = 0;  ///< sweeps flagged converged though lost (must stay 0)
   double worst_step_m = 0.0, worst_turn_deg = 0.0;  ///< per second of input time
+  double least_paired = 1.0;  ///< the smallest share of a registration's points paired with the map
   std::size_t sweeps = 0;
 };
 
-/// The pipeline over `input` (a feed spec) with its default configuration for that input.
-Run run_pipeline(const std::string& input) {
+/// The pipeline over `input` (a feed spec) with its default configuration for that input;
+/// `edit` (if given) changes each sweep before it is processed.
+Run run_pipeline(const std::string& input, const std::function<void(pceslam::drivers::Sweep&)>& edit = {}) {
   auto feed = pceslam::run::open_feed(input);
   pl::PipelineConfig cfg;
   if (feed->compensated()) cfg.deskew = pl::Deskew::none;
@@ -39,7 +42,11 @@ Run run_pipeline(const std::string& input) {
   double decode_ms = 0;
   while (feed->next(s, decode_ms)) {
     if (!odo) odo = std::make_unique<pl::Odometry>(cfg, feed->rings(s));
+    if (edit) edit(s);
     const auto r = odo->process(s);
+    if (r.registered && r.source_points > 0) {
+      out.least_paired = std::min(out.least_paired, static_cast<double>(r.icp.correspondences) / static_cast<double>(r.source_points));
+    }
     REQUIRE(r.pose.matrix().allFinite());
     const double t = static_cast<double>(r.stamp_ns) * 1e-9;
     if (!out.trajectory.empty()) {
@@ -163,6 +170,24 @@ TEST_CASE("lost data does not lose the track: the demo drive with packets remove
   // before the prediction was scaled to the time passed); 10 % at random; the sensor silent for
   // 10 s (8-15 m ATE before, with no warning and poses flagged converged).
   const Case cases[] = {{"burst:50/2", true}, {"random:0.1", false}, {"silence:10@20", true}};
+  {
+    // A new map whose first sweep holds only its last third (pceslamd started mid-rotation, the
+    // start of the sweep lost): the first registrations pair few of their points, a share below
+    // the 0.4 a fixed floor once required; the track is kept, not searched for or lost.
+    bool first = true;
+    const auto run = run_pipeline("pcap:" + (dir / "drive.pcap").string(), [&](pceslam::drivers::Sweep& s) {
+      if (!std::exchange(first, false)) return;
+      const std::int64_t from = s.start_ns + (s.end_ns - s.start_ns) * 2 / 3;
+      std::erase_if(s.points, [&](const pceslam::drivers::Point& p) { return p.stamp_ns < from; });
+    });
+    const auto m = ev::evaluate(ev::associate(run.trajectory, truth, false));
+    INFO("first sweep cut to its last third: ATE " << m.ate_rmse_m << " m, least share paired " << run.least_paired << ", relocalised "
+                                                   << run.relocalised << ", lost " << run.lost);
+    CHECK(run.least_paired < 0.4);
+    CHECK(run.lost == 0);
+    CHECK(run.relocalised == 0);
+    CHECK(m.ate_rmse_m < 2.0 * clean_ate);
+  }
   for (const auto& c : cases) {
     const auto lossy = dir / (std::string("lossy-") + c.loss[0] + ".pcap");
     const auto st = pceslam::drivers::remove_packets(dir / "drive.pcap", lossy, pceslam::drivers::parse_packet_loss(c.loss));

@@ -95,11 +95,12 @@ int main(int argc, char** argv) {
     stats << "sweep,stamp_ns,points,edges,planes,map_points,decode_ms,features_ms,sweep_to_sweep_ms,batch_max_ms,batch_sum_ms,"
              "deskew_ms,map_wait_ms,map_build_ms,map_base_build_ms,sweep_to_map_ms,map_update_ms,total_ms,icp_iterations,icp_associations,icp_pairs,icp_error_m,"
              "degenerate,min_eigenvalue,pred_tx,pred_ty,pred_tz,pred_rx,pred_ry,pred_rz,icp_searched_points,source_points,track,gap_s,"
-             "prediction_sigma_m,searched\n";
+             "prediction_sigma_m,searched,refused\n";
   }
   pceslam::run::StageLog log;
   std::uint64_t points = 0, missed = 0;
   std::array<std::uint64_t, 5> tracks{};  // sweeps per pl::Track
+  std::array<std::uint64_t, pl::kRefusals> refusals{};  // sweeps per pl::Refusal
   const bool tty = isatty(STDERR_FILENO) != 0;
   const auto wall0 = Clock::now();
   std::optional<std::int64_t> first_stamp;
@@ -126,6 +127,7 @@ int main(int argc, char** argv) {
       traj.push_back({static_cast<double>(r.stamp_ns) * 1e-9, r.pose});
       log.add(r, decode_ms);
       ++tracks[static_cast<std::size_t>(r.track)];
+      ++refusals[static_cast<std::size_t>(r.refused)];
       if (stats) {
         stats << r.index << ',' << r.stamp_ns << ',' << s.points.size() << ',' << r.edges << ',' << r.planes << ','
               << r.map_points << ',' << decode_ms << ',' << r.ms.features << ',' << r.ms.sweep_to_sweep << ','
@@ -137,7 +139,7 @@ int main(int argc, char** argv) {
         const Eigen::Vector3d pt = r.prediction_motion.translation(), pr = aa.axis() * aa.angle();
         stats << ',' << pt.x() << ',' << pt.y() << ',' << pt.z() << ',' << pr.x() << ',' << pr.y() << ',' << pr.z() << ',' << r.icp.searched_points << ','
               << r.source_points << ',' << pl::to_string(r.track) << ',' << r.gap_s << ',' << r.prediction_sigma_m << ',' << r.searched
-              << '\n';
+              << ',' << pl::to_string(r.refused) << '\n';
       }
       if (!quiet && (tty || traj.size() % 100 == 0)) {
         const double wall = std::chrono::duration<double>(Clock::now() - wall0).count();
@@ -192,6 +194,10 @@ int main(int argc, char** argv) {
   // How the track stood, sweeps of each kind (pl::Track).
   for (std::size_t k = 0; k < tracks.size(); ++k) {
     std::printf("track_%s=%llu\n", pl::to_string(static_cast<pl::Track>(k)), static_cast<unsigned long long>(tracks[k]));
+  }
+  // Why registrations from the prediction were not taken (pl::Refusal), sweeps of each reason.
+  for (std::size_t k = 1; k < refusals.size(); ++k) {
+    std::printf("refused_%s=%llu\n", pl::to_string(static_cast<pl::Refusal>(k)), static_cast<unsigned long long>(refusals[k]));
   }
   if (const auto* stp = feed->stats()) {
     const auto& st = *stp;

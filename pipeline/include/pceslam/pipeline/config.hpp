@@ -76,10 +76,12 @@ struct MappingConfig {
 /// (Odometry::predict and Odometry::register_sweep).
 struct TrackingConfig {
   std::size_t min_pairs = 30;            ///< ICP pairs below which a registration is not taken
-  /// Of the registered points, the share paired with the map at the result; below it the
-  /// registration is not taken (on the demo drive and urban-loop the share is 0.75-0.95; a
-  /// registration into the wrong place pairs few).
-  double min_inlier_fraction = 0.4;
+  /// Of the registered points, the share paired with the map at the result, against the recent
+  /// registrations' share: below this ratio a registration is not taken. A registration into the
+  /// wrong place pairs few; a new map pairs few too (0.41-0.58 in the first five sweeps of the
+  /// simulated drives, 0.75-0.95 later), so the share is compared with the recent ones, not with
+  /// a fixed floor (0.4 lost a new map's track when its first sweep was cut short).
+  double min_paired_ratio = 0.5;
   double max_jump_m = 2.0;               ///< a result farther than this from the prediction (plus 3 sigma of it) is not taken
   double max_jump_deg = 10.0;            ///< ... or turned this much more than the prediction (plus 3 sigma)
   /// How fast the velocity may change while no data arrives (a car braking hard, 3-5 m/s^2): the

@@ -36,6 +36,18 @@ enum class Track : std::uint8_t {
 };
 [[nodiscard]] const char* to_string(Track t);
 
+/// Why ICP's result from the prediction was not taken (and the pose searched for).
+enum class Refusal : std::uint8_t {
+  none,      ///< taken, or nothing to register against
+  basin,     ///< not tried: the prediction is beyond ICP's basin (TrackingConfig::max_icp_sigma_m)
+  pairs,     ///< fewer pairs than TrackingConfig::min_pairs, or no finite result
+  residual,  ///< mean residual over TrackingConfig::max_error_ratio times the recent ones'
+  paired,    ///< a share of points paired below TrackingConfig::min_paired_ratio of the recent share
+  jump,      ///< farther from the prediction than the vehicle can have moved (max_jump_m, max_jump_deg)
+};
+inline constexpr std::size_t kRefusals = 6;
+[[nodiscard]] const char* to_string(Refusal r);
+
 struct SweepResult {
   std::uint64_t index = 0;
   std::int64_t stamp_ns = 0;      ///< the sweep's end: the time `pose` refers to
@@ -49,6 +61,7 @@ struct SweepResult {
   double prediction_sigma_m = 0.0;  ///< how wrong the prediction may be (translation, rotation as displacement at 20 m)
   double gap_s = 0.0;             ///< silence before this sweep: its start after the last sweep's end (lost packets, dropped sweeps)
   Track track = Track::starting;
+  Refusal refused = Refusal::none;  ///< why the registration from the prediction was not taken
   bool registered = false;        ///< ICP's result was taken (tracking, bridged, relocalised)
   std::size_t searched = 0;       ///< candidates tried by a pose search (at the start, or to find the track again)
   StageTimes ms;
@@ -91,7 +104,7 @@ class Odometry {
   void register_sweep(const Source& src, const std::shared_ptr<MapSnapshot>& snap, const Prediction& pred, SweepResult& res);
   void update(const FeatureSet& f, std::vector<Eigen::Vector3f> deskewed, const Prediction& pred, SweepResult& res);
   // Helpers of register_sweep.
-  bool acceptable(const IcpResult& icp, const Prediction& pred, std::size_t points) const;
+  Refusal refusal(const IcpResult& icp, const Prediction& pred, std::size_t points) const;
   PoseSearchResult search_around(const Source& src, const MapSnapshot& snap, const Prediction& pred) const;
 
   PipelineConfig config_;
@@ -109,6 +122,7 @@ class Odometry {
   std::uint64_t registrations_ = 0;
   double prediction_dev2_ = 0.0;         ///< running mean square of the prediction's error per sweep (m^2)
   double error_mean_ = 0.0;              ///< running mean of the taken registrations' mean residual (m)
+  double paired_mean_ = 0.0;             ///< ... and of the share of their points paired
   bool lost_ = false;
 };
 
