@@ -9,13 +9,39 @@
 namespace pceslam::pipeline {
 namespace {
 
-/// Which candidate explains the scan better: more points paired with the map, then a smaller residual.
-bool better(const IcpResult& a, const IcpResult& b) {
-  if (a.correspondences != b.correspondences) return a.correspondences > b.correspondences;
-  return a.mean_error < b.mean_error;
+/// How well a pose explains the points: how many lie within `near_m` of a map point (the map
+/// holds one point per voxel, so a point on a mapped surface is within about a voxel of one).
+/// ICP's own pair count is no measure here: from a wrong candidate its wide reach pairs as many.
+struct Overlap {
+  std::size_t near = 0;
+  double mean_sq = 0.0;  ///< mean squared distance of those (m^2)
+};
+Overlap overlap(const std::vector<Eigen::Vector3f>& points, const MapSnapshot& map, const Pose& pose, double near_m) {
+  Overlap o;
+  const Eigen::Matrix3f r = pose.linear().cast<float>();
+  const Eigen::Vector3f t = pose.translation().cast<float>();
+  const auto max_sq = static_cast<float>(near_m * near_m);
+  std::size_t index = 0;
+  float sq = 0.0F;
+  for (const auto& p : points) {
+    if (map.knn(r * p + t, 1, &index, &sq, max_sq) == 0) continue;
+    ++o.near;
+    o.mean_sq += sq;
+  }
+  if (o.near > 0) o.mean_sq /= static_cast<double>(o.near);
+  return o;
+}
+
+/// Which explains the scan better: more points near the map, then nearer.
+bool better(const Overlap& a, const Overlap& b) {
+  if (a.near != b.near) return a.near > b.near;
+  return a.mean_sq < b.mean_sq;
 }
 
 constexpr double kGroundRadius_m = 15.0;
+/// The short runs from the candidates use at most this many of the points, evenly spread: they
+/// rank the candidates, the full ICP of the best few uses all.
+constexpr std::size_t kRankingPoints = 512;
 
 }  // namespace
 
@@ -61,23 +87,35 @@ PoseSearchResult search_pose(const std::vector<Eigen::Vector3f>& points, const M
       }
     }
   }
-  // A few iterations from each, with pairs searched as far as the grid's spacing.
+  // A few iterations from each on a subset of the points, with pairs searched as far as the grid's spacing.
   MappingConfig quick = config;
   quick.max_iterations = std::min<std::size_t>(config.max_iterations, 8);
+  quick.coarse_stride = 1;
+  std::vector<Eigen::Vector3f> few;
+  const std::size_t stride = std::max<std::size_t>(1, (points.size() + kRankingPoints - 1) / kRankingPoints);
+  for (std::size_t i = 0; i < points.size(); i += stride) few.push_back(points[i]);
   std::vector<IcpResult> coarse(candidates.size());
-  auto run = [&](std::size_t c) { coarse[c] = register_to_map(points, map, candidates[c], quick, nullptr, step); };
+  std::vector<Overlap> score(candidates.size());
+  auto run = [&](std::size_t c) {
+    coarse[c] = register_to_map(few, map, candidates[c], quick, nullptr, step);
+    if (coarse[c].pose.matrix().allFinite()) score[c] = overlap(few, map, coarse[c].pose, config.voxel_m);
+  };
   tbb::parallel_for(std::size_t{0}, candidates.size(), run);
   std::vector<std::size_t> order(candidates.size());
   std::iota(order.begin(), order.end(), 0);
-  std::sort(order.begin(), order.end(), [&](std::size_t a, std::size_t b) { return better(coarse[a], coarse[b]); });
+  std::sort(order.begin(), order.end(), [&](std::size_t a, std::size_t b) { return better(score[a], score[b]); });
   // The best few refined with the full ICP from where the short runs ended.
   PoseSearchResult out;
   out.candidates = candidates.size();
   bool have = false;
+  Overlap best;
   for (std::size_t r = 0; r < std::min(search.refine, order.size()); ++r) {
     const IcpResult full = register_to_map(points, map, coarse[order[r]].pose, config, nullptr, 0.5);
-    if (!have || better(full, out.best)) {
+    if (!full.pose.matrix().allFinite()) continue;
+    const Overlap o = overlap(points, map, full.pose, config.voxel_m);
+    if (!have || better(o, best)) {
       out.best = full;
+      best = o;
       have = true;
     }
   }

@@ -168,8 +168,9 @@ TEST_CASE("lost data does not lose the track: the demo drive with packets remove
   };
   // 50 consecutive data packets every 2 s (two thirds of a sweep: 1-2 sweeps dropped; 3.7 m ATE
   // before the prediction was scaled to the time passed); 10 % at random; the sensor silent for
-  // 10 s (8-15 m ATE before, with no warning and poses flagged converged).
-  const Case cases[] = {{"burst:50/2", true}, {"random:0.1", false}, {"silence:10@20", true}};
+  // 10 s (8-15 m ATE before, with no warning and poses flagged converged); all data of 1 s every
+  // 20 s (the third gap in a turn: 13.8 m while the search ranked its candidates by ICP's pairs).
+  const Case cases[] = {{"burst:50/2", true}, {"random:0.1", false}, {"silence:10@20", true}, {"window:1/20@10", true}};
   {
     // A new map whose first sweep holds only its last third (pceslamd started mid-rotation, the
     // start of the sweep lost): the first registrations pair few of their points, a share below
@@ -198,6 +199,7 @@ TEST_CASE("lost data does not lose the track: the demo drive with packets remove
     CHECK(st.data_removed > 0);
     CHECK(m.ate_rmse_m < 2.0 * clean_ate);
     CHECK(run.converged_while_lost == 0);
+    CHECK(run.lost == 0);  // every gap found again by its first search
     if (c.gaps) {
       CHECK(run.sweeps < clean.sweeps);
       CHECK(run.bridged + run.relocalised > 0);  // the gaps were seen and bridged or searched across
