@@ -141,7 +141,7 @@ pipeline:
     # the pose search covers 3 sigma of the prediction, at most this far, m (real [0, 1000])
     max_search_radius_m: 12
     # ... and headings this far either way at most, deg (real [0, 180])
-    max_search_yaw_deg: 45
+    max_search_yaw_deg: 90
     # while lost, a pose search at most this often (data time), s (real [0, 3600])
     search_interval_s: 1
     # the pose search's grid is coarsened to stay within this many starts (integer [1, 1000000])

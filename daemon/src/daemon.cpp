@@ -373,7 +373,8 @@ struct Daemon::Impl {
           p.angular_velocity = {w.x(), w.y(), w.z()};
           p.flags = (r.converged() ? tr::pose_flags::converged : 0U) | (r.registered && r.icp.degenerate > 0 ? tr::pose_flags::degenerate : 0U) |
                     (r.track == pipeline::Track::lost ? tr::pose_flags::lost : 0U) |
-                    (r.track == pipeline::Track::relocalised ? tr::pose_flags::relocalised : 0U);
+                    (r.track == pipeline::Track::relocalised ? tr::pose_flags::relocalised : 0U) |
+                    (r.track == pipeline::Track::restarted ? tr::pose_flags::restarted : 0U);
           poses.push(p);
           latency_ms = live && s.completed_receive_ns > 0 ? static_cast<double>(realtime_ns() - s.completed_receive_ns) * 1e-6
                                                           : std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
@@ -396,6 +397,10 @@ struct Daemon::Impl {
           log.logger().warn("track lost at sweep {} ({:.2f} s without data before it, {} of {} points paired): poses are dead-reckoned "
                             "(flagged lost) until the map search finds the vehicle again",
                             r.index, r.gap_s, r.icp.correspondences, r.source_points);
+        } else if (r.track == pipeline::Track::restarted) {
+          log.logger().warn("track restarted at sweep {}: not found within the search's reach, the map continues from the dead-reckoned "
+                            "pose ({:.2f}, {:.2f}, {:.2f}) m, heading {:.1f} deg, which may be {:.1f} m off (flagged restarted)",
+                            r.index, at.x(), at.y(), at.z(), yaw, r.prediction_sigma_m);
         } else if (r.track != pipeline::Track::lost && was_lost) {
           log.logger().info("track found again at sweep {}: ({:.2f}, {:.2f}, {:.2f}) m, heading {:.1f} deg ({})", r.index, at.x(), at.y(),
                             at.z(), yaw, pipeline::to_string(r.track));

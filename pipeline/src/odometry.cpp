@@ -80,6 +80,7 @@ const char* to_string(Track t) {
     case Track::bridged: return "bridged";
     case Track::relocalised: return "relocalised";
     case Track::lost: return "lost";
+    case Track::restarted: return "restarted";
   }
   return "?";
 }
@@ -404,10 +405,19 @@ void Odometry::register_sweep(const Source& src, const std::shared_ptr<MapSnapsh
     // Until a first registration is taken, a new map is still starting (too few points, a
     // sensor that sees little): the sweep adds to it. Later, or in a stored map, the track is lost.
     res.track = count_ == 0 || (registrations_ == 0 && !seeded_) ? Track::starting : Track::lost;
+    // Lost, searched for again in vain, and the vehicle may be farther off than a search reaches:
+    // no search finds it any more (the dead reckoning drifts on: 44 m after 30 s of silence on
+    // the demo drive). While mapping, the map continues from here, as a new map would start.
+    const bool beyond_reach = 3.0 * pred.sigma_m > config_.tracking.max_search_radius_m;
+    if (res.track == Track::lost && lost_ && res.searched > 0 && beyond_reach && config_.mapping.update_map) {
+      res.track = Track::restarted;
+      registrations_ = 0;  // the gates compare with the new map's own registrations
+    }
     return;
   }
   res.registered = true;
   res.pose = res.icp.pose;
+  search_.reset();  // the start's search is done
   // The prediction's error per sweep, for the next uncertainty (a gap's error spread over it).
   const double dev = deviation(pred.pose, res.pose) / pred.sweeps_since_good;
   prediction_dev2_ = registrations_ == 0 ? dev * dev : 0.7 * prediction_dev2_ + 0.3 * dev * dev;

@@ -8,6 +8,7 @@
 #include "pceslam/eval/trajectory.hpp"
 #include <GeographicLib/LocalCartesian.hpp>
 
+#include "pceslam/drivers/capture_edit.hpp"
 #include "pceslam/pipeline/geo.hpp"
 #include "pceslam/pipeline/tile_store.hpp"
 
@@ -211,6 +212,48 @@ TEST_CASE("a subscriber that joins after pceslamd has mapped receives every tile
   CHECK(in_cloud <= stored_points);  // the tiles near the vehicle, not more than the whole map
   d.signal(SIGTERM);
   CHECK(d.wait(5s) == 0);
+}
+
+TEST_CASE("pceslamd across a gap in the data: the track is found again, and its poses say so", "[daemon][integration][loss][e2e]") {
+  const auto dir = pceslam::test::scratch_dir("daemon-gap");
+  const fs::path pcap = simulated_drive(dir / "sim", 14.0);
+  // The sensor silent for 2 s at 6 s: the prediction is beyond ICP's basin when data returns.
+  const fs::path lossy = dir / "gap.pcap";
+  const auto removed = pceslam::drivers::remove_packets(pcap, lossy, pceslam::drivers::parse_packet_loss("silence:2@6"));
+  REQUIRE(removed.data_removed > 0);
+  const std::uint16_t data = free_udp_port(), position = free_udp_port();
+  NotifySocket notify(dir / "notify.sock");
+  Child d(daemon_args({"source.udp.bind=127.0.0.1", "source.udp.data_port=" + std::to_string(data),
+                       "source.udp.position_port=" + std::to_string(position)}),
+          {notify.env()}, dir / "pceslamd.log");
+  std::vector<std::string> seen;
+  REQUIRE(wait_ready(notify, seen, 15s));
+  Child echo({kEcho, "--domain", domain(), "--interface", "lo", "--topic", "pose"}, {}, dir / "echo.log");
+  std::this_thread::sleep_for(1500ms);  // discovery: the reader must match before the first pose
+  const auto replay = pceslam::test::run_command(kReplay + " " + lossy.string() + " --to 127.0.0.1 --data-port " + std::to_string(data) +
+                                                 " --position-port " + std::to_string(position) + " --rate 2 2>&1");
+  REQUIRE(replay.status == 0);
+  std::this_thread::sleep_for(2s);
+  echo.signal(SIGTERM);
+  CHECK(echo.wait(5s) == 0);
+  d.signal(SIGTERM);
+  CHECK(d.wait(5s) == 0);
+  const std::string log = d.output(), poses = echo.output();
+  INFO(log);
+  // Every pose's flags: some relocalised (16) after the gap, none both lost (8) and converged (1).
+  std::size_t n = 0, relocalised = 0, lost_converged = 0;
+  const std::regex flags(R"(flags=(\d+))");
+  for (auto it = std::sregex_iterator(poses.begin(), poses.end(), flags); it != std::sregex_iterator(); ++it) {
+    const auto f = std::stoul((*it)[1]);
+    ++n;
+    relocalised += (f & 16U) != 0 ? 1 : 0;
+    lost_converged += (f & 8U) != 0 && (f & 1U) != 0 ? 1 : 0;
+  }
+  INFO(n << " poses, " << relocalised << " relocalised");
+  CHECK(n > 80);  // 14 s of data less the 2 s gap, at 10 sweeps a second (a loaded machine may drop a few)
+  CHECK(relocalised >= 1);
+  CHECK(lost_converged == 0);
+  CHECK(log.find("relocalised after") != std::string::npos);
 }
 
 namespace {

@@ -23,7 +23,8 @@ namespace {
 
 struct Run {
   ev::Trajectory trajectory;
-  std::size_t lost = 0, relocalised = 0, bridged = 0;
+  std::size_t lost = 0, relocalised = 0, bridged = 0, restarted = 0;
+  double restarted_t = 0.0;  ///< when the track last restarted (s)
   std::size_t converged_while_lost = 0;  ///< sweeps flagged converged though lost (must stay 0)
   double worst_step_m = 0.0, worst_turn_deg = 0.0;  ///< per second of input time
   double least_paired = 1.0;  ///< the smallest share of a registration's points paired with the map
@@ -61,6 +62,10 @@ Run run_pipeline(const std::string& input, const std::function<void(pceslam::dri
     out.lost += r.track == pl::Track::lost ? 1 : 0;
     out.relocalised += r.track == pl::Track::relocalised ? 1 : 0;
     out.bridged += r.track == pl::Track::bridged ? 1 : 0;
+    if (r.track == pl::Track::restarted) {
+      ++out.restarted;
+      out.restarted_t = t;
+    }
     if (r.track == pl::Track::lost && r.converged()) ++out.converged_while_lost;
   }
   return out;
@@ -187,6 +192,29 @@ TEST_CASE("lost data does not lose the track: the demo drive with packets remove
     CHECK(run.least_paired < 0.4);
     CHECK(run.lost == 0);
     CHECK(run.relocalised == 0);
+    CHECK(m.ate_rmse_m < 2.0 * clean_ate);
+  }
+  {
+    // The sensor silent for 30 s: when data returns the vehicle may be farther from the dead
+    // reckoning than any search reaches (it is, 40-50 m). The track is searched for, then
+    // restarted from the dead-reckoned pose: the odometry goes on from there, as good as before
+    // (before the restart: lost for all 99 sweeps to the end, 43.7 m ATE; with it the whole
+    // drive's ATE is about the same, the restart pose's offset).
+    const auto lossy = dir / "lossy-long.pcap";
+    pceslam::drivers::remove_packets(dir / "drive.pcap", lossy, pceslam::drivers::parse_packet_loss("silence:30@20"));
+    const auto run = run_pipeline("pcap:" + lossy.string());
+    INFO("silence:30@20: " << run.sweeps << " sweeps, relocalised " << run.relocalised << ", lost " << run.lost << ", restarted "
+                           << run.restarted << " at " << run.restarted_t);
+    CHECK(run.restarted == 1);
+    CHECK(run.lost < 20);  // one search in vain a second, then the restart
+    CHECK(run.converged_while_lost == 0);
+    ev::Trajectory after;
+    for (const auto& p : run.trajectory) {
+      if (p.t > run.restarted_t + 0.5) after.push_back(p);
+    }
+    REQUIRE(after.size() > 50);
+    const auto m = ev::evaluate(ev::associate(after, truth, false));
+    INFO("after the restart: " << after.size() << " sweeps over " << m.length_m << " m, ATE " << m.ate_rmse_m << " m");
     CHECK(m.ate_rmse_m < 2.0 * clean_ate);
   }
   for (const auto& c : cases) {

@@ -99,7 +99,7 @@ int main(int argc, char** argv) {
   }
   pceslam::run::StageLog log;
   std::uint64_t points = 0, missed = 0;
-  std::array<std::uint64_t, 5> tracks{};  // sweeps per pl::Track
+  std::array<std::uint64_t, pl::kTracks> tracks{};  // sweeps per pl::Track
   std::array<std::uint64_t, pl::kRefusals> refusals{};  // sweeps per pl::Refusal
   const bool tty = isatty(STDERR_FILENO) != 0;
   const auto wall0 = Clock::now();

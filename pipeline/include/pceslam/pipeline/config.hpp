@@ -99,7 +99,7 @@ struct TrackingConfig {
   double max_error_ratio = 10.0;
   double min_error_gate_m = 0.1;
   double max_search_radius_m = 12.0;     ///< the search covers 3 sigma of the prediction, at most this far
-  double max_search_yaw_deg = 45.0;      ///< ... and headings this far either way at most
+  double max_search_yaw_deg = 90.0;      ///< ... and headings this far either way at most (a junction turned within a 2-3 s gap)
   double search_interval_s = 1.0;        ///< while lost, a search at most this often (of data time); the sweeps between are dead-reckoned
   /// The search's grid is coarsened to stay within this many starts (about 10 ms each on the
   /// demo drive's sweeps, 2 cores).

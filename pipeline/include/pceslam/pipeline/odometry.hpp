@@ -33,7 +33,12 @@ enum class Track : std::uint8_t {
   bridged,      ///< registered from a prediction over a gap in the data (its uncertainty widened)
   relocalised,  ///< found again by the pose search (after a long gap, or when ICP was not taken)
   lost,         ///< not registered: the pose is the prediction (dead reckoning); the map is not updated
+  /// Lost for longer than the search can reach (its uncertainty beyond TrackingConfig::
+  /// max_search_radius_m) while mapping: the map continues from the dead-reckoned pose, so the
+  /// poses and the map after it are offset from those before by that pose's error.
+  restarted,
 };
+inline constexpr std::size_t kTracks = 6;
 [[nodiscard]] const char* to_string(Track t);
 
 /// Why ICP's result from the prediction was not taken (and the pose searched for).

@@ -44,6 +44,9 @@ constexpr std::uint32_t degenerate = 2;  ///< the geometry constrains some direc
 constexpr std::uint32_t gps = 4;         ///< geo-referenced through GPS
 constexpr std::uint32_t lost = 8;        ///< track lost: the pose is the prediction (dead reckoning), not registered
 constexpr std::uint32_t relocalised = 16;  ///< found again by a pose search: the pose may jump from the last one
+/// Lost beyond the search's reach: the map continues from this dead-reckoned pose, so poses (and
+/// the map) from here on are offset from the earlier ones by its error.
+constexpr std::uint32_t restarted = 32;
 }  // namespace pose_flags
 
 /// A drop counter: why samples or packets were dropped, and how many since start.
