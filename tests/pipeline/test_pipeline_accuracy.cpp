@@ -110,23 +110,30 @@ TEST_CASE("KITTI snippets: ATE against the official ground truth", "[pipeline][r
   CHECK(sum_others / 4.0 < 0.02);  // 0.016 measured
 }
 
-TEST_CASE("every real VLP-16 and HDL-32E capture runs through the pipeline", "[pipeline][regression][captures]") {
+TEST_CASE("every real VLP-16 and HDL-32E capture runs through the pipeline, as far as its GPS says it moved", "[pipeline][regression][captures]") {
   struct Capture {
     const char* path;
     const char* sha256;
+    double gps_speed_mps;        ///< the speed over ground its $GPRMC sentences give (SOURCE.md); < 0: none or too short to say
+    double max_displacement_m;   ///< first to last pose, at most (a stationary sensor's oracle, else this run's figure pinned)
   };
+  // gps_speed: the sentences' knots x 0.5144. Stationary by GPS: mrpt's VLP-16 (0.034 kn);
+  // monterey's two fixes (0.0 kn, the same position to 0.2 m, 1 s apart) come before the car
+  // pulls away at its ninth sweep: ours 0.47 m and KISS-ICP 0.44 m from there, both along the
+  // road, hence its bound. The others' motion is unknown: their figures, pinned (0.064 m, 0.131
+  // m, 0.020 m measured on 2026-12-17).
   const Capture captures[] = {
-      {"velodyne-mrpt-testdata/sample_velodyne_vlp16_gps.pcap", "d5fbb7373aba06181e9085698598c3f05a376dbacc53a68f829feb68a0209a6a"},
-      {"velodyne-mrpt-testdata/sample_velodyne_hdl32.pcap", "53f747b324450961fc7107883b6747933b269d24bc3bdbcf8f238d164a83b242"},
-      {"velodyne-opendavinci-vlp16-downtown/sampleShort.pcap", "8450c1c62d9a8bd7b97f3a42a59d0b4287bafafe7efba16ac0a065eb47412397"},
-      {"velodyne-opendavinci-vlp16-downtown/sampleShort.trimmed.pcap", "bd0c2e148ce35e918d2ef1cc4f5f7572af14197ad3d4fe7a9e7af1212a7aee8d"},
-      {"velodyne-rust-lidar-utils/velodyne_vlp16.pcap", "285e6408802ff628cf60fcfe17f05357519a7c84e68c94b9c292ee1251071916"},
-      {"velodyne-rust-lidar-utils/velodyne_example.pcap", "34632486672291e45052c9e89a4fea880d09f29e6ef8cabc455cc4bdacdf87ff"},
-      {"velodyne-rust-lidar-utils/hdl32_example.pcap", "5a64aff7ed6981b530cc86f5e847f0c2b8a4a680d44784b4a591a964ee07a93e"},
-      {"velodyne-rust-lidar-utils/velodyne_vlp32__actually_hdl32e.pcap", "1ecbd133a86f266bf0678e0d8aa557fcf082af56e5453457b36d5b6b965c45b8"},
-      {"velodyne-veloview-testdata/vlp-16-test-90deg-1-50-frames.pcap", "a38739e33308fb6e5344a29cb117552dbd1477127a773e9010910b53d2645d8b"},
-      {"velodyne-veloview-testdata/monterey-first-100-packets.pcap", "65fd6d3d282aa9c1eb13f04e58133b5137479bf0449277aae29cda9287f08a12"},
-      {"velodyne-nebula-vlp16-dual/vlp16_dual_from_db3.pcap", "b6316db3da5bef9ede229d397a66d9a54ebfa00f816b91536b071fbcb6aefee0"},
+      {"velodyne-mrpt-testdata/sample_velodyne_vlp16_gps.pcap", "d5fbb7373aba06181e9085698598c3f05a376dbacc53a68f829feb68a0209a6a", 0.017, 0.02},
+      {"velodyne-mrpt-testdata/sample_velodyne_hdl32.pcap", "53f747b324450961fc7107883b6747933b269d24bc3bdbcf8f238d164a83b242", -1, 0.15},
+      {"velodyne-opendavinci-vlp16-downtown/sampleShort.pcap", "8450c1c62d9a8bd7b97f3a42a59d0b4287bafafe7efba16ac0a065eb47412397", 5.30, 10},
+      {"velodyne-opendavinci-vlp16-downtown/sampleShort.trimmed.pcap", "bd0c2e148ce35e918d2ef1cc4f5f7572af14197ad3d4fe7a9e7af1212a7aee8d", 5.30, 10},
+      {"velodyne-rust-lidar-utils/velodyne_vlp16.pcap", "285e6408802ff628cf60fcfe17f05357519a7c84e68c94b9c292ee1251071916", -1, 0},
+      {"velodyne-rust-lidar-utils/velodyne_example.pcap", "34632486672291e45052c9e89a4fea880d09f29e6ef8cabc455cc4bdacdf87ff", -1, 0},
+      {"velodyne-rust-lidar-utils/hdl32_example.pcap", "5a64aff7ed6981b530cc86f5e847f0c2b8a4a680d44784b4a591a964ee07a93e", 15.0, 20},
+      {"velodyne-rust-lidar-utils/velodyne_vlp32__actually_hdl32e.pcap", "1ecbd133a86f266bf0678e0d8aa557fcf082af56e5453457b36d5b6b965c45b8", -1, 0},
+      {"velodyne-veloview-testdata/vlp-16-test-90deg-1-50-frames.pcap", "a38739e33308fb6e5344a29cb117552dbd1477127a773e9010910b53d2645d8b", -1, 0.2},
+      {"velodyne-veloview-testdata/monterey-first-100-packets.pcap", "65fd6d3d282aa9c1eb13f04e58133b5137479bf0449277aae29cda9287f08a12", -1, 0.6},
+      {"velodyne-nebula-vlp16-dual/vlp16_dual_from_db3.pcap", "b6316db3da5bef9ede229d397a66d9a54ebfa00f816b91536b071fbcb6aefee0", -1, 0.05},
   };
   for (const auto& c : captures) {
     const auto path = shared_data(c.path);
@@ -135,9 +142,17 @@ TEST_CASE("every real VLP-16 and HDL-32E capture runs through the pipeline", "[p
     Run run;
     REQUIRE_NOTHROW(run = run_pipeline("pcap:" + path.string()));
     INFO("sweeps " << run.sweeps << ", worst " << run.worst_step_m << " m/s, " << run.worst_turn_deg << " deg/s");
-    // A road vehicle: at most 50 m/s and 180 deg/s (these captures are parked or slow).
+    // A road vehicle: at most 50 m/s and 180 deg/s.
     CHECK(run.worst_step_m < 50.0);
     CHECK(run.worst_turn_deg < 180.0);
+    if (run.trajectory.size() < 2) continue;  // a rotation or less: no motion to measure
+    const auto& first = run.trajectory.front();
+    const auto& last = run.trajectory.back();
+    const double moved = (last.pose.translation() - first.pose.translation()).norm();
+    const double speed = moved / (last.t - first.t);
+    INFO("moved " << moved << " m in " << last.t - first.t << " s: " << speed << " m/s, GPS " << c.gps_speed_mps << " m/s");
+    CHECK(moved <= c.max_displacement_m);
+    if (c.gps_speed_mps > 1.0) CHECK(std::abs(speed - c.gps_speed_mps) < 0.1 * c.gps_speed_mps);  // 5.55 and 15.2 m/s measured
   }
 }
 
