@@ -31,12 +31,14 @@ struct Run {
   std::size_t sweeps = 0;
 };
 
-/// The pipeline over `input` (a feed spec) with its default configuration for that input;
-/// `edit` (if given) changes each sweep before it is processed.
-Run run_pipeline(const std::string& input, const std::function<void(pceslam::drivers::Sweep&)>& edit = {}) {
+/// The pipeline over `input` (a feed spec) with its default configuration for that input (or
+/// `variant`'s changes of it); `edit` (if given) changes each sweep before it is processed.
+Run run_pipeline(const std::string& input, const std::function<void(pceslam::drivers::Sweep&)>& edit = {},
+                 const std::function<void(pl::PipelineConfig&)>& variant = {}) {
   auto feed = pceslam::run::open_feed(input);
   pl::PipelineConfig cfg;
   if (feed->compensated()) cfg.deskew = pl::Deskew::none;
+  if (variant) variant(cfg);
   std::unique_ptr<pl::Odometry> odo;
   Run out;
   pceslam::drivers::Sweep s;
@@ -168,6 +170,45 @@ TEST_CASE("urban-loop: 1 km without loop closure within the KITTI-metric targets
   CHECK(m.kitti_trans_pct < 0.5);
   CHECK(m.kitti_rot_deg_per_100m < 0.3);
   CHECK(m.ate_rmse_m < 0.5);
+}
+
+TEST_CASE("the pipeline's variants on a simulated drive: the map searched on the pipeline thread, batch deskew, sweep-to-sweep", "[pipeline][sim][variants]") {
+  // The variants side by side through one drive (small_gicp's practice): the local map searched
+  // synchronously gives the same trajectory bit for bit; the others stay accurate (on the 60 s
+  // demo drive, 2026-12-17: continuous 0.032 m, batch 0.059, sweep-to-sweep 0.038, both 0.036).
+  const auto dir = pceslam::test::scratch_dir("pipeline-variants");
+  auto sim = *pceslam::sim::scenario_defaults("demo");
+  sim.duration_s = 25.0;
+  pceslam::sim::Drive(sim).write(dir);
+  const auto truth = ev::read_trajectory(dir / "groundtruth.tum");
+  const std::string input = "pcap:" + (dir / "drive.pcap").string();
+  const auto base = run_pipeline(input);
+  const double base_ate = ev::evaluate(ev::associate(base.trajectory, truth, false)).ate_rmse_m;
+  INFO("continuous deskew, map searched on its own thread: ATE " << base_ate << " m");
+  REQUIRE(base.sweeps > 200);
+  CHECK(base_ate < 0.05);
+  const auto sync = run_pipeline(input, {}, [](pl::PipelineConfig& c) { c.mapping.async_search = false; });
+  REQUIRE(sync.trajectory.size() == base.trajectory.size());
+  std::size_t differ = 0;
+  for (std::size_t i = 0; i < sync.trajectory.size(); ++i) differ += sync.trajectory[i].pose.matrix() == base.trajectory[i].pose.matrix() ? 0 : 1;
+  CHECK(differ == 0);
+  struct Variant {
+    const char* name;
+    pl::Deskew deskew;
+    bool sweep_to_sweep;
+  };
+  for (const Variant v : {Variant{"batch deskew", pl::Deskew::batch, false}, Variant{"sweep-to-sweep prediction", pl::Deskew::continuous, true},
+                          Variant{"batch deskew with each ring batch's sweep-to-sweep motion", pl::Deskew::batch, true}}) {
+    const auto run = run_pipeline(input, {}, [&](pl::PipelineConfig& c) {
+      c.deskew = v.deskew;
+      c.sweep_to_sweep.enabled = v.sweep_to_sweep;
+    });
+    const double ate = ev::evaluate(ev::associate(run.trajectory, truth, false)).ate_rmse_m;
+    INFO(v.name << ": ATE " << ate << " m, lost " << run.lost << ", relocalised " << run.relocalised);
+    CHECK(run.sweeps == base.sweeps);
+    CHECK(run.lost == 0);
+    CHECK(ate < 3.0 * base_ate);
+  }
 }
 
 TEST_CASE("lost data does not lose the track: the demo drive with packets removed", "[pipeline][sim][loss]") {
