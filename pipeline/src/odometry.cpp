@@ -110,6 +110,15 @@ struct Odometry::Prediction {
   std::vector<bool> batch_ok;
 };
 
+/// The mapping features as measured, with their times and intensities, and motion-corrected to
+/// the sweep's end; the edges first (`edges` of them), then the planes.
+struct Odometry::Deskewed {
+  std::vector<Eigen::Vector3f> raw, points;
+  std::vector<float> times;
+  std::vector<std::uint8_t> intensity;
+  std::size_t edges = 0;
+};
+
 /// The points registered: one per source voxel, deskewed at the prediction, and as measured.
 struct Odometry::Source {
   std::vector<Eigen::Vector3f> deskewed, raw;
@@ -140,7 +149,7 @@ SweepResult Odometry::process(const drivers::Sweep& sweep, const PoseSink& on_po
   res.ms.features = step.lap();
   const Prediction pred = predict(sweep, f, res);
   res.ms.sweep_to_sweep = step.lap();
-  std::vector<Eigen::Vector3f> deskewed = deskew_features(f, pred);
+  Deskewed deskewed = deskew_features(f, pred);
   res.ms.deskew = step.lap();
   const std::shared_ptr<MapSnapshot> snap = count_ > 0 || seeded_ ? map_->take(&res.ms.map_wait) : nullptr;
   if (snap) {
@@ -149,11 +158,11 @@ SweepResult Odometry::process(const drivers::Sweep& sweep, const PoseSink& on_po
     res.map_points = snap->size();
   }
   step.lap();
-  const Source src = source_filter(f, deskewed);
+  const Source src = source_filter(deskewed);
   register_sweep(src, snap, pred, res);
   res.ms.sweep_to_map = step.lap();
   if (on_pose) on_pose(res);  // the pose is out; the map update follows
-  update(f, std::move(deskewed), pred, res);
+  update(std::move(deskewed), res);
   res.ms.map_update = step.lap();
   ++count_;
   res.ms.total = total.lap();
@@ -257,25 +266,27 @@ Odometry::Prediction Odometry::predict(const drivers::Sweep& sweep, FeatureSet& 
 /// Motion correction of the mapping features to the sweep's end, with the motion to the
 /// prediction (written as ICP's first association writes it, so that ICP starts from these
 /// points, the same bits); Deskew::batch with each ring batch's own sweep-to-sweep motion.
-std::vector<Eigen::Vector3f> Odometry::deskew_features(const FeatureSet& f, const Prediction& pred) const {
-  std::vector<Eigen::Vector3f> raw, out;
-  if (config_.deskew == Deskew::none) {
-    for (const auto* v : {&f.map_edges, &f.map_planes}) {
-      for (const auto& p : *v) out.push_back(p.p);
-    }
-    return out;
-  }
-  std::vector<float> times;
+Odometry::Deskewed Odometry::deskew_features(const FeatureSet& f, const Prediction& pred) const {
+  Deskewed d;
+  const std::size_t n = f.map_edges.size() + f.map_planes.size();
+  d.edges = f.map_edges.size();
+  d.raw.reserve(n);
+  d.times.reserve(n);
+  d.intensity.reserve(n);
   std::vector<std::uint8_t> batch;
   const std::size_t nb = std::max<std::size_t>(1, config_.sweep_to_sweep.batches);
   const bool per_batch = config_.deskew == Deskew::batch && !pred.batches.empty();
-  raw.reserve(f.map_edges.size() + f.map_planes.size());
   for (const auto* v : {&f.map_edges, &f.map_planes}) {
     for (const auto& p : *v) {
-      raw.push_back(p.p);
-      times.push_back(p.time);
+      d.raw.push_back(p.p);
+      d.times.push_back(p.time);
+      d.intensity.push_back(p.intensity);
       if (per_batch) batch.push_back(static_cast<std::uint8_t>(std::min(nb - 1, static_cast<std::size_t>(p.ring) * nb / rings_)));
     }
+  }
+  if (config_.deskew == Deskew::none) {
+    d.points = d.raw;
+    return d;
   }
   const Pose whole = pose_.inverse() * pred.pose;
   std::vector<SweepMotion> motions;
@@ -284,25 +295,21 @@ std::vector<Eigen::Vector3f> Odometry::deskew_features(const FeatureSet& f, cons
   } else {
     motions.emplace_back(whole);
   }
-  deskew(raw, times, motions, batch, out);
-  return out;
+  deskew(d.raw, d.times, motions, batch, d.points);
+  return d;
 }
 
 /// The points registered: one per voxel (the first), so that dense surfaces close by do not dominate.
-Odometry::Source Odometry::source_filter(const FeatureSet& f, const std::vector<Eigen::Vector3f>& deskewed) const {
+Odometry::Source Odometry::source_filter(const Deskewed& d) const {
   Source src;
   const double v = config_.mapping.source_voxel_m;
   VoxelKeySet seen;
-  seen.reserve(deskewed.size());
-  std::size_t i = 0;
-  for (const auto* vec : {&f.map_edges, &f.map_planes}) {
-    for (const auto& p : *vec) {
-      const Eigen::Vector3f& x = deskewed[i++];
-      if (v > 0 && !seen.insert(voxel_key(x, v))) continue;
-      src.deskewed.push_back(x);
-      src.raw.push_back(p.p);
-      src.times.push_back(p.time);
-    }
+  seen.reserve(d.points.size());
+  for (std::size_t i = 0; i < d.points.size(); ++i) {
+    if (v > 0 && !seen.insert(voxel_key(d.points[i], v))) continue;
+    src.deskewed.push_back(d.points[i]);
+    src.raw.push_back(d.raw[i]);
+    src.times.push_back(d.times[i]);
   }
   return src;
 }
@@ -430,15 +437,11 @@ void Odometry::register_sweep(const Source& src, const std::shared_ptr<MapSnapsh
 /// Transform integration and the map update: the map thread inserts the points and prepares the
 /// local map around the next sweep's predicted position while this thread goes on. A lost
 /// sweep adds nothing to the map.
-void Odometry::update(const FeatureSet& f, std::vector<Eigen::Vector3f> deskewed, const Prediction& pred, SweepResult& res) {
+void Odometry::update(Deskewed d, SweepResult& res) {
   const Pose m = pose_.inverse() * res.pose;
   res.motion = m;
-  if (config_.deskew == Deskew::continuous) {
-    Prediction at_result = pred;
-    at_result.pose = res.pose;
-    at_result.batches.clear();
-    deskewed = deskew_features(f, at_result);
-  }
+  // Continuous deskew: the points again with the motion ICP found (the map gets them as measured).
+  if (config_.deskew == Deskew::continuous) deskew(d.raw, d.times, {SweepMotion(m)}, {}, d.points);
   const std::int64_t interval = res.stamp_ns - last_end_ns_;
   velocity_ = m.matrix().allFinite() ? normalised(m) : Pose::Identity();
   velocity_ns_ = count_ > 0 ? interval : 0;
@@ -448,20 +451,15 @@ void Odometry::update(const FeatureSet& f, std::vector<Eigen::Vector3f> deskewed
   if (!lost_) good_end_ns_ = res.stamp_ns;
   if (config_.sweep_to_sweep.enabled) {
     // The previous-sweep model for the next sweep-to-sweep: this sweep's features in its end frame.
-    const auto split = deskewed.begin() + static_cast<std::ptrdiff_t>(f.map_edges.size());
-    previous_ = make_sweep_model({deskewed.begin(), split}, {split, deskewed.end()});
+    const auto split = d.points.begin() + static_cast<std::ptrdiff_t>(d.edges);
+    previous_ = make_sweep_model({d.points.begin(), split}, {split, d.points.end()});
   }
   if (lost_) return;
-  std::vector<Eigen::Vector3f> world(deskewed.size());
+  std::vector<Eigen::Vector3f> world(d.points.size());
   const Eigen::Matrix3f r = res.pose.linear().cast<float>();
   const Eigen::Vector3f t = res.pose.translation().cast<float>();
-  for (std::size_t i = 0; i < deskewed.size(); ++i) world[i] = r * deskewed[i] + t;
-  std::vector<std::uint8_t> intensity;
-  intensity.reserve(deskewed.size());
-  for (const auto* v : {&f.map_edges, &f.map_planes}) {
-    for (const auto& p : *v) intensity.push_back(p.intensity);
-  }
-  map_->update(std::move(world), (res.pose * velocity_).translation(), std::move(intensity));
+  for (std::size_t i = 0; i < d.points.size(); ++i) world[i] = r * d.points[i] + t;
+  map_->update(std::move(world), (res.pose * velocity_).translation(), std::move(d.intensity));
 }
 
 }  // namespace pceslam::pipeline

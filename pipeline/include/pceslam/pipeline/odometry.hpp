@@ -100,14 +100,15 @@ class Odometry {
 
  private:
   struct Prediction;
+  struct Deskewed;
   struct Source;
   // The steps of process(), in order.
   FeatureSet extract(const drivers::Sweep& sweep, SweepResult& res) const;
   Prediction predict(const drivers::Sweep& sweep, FeatureSet& f, SweepResult& res);
-  std::vector<Eigen::Vector3f> deskew_features(const FeatureSet& f, const Prediction& pred) const;
-  Source source_filter(const FeatureSet& f, const std::vector<Eigen::Vector3f>& deskewed) const;
+  Deskewed deskew_features(const FeatureSet& f, const Prediction& pred) const;
+  Source source_filter(const Deskewed& d) const;
   void register_sweep(const Source& src, const std::shared_ptr<MapSnapshot>& snap, const Prediction& pred, SweepResult& res);
-  void update(const FeatureSet& f, std::vector<Eigen::Vector3f> deskewed, const Prediction& pred, SweepResult& res);
+  void update(Deskewed d, SweepResult& res);
   // Helpers of register_sweep.
   Refusal refusal(const IcpResult& icp, const Prediction& pred, std::size_t points) const;
   PoseSearchResult search_around(const Source& src, const MapSnapshot& snap, const Prediction& pred) const;
