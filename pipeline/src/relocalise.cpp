@@ -26,7 +26,7 @@ Overlap overlap(const std::vector<Eigen::Vector3f>& points, const MapSnapshot& m
   for (const auto& p : points) {
     if (map.knn(r * p + t, 1, &index, &sq, max_sq) == 0) continue;
     ++o.near;
-    o.mean_sq += sq;
+    o.mean_sq += static_cast<double>(sq);
   }
   if (o.near > 0) o.mean_sq /= static_cast<double>(o.near);
   return o;

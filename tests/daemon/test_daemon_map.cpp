@@ -246,8 +246,8 @@ TEST_CASE("pceslamd across a gap in the data: the track is found again, and its 
   for (auto it = std::sregex_iterator(poses.begin(), poses.end(), flags); it != std::sregex_iterator(); ++it) {
     const auto f = std::stoul((*it)[1]);
     ++n;
-    relocalised += (f & 16U) != 0 ? 1 : 0;
-    lost_converged += (f & 8U) != 0 && (f & 1U) != 0 ? 1 : 0;
+    if ((f & 16U) != 0) ++relocalised;
+    if ((f & 8U) != 0 && (f & 1U) != 0) ++lost_converged;
   }
   INFO(n << " poses, " << relocalised << " relocalised");
   CHECK(n > 80);  // 14 s of data less the 2 s gap, at 10 sweeps a second (a loaded machine may drop a few)

@@ -190,7 +190,9 @@ TEST_CASE("the pipeline's variants on a simulated drive: the map searched on the
   const auto sync = run_pipeline(input, {}, [](pl::PipelineConfig& c) { c.mapping.async_search = false; });
   REQUIRE(sync.trajectory.size() == base.trajectory.size());
   std::size_t differ = 0;
-  for (std::size_t i = 0; i < sync.trajectory.size(); ++i) differ += sync.trajectory[i].pose.matrix() == base.trajectory[i].pose.matrix() ? 0 : 1;
+  for (std::size_t i = 0; i < sync.trajectory.size(); ++i) {
+    if (sync.trajectory[i].pose.matrix() != base.trajectory[i].pose.matrix()) ++differ;
+  }
   CHECK(differ == 0);
   struct Variant {
     const char* name;
