@@ -122,6 +122,8 @@ pipeline:
     min_pairs: 30
     # a registration pairing less of its points than this ratio of the recent registrations' share is not taken (real [0, 1])
     min_paired_ratio: 0.5
+    # in a stored map, the first registration's share of points paired below which it is not taken (real [0, 1])
+    min_stored_paired_share: 0.4
     # a registration farther than this from the prediction (plus 3 sigma) is not taken, m (real [0, 1000])
     max_jump_m: 2
     # ... or turned this much more than predicted (plus 3 sigma), deg (real [0, 180])
@@ -142,6 +144,8 @@ pipeline:
     max_search_radius_m: 12
     # ... and headings this far either way at most, deg (real [0, 180])
     max_search_yaw_deg: 90
+    # lost this long, the search in vain and the vehicle beyond its reach: a new map restarts from the dead-reckoned pose, s (real [0, 3600])
+    restart_after_s: 3
     # while lost, a pose search at most this often (data time), s (real [0, 3600])
     search_interval_s: 1
     # the pose search's grid is coarsened to stay within this many starts (integer [1, 1000000])

@@ -364,7 +364,8 @@ struct Daemon::Impl {
           p.position = {t.x(), t.y(), t.z()};
           p.orientation = {q.x(), q.y(), q.z(), q.w()};
           p.covariance = covariance(r);
-          const double dt = std::max(1e-3, static_cast<double>(s.end_ns - s.start_ns) * 1e-9);
+          // Over the interval the motion spans: since the last sweep's end, a gap included.
+          const double dt = std::max(1e-3, static_cast<double>(s.end_ns - s.start_ns) * 1e-9 + r.gap_s);
           // Velocity in the sensor frame (ROS twist convention: child frame).
           const Eigen::Vector3d v = r.motion.translation() / dt;
           const Eigen::AngleAxisd aa(r.motion.linear());
@@ -381,7 +382,13 @@ struct Daemon::Impl {
         };
         const pipeline::SweepResult r = odometry->process(s, publish);
         pinger.reset();
-        if (geo_fit) {
+        if (geo_fit && r.track == pipeline::Track::restarted) {
+          // The poses from here on are offset from those before: the fit ends with what those say.
+          place_map(true);
+          geo_fit.reset();
+          log.logger().warn("map: the track restarted, so the map is placed on the Earth only by the GPS fixes before sweep {}", r.index);
+        }
+        if (geo_fit && r.registered) {  // a dead-reckoned pose says nothing of where the map is
           geo_fit->add_pose(r.stamp_ns, r.pose);
           place_map();
         }

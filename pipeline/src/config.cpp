@@ -82,6 +82,7 @@ const std::vector<Entry>& table() {
     real("mapping.ram_radius_m", "m", 1, 100000, "tiles farther than this leave RAM (at least 1.2 local radii)", [](PipelineConfig& c) { return &c.mapping.ram_radius_m; });
     count("tracking.min_pairs", 3, 100000, "ICP pairs below which a registration is not taken", [](PipelineConfig& c) { return &c.tracking.min_pairs; });
     real("tracking.min_paired_ratio", "", 0, 1, "a registration pairing less of its points than this ratio of the recent registrations' share is not taken", [](PipelineConfig& c) { return &c.tracking.min_paired_ratio; });
+    real("tracking.min_stored_paired_share", "", 0, 1, "in a stored map, the first registration's share of points paired below which it is not taken", [](PipelineConfig& c) { return &c.tracking.min_stored_paired_share; });
     real("tracking.max_jump_m", "m", 0, 1000, "a registration farther than this from the prediction (plus 3 sigma) is not taken", [](PipelineConfig& c) { return &c.tracking.max_jump_m; });
     real("tracking.max_jump_deg", "deg", 0, 180, "... or turned this much more than predicted (plus 3 sigma)", [](PipelineConfig& c) { return &c.tracking.max_jump_deg; });
     real("tracking.accel_mps2", "m/s^2", 0, 100, "how fast the velocity may change unseen: the prediction's uncertainty grows by a t^2/2 over a gap", [](PipelineConfig& c) { return &c.tracking.accel_mps2; });
@@ -92,6 +93,7 @@ const std::vector<Entry>& table() {
     real("tracking.min_error_gate_m", "m", 0, 100, "the residual gate is at least this", [](PipelineConfig& c) { return &c.tracking.min_error_gate_m; });
     real("tracking.max_search_radius_m", "m", 0, 1000, "the pose search covers 3 sigma of the prediction, at most this far", [](PipelineConfig& c) { return &c.tracking.max_search_radius_m; });
     real("tracking.max_search_yaw_deg", "deg", 0, 180, "... and headings this far either way at most", [](PipelineConfig& c) { return &c.tracking.max_search_yaw_deg; });
+    real("tracking.restart_after_s", "s", 0, 3600, "lost this long, the search in vain and the vehicle beyond its reach: a new map restarts from the dead-reckoned pose", [](PipelineConfig& c) { return &c.tracking.restart_after_s; });
     real("tracking.search_interval_s", "s", 0, 3600, "while lost, a pose search at most this often (data time)", [](PipelineConfig& c) { return &c.tracking.search_interval_s; });
     count("tracking.max_search_candidates", 1, 1000000, "the pose search's grid is coarsened to stay within this many starts", [](PipelineConfig& c) { return &c.tracking.max_search_candidates; });
     return t;

@@ -160,6 +160,7 @@ SweepResult Odometry::process(const drivers::Sweep& sweep, const PoseSink& on_po
   step.lap();
   const Source src = source_filter(deskewed);
   register_sweep(src, snap, pred, res);
+  res.motion = pose_.inverse() * res.pose;  // before the pose goes out: its velocity
   res.ms.sweep_to_map = step.lap();
   if (on_pose) on_pose(res);  // the pose is out; the map update follows
   update(std::move(deskewed), res);
@@ -323,8 +324,13 @@ Refusal Odometry::refusal(const IcpResult& icp, const Prediction& pred, std::siz
   // A registration into the wrong place leaves larger residuals than the recent ones: 2 m on the
   // demo drive after a 1 s gap (ICP from a prediction 7 m uncertain), against 3 cm. (Not
   // converging is no reason by itself: a few good sweeps a minute end at the iteration limit.)
-  if (registrations_ > 0 && icp.mean_error > std::max(tc.min_error_gate_m, tc.max_error_ratio * error_mean_)) return Refusal::residual;
-  if (registrations_ > 0 && paired_share(icp, points) < tc.min_paired_ratio * paired_mean_) return Refusal::paired;
+  const bool recent = segment_registrations_ > 0;  // else nothing to compare with: a new map, or one restarted
+  if (recent && icp.mean_error > std::max(tc.min_error_gate_m, tc.max_error_ratio * error_mean_)) return Refusal::residual;
+  if (recent && paired_share(icp, points) < tc.min_paired_ratio * paired_mean_) return Refusal::paired;
+  // The first registration in a stored map: the map holds the place, so a right start pairs most
+  // of the points and a wrong one few (the search's best candidate is ICP's start here, so the
+  // jump below cannot tell).
+  if (!recent && seeded_ && paired_share(icp, points) < tc.min_stored_paired_share) return Refusal::paired;
   const Pose d = pred.pose.inverse() * icp.pose;
   const bool near = d.translation().norm() < tc.max_jump_m + 3.0 * pred.sigma_m &&
                     angle_of(d) * 180.0 / kPi < tc.max_jump_deg + 3.0 * pred.sigma_yaw_deg;
@@ -384,9 +390,12 @@ void Odometry::register_sweep(const Source& src, const std::shared_ptr<MapSnapsh
   // the recent ones: it settles again at the usual reach before the residual gate.
   const double usual_sigma = std::sqrt(prediction_dev2_);
   auto settled = [&](const IcpResult& wide) { return icp_from(wide.pose, usual_sigma, false); };
+  // (Not when only the recent errors widened the reach, a swerve with no gap: settling those
+  // moved urban-loop from 0.114 to 0.135 m. Their residuals may exceed the gate's, which then
+  // refuses them and searches: the safe side.)
   const bool unusual = registrations_ > 0 && (res.gap_s > 0.0 || lost_);
-  // Beyond ICP's basin after a gap in the data: ICP from the prediction is not tried. (A
-  // prediction as uncertain from the recent errors alone, a swerve with no gap, is tried first.)
+  // Beyond ICP's basin after a gap in the data or while lost: ICP from the prediction is not
+  // tried. (A prediction as uncertain from the recent errors alone, a swerve with no gap, is.)
   const bool long_gap = count_ > 0 && pred.unseen_s > 0.0 && pred.sigma_icp_m > config_.tracking.max_icp_sigma_m;
   res.refused = Refusal::basin;
   if (!long_gap) {
@@ -412,13 +421,16 @@ void Odometry::register_sweep(const Source& src, const std::shared_ptr<MapSnapsh
     // Until a first registration is taken, a new map is still starting (too few points, a
     // sensor that sees little): the sweep adds to it. Later, or in a stored map, the track is lost.
     res.track = count_ == 0 || (registrations_ == 0 && !seeded_) ? Track::starting : Track::lost;
-    // Lost, searched for again in vain, and the vehicle may be farther off than a search reaches:
-    // no search finds it any more (the dead reckoning drifts on: 44 m after 30 s of silence on
-    // the demo drive). While mapping, the map continues from here, as a new map would start.
-    const bool beyond_reach = 3.0 * pred.sigma_m > config_.tracking.max_search_radius_m;
-    if (res.track == Track::lost && lost_ && res.searched > 0 && beyond_reach && config_.mapping.update_map) {
+    // Lost for restart_after_s, searched for again in vain, and the vehicle may be farther off
+    // than a search reaches: no search finds it any more (the dead reckoning drifts on: 44 m
+    // after 30 s of silence on the demo drive). A new map continues from here, as it started;
+    // a stored map (continued or localised in) is not written with an offset: it stays lost.
+    const TrackingConfig& tc = config_.tracking;
+    const bool beyond_reach = 3.0 * pred.sigma_m > tc.max_search_radius_m;
+    const bool long_lost = static_cast<double>(res.stamp_ns - good_end_ns_) >= tc.restart_after_s * 1e9;
+    if (res.track == Track::lost && lost_ && res.searched > 0 && beyond_reach && long_lost && config_.mapping.update_map && !seeded_) {
       res.track = Track::restarted;
-      registrations_ = 0;  // the gates compare with the new map's own registrations
+      segment_registrations_ = 0;  // the gates compare with the restarted map's own registrations
     }
     return;
   }
@@ -428,18 +440,19 @@ void Odometry::register_sweep(const Source& src, const std::shared_ptr<MapSnapsh
   // The prediction's error per sweep, for the next uncertainty (a gap's error spread over it).
   const double dev = deviation(pred.pose, res.pose) / pred.sweeps_since_good;
   prediction_dev2_ = registrations_ == 0 ? dev * dev : 0.7 * prediction_dev2_ + 0.3 * dev * dev;
-  error_mean_ = registrations_ == 0 ? res.icp.mean_error : 0.9 * error_mean_ + 0.1 * res.icp.mean_error;
+  const bool first = segment_registrations_ == 0;
+  error_mean_ = first ? res.icp.mean_error : 0.9 * error_mean_ + 0.1 * res.icp.mean_error;
   const double share = paired_share(res.icp, src.deskewed.size());
-  paired_mean_ = registrations_ == 0 ? share : 0.9 * paired_mean_ + 0.1 * share;
+  paired_mean_ = first ? share : 0.9 * paired_mean_ + 0.1 * share;
   ++registrations_;
+  ++segment_registrations_;
 }
 
 /// Transform integration and the map update: the map thread inserts the points and prepares the
 /// local map around the next sweep's predicted position while this thread goes on. A lost
 /// sweep adds nothing to the map.
 void Odometry::update(Deskewed d, SweepResult& res) {
-  const Pose m = pose_.inverse() * res.pose;
-  res.motion = m;
+  const Pose m = res.motion;
   // Continuous deskew: the points again with the motion ICP found (the map gets them as measured).
   if (config_.deskew == Deskew::continuous) deskew(d.raw, d.times, {SweepMotion(m)}, {}, d.points);
   const std::int64_t interval = res.stamp_ns - last_end_ns_;

@@ -93,7 +93,7 @@ TEST_CASE("pceslamd: the shipped configuration is valid and is the full default 
   CHECK(body.str() == printed.out);
 }
 
-TEST_CASE("pceslamd: READY, STATUS and WATCHDOG over NOTIFY_SOCKET; SIGTERM exits 0 within 2 s", "[daemon][integration]") {
+TEST_CASE("pceslamd: READY, STATUS and WATCHDOG over NOTIFY_SOCKET, and SIGTERM exits 0 within 2 s", "[daemon][integration]") {
   const fs::path dir = pceslam::test::scratch_dir("daemon-notify");
   NotifySocket notify(dir / "notify.sock");
   REQUIRE(notify.ok());

@@ -233,7 +233,21 @@ TEST_CASE("pceslamd across a gap in the data: the track is found again, and its 
   const auto replay = pceslam::test::run_command(kReplay + " " + lossy.string() + " --to 127.0.0.1 --data-port " + std::to_string(data) +
                                                  " --position-port " + std::to_string(position) + " --rate 2 2>&1");
   REQUIRE(replay.status == 0);
-  std::this_thread::sleep_for(2s);
+  // The daemon may still be working off its queue (a loaded machine): until no pose arrives for 2 s.
+  {
+    std::size_t before = 0;
+    auto quiet_since = std::chrono::steady_clock::now();
+    const auto limit = quiet_since + 30s;
+    while (std::chrono::steady_clock::now() < limit && std::chrono::steady_clock::now() - quiet_since < 2s) {
+      std::this_thread::sleep_for(200ms);
+      const std::string so_far = echo.output();
+      const auto now = static_cast<std::size_t>(std::count(so_far.begin(), so_far.end(), '\n'));
+      if (now != before) {
+        before = now;
+        quiet_since = std::chrono::steady_clock::now();
+      }
+    }
+  }
   echo.signal(SIGTERM);
   CHECK(echo.wait(5s) == 0);
   d.signal(SIGTERM);
@@ -253,7 +267,8 @@ TEST_CASE("pceslamd across a gap in the data: the track is found again, and its 
   CHECK(n > 80);  // 14 s of data less the 2 s gap, at 10 sweeps a second (a loaded machine may drop a few)
   CHECK(relocalised >= 1);
   CHECK(lost_converged == 0);
-  CHECK(log.find("relocalised after") != std::string::npos);
+  // Found at the first search ("relocalised after"), or lost first and found later ("found again").
+  CHECK((log.find("relocalised after") != std::string::npos || log.find("track found again") != std::string::npos));
 }
 
 namespace {

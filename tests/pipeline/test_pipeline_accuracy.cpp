@@ -28,6 +28,8 @@ struct Run {
   std::size_t converged_while_lost = 0;  ///< sweeps flagged converged though lost (must stay 0)
   double worst_step_m = 0.0, worst_turn_deg = 0.0;  ///< per second of input time
   double least_paired = 1.0;  ///< the smallest share of a registration's points paired with the map
+  std::size_t motion_told_wrong = 0;  ///< sweeps whose motion (velocity) the pose sink got differently from the result
+  double distance_m = 0.0;            ///< the motions' lengths summed
   std::size_t sweeps = 0;
 };
 
@@ -46,7 +48,10 @@ Run run_pipeline(const std::string& input, const std::function<void(pceslam::dri
   while (feed->next(s, decode_ms)) {
     if (!odo) odo = std::make_unique<pl::Odometry>(cfg, feed->rings(s));
     if (edit) edit(s);
-    const auto r = odo->process(s);
+    pl::Pose told = pl::Pose::Identity();  // the motion as the pose sink saw it, before the map update
+    const auto r = odo->process(s, [&](const pl::SweepResult& early) { told = early.motion; });
+    if (!told.isApprox(r.motion, 1e-12)) ++out.motion_told_wrong;
+    out.distance_m += r.motion.translation().norm();
     if (r.registered && r.source_points > 0) {
       out.least_paired = std::min(out.least_paired, static_cast<double>(r.icp.correspondences) / static_cast<double>(r.source_points));
     }
@@ -71,6 +76,23 @@ Run run_pipeline(const std::string& input, const std::function<void(pceslam::dri
     if (r.track == pl::Track::lost && r.converged()) ++out.converged_while_lost;
   }
   return out;
+}
+
+/// The demo drive (as tools/demo.sh makes it) and the pipeline's run on it without loss.
+struct LossDrive {
+  std::filesystem::path dir;
+  ev::Trajectory truth;
+  Run clean;
+  double clean_ate = 0.0;
+};
+LossDrive loss_drive(const std::string& name) {
+  LossDrive d;
+  d.dir = pceslam::test::scratch_dir(name);
+  pceslam::sim::Drive(*pceslam::sim::scenario_defaults("demo")).write(d.dir);
+  d.truth = ev::read_trajectory(d.dir / "groundtruth.tum");
+  d.clean = run_pipeline("pcap:" + (d.dir / "drive.pcap").string());
+  d.clean_ate = ev::evaluate(ev::associate(d.clean.trajectory, d.truth, false)).ate_rmse_m;
+  return d;
 }
 
 }  // namespace
@@ -109,7 +131,7 @@ TEST_CASE("KITTI snippets: ATE against the official ground truth", "[pipeline][r
     CHECK(m.ate_rmse_m < c.max_ate_m);
     if (std::string(c.seq) != "00") sum_others += m.ate_rmse_m;
   }
-  CHECK(sum_others / 4.0 < 0.02);  // 0.016 measured
+  CHECK(sum_others / 4.0 < 0.02);  // 0.017 measured
 }
 
 TEST_CASE("every real VLP-16 and HDL-32E capture runs through the pipeline, as far as its GPS says it moved", "[pipeline][regression][captures]") {
@@ -147,7 +169,11 @@ TEST_CASE("every real VLP-16 and HDL-32E capture runs through the pipeline, as f
     // A road vehicle: at most 50 m/s and 180 deg/s.
     CHECK(run.worst_step_m < 50.0);
     CHECK(run.worst_turn_deg < 180.0);
-    if (run.trajectory.size() < 2) continue;  // a rotation or less: no motion to measure
+    if (c.max_displacement_m == 0.0) {
+      CHECK(run.trajectory.size() < 2);  // a rotation or less: no motion to measure
+      continue;
+    }
+    REQUIRE(run.trajectory.size() >= 2);
     const auto& first = run.trajectory.front();
     const auto& last = run.trajectory.back();
     const double moved = (last.pose.translation() - first.pose.translation()).norm();
@@ -187,6 +213,9 @@ TEST_CASE("the pipeline's variants on a simulated drive: the map searched on the
   INFO("continuous deskew, map searched on its own thread: ATE " << base_ate << " m");
   REQUIRE(base.sweeps > 200);
   CHECK(base_ate < 0.05);
+  // The pose sink (pceslamd's publisher) gets each sweep's motion, its velocity, as the result has it.
+  CHECK(base.motion_told_wrong == 0);
+  CHECK(base.distance_m > 100.0);
   const auto sync = run_pipeline(input, {}, [](pl::PipelineConfig& c) { c.mapping.async_search = false; });
   REQUIRE(sync.trajectory.size() == base.trajectory.size());
   std::size_t differ = 0;
@@ -213,16 +242,71 @@ TEST_CASE("the pipeline's variants on a simulated drive: the map searched on the
   }
 }
 
-TEST_CASE("lost data does not lose the track: the demo drive with packets removed", "[pipeline][sim][loss]") {
-  // The demo drive (as tools/demo.sh makes it), then copies of it with data removed as a
-  // network or a sensor would remove it; each run within twice the loss-free ATE (issue 16).
-  const auto dir = pceslam::test::scratch_dir("pipeline-loss");
-  pceslam::sim::Drive(*pceslam::sim::scenario_defaults("demo")).write(dir);
-  const auto truth = ev::read_trajectory(dir / "groundtruth.tum");
-  const auto clean = run_pipeline("pcap:" + (dir / "drive.pcap").string());
-  const double clean_ate = ev::evaluate(ev::associate(clean.trajectory, truth, false)).ate_rmse_m;
+TEST_CASE("lost data: a new map whose first sweep is cut short keeps its track", "[pipeline][sim][loss]") {
+  const auto d = loss_drive("pipeline-loss-cut");
+  const auto& dir = d.dir;
+  const auto& truth = d.truth;
+  const double clean_ate = d.clean_ate;
   INFO("loss-free ATE " << clean_ate << " m");
   REQUIRE(clean_ate < 0.05);
+  // A new map whose first sweep holds only its last third (pceslamd started mid-rotation, the
+  // start of the sweep lost): the first registrations pair few of their points, a share below
+  // the 0.4 a fixed floor once required; the track is kept, not searched for or lost.
+  bool first = true;
+  const auto run = run_pipeline("pcap:" + (dir / "drive.pcap").string(), [&](pceslam::drivers::Sweep& s) {
+    if (!std::exchange(first, false)) return;
+    const std::int64_t from = s.start_ns + (s.end_ns - s.start_ns) * 2 / 3;
+    std::erase_if(s.points, [&](const pceslam::drivers::Point& p) { return p.stamp_ns < from; });
+  });
+  const auto m = ev::evaluate(ev::associate(run.trajectory, truth, false));
+  INFO("first sweep cut to its last third: ATE " << m.ate_rmse_m << " m, least share paired " << run.least_paired << ", relocalised "
+                                                 << run.relocalised << ", lost " << run.lost);
+  CHECK(run.least_paired < 0.4);
+  CHECK(run.lost == 0);
+  CHECK(run.relocalised == 0);
+  CHECK(m.ate_rmse_m < 2.0 * clean_ate);
+}
+
+TEST_CASE("lost data: after 30 s of silence, beyond the search's reach, the track restarts", "[pipeline][sim][loss]") {
+  const auto d = loss_drive("pipeline-loss-restart");
+  const auto& dir = d.dir;
+  const auto& truth = d.truth;
+  const double clean_ate = d.clean_ate;
+  INFO("loss-free ATE " << clean_ate << " m");
+  REQUIRE(clean_ate < 0.05);
+  // The sensor silent for 30 s: when data returns the vehicle may be farther from the dead
+  // reckoning than any search reaches (it is, 40-50 m). The track is searched for, then
+  // restarted from the dead-reckoned pose: the odometry goes on from there, as good as before
+  // (before the restart: lost for all 99 sweeps to the end, 43.7 m ATE; with it the whole
+  // drive's ATE is about the same, the restart pose's offset).
+  const auto lossy = dir / "lossy-long.pcap";
+  pceslam::drivers::remove_packets(dir / "drive.pcap", lossy, pceslam::drivers::parse_packet_loss("silence:30@20"));
+  const auto run = run_pipeline("pcap:" + lossy.string());
+  INFO("silence:30@20: " << run.sweeps << " sweeps, relocalised " << run.relocalised << ", lost " << run.lost << ", restarted "
+                         << run.restarted << " at " << run.restarted_t);
+  CHECK(run.restarted == 1);
+  CHECK(run.lost < 20);  // one search in vain a second, then the restart
+  CHECK(run.converged_while_lost == 0);
+  ev::Trajectory after;
+  for (const auto& p : run.trajectory) {
+    if (p.t > run.restarted_t + 0.5) after.push_back(p);
+  }
+  REQUIRE(after.size() > 50);
+  const auto m = ev::evaluate(ev::associate(after, truth, false));
+  INFO("after the restart: " << after.size() << " sweeps over " << m.length_m << " m, ATE " << m.ate_rmse_m << " m");
+  CHECK(m.ate_rmse_m < 2.0 * clean_ate);
+}
+
+TEST_CASE("lost data does not lose the track: the demo drive with packets removed", "[pipeline][sim][loss]") {
+  // Copies of the demo drive with data removed as a network or a sensor would remove it; each
+  // run within twice the loss-free ATE, no sweep lost (issue 16).
+  const auto d = loss_drive("pipeline-loss");
+  const auto& dir = d.dir;
+  const auto& truth = d.truth;
+  const double clean_ate = d.clean_ate;
+  INFO("loss-free ATE " << clean_ate << " m");
+  REQUIRE(clean_ate < 0.05);
+  const auto& clean = d.clean;
   CHECK(clean.lost == 0);
   CHECK(clean.relocalised == 0);
   struct Case {
@@ -234,47 +318,6 @@ TEST_CASE("lost data does not lose the track: the demo drive with packets remove
   // 10 s (8-15 m ATE before, with no warning and poses flagged converged); all data of 1 s every
   // 20 s (the third gap in a turn: 13.8 m while the search ranked its candidates by ICP's pairs).
   const Case cases[] = {{"burst:50/2", true}, {"random:0.1", false}, {"silence:10@20", true}, {"window:1/20@10", true}};
-  {
-    // A new map whose first sweep holds only its last third (pceslamd started mid-rotation, the
-    // start of the sweep lost): the first registrations pair few of their points, a share below
-    // the 0.4 a fixed floor once required; the track is kept, not searched for or lost.
-    bool first = true;
-    const auto run = run_pipeline("pcap:" + (dir / "drive.pcap").string(), [&](pceslam::drivers::Sweep& s) {
-      if (!std::exchange(first, false)) return;
-      const std::int64_t from = s.start_ns + (s.end_ns - s.start_ns) * 2 / 3;
-      std::erase_if(s.points, [&](const pceslam::drivers::Point& p) { return p.stamp_ns < from; });
-    });
-    const auto m = ev::evaluate(ev::associate(run.trajectory, truth, false));
-    INFO("first sweep cut to its last third: ATE " << m.ate_rmse_m << " m, least share paired " << run.least_paired << ", relocalised "
-                                                   << run.relocalised << ", lost " << run.lost);
-    CHECK(run.least_paired < 0.4);
-    CHECK(run.lost == 0);
-    CHECK(run.relocalised == 0);
-    CHECK(m.ate_rmse_m < 2.0 * clean_ate);
-  }
-  {
-    // The sensor silent for 30 s: when data returns the vehicle may be farther from the dead
-    // reckoning than any search reaches (it is, 40-50 m). The track is searched for, then
-    // restarted from the dead-reckoned pose: the odometry goes on from there, as good as before
-    // (before the restart: lost for all 99 sweeps to the end, 43.7 m ATE; with it the whole
-    // drive's ATE is about the same, the restart pose's offset).
-    const auto lossy = dir / "lossy-long.pcap";
-    pceslam::drivers::remove_packets(dir / "drive.pcap", lossy, pceslam::drivers::parse_packet_loss("silence:30@20"));
-    const auto run = run_pipeline("pcap:" + lossy.string());
-    INFO("silence:30@20: " << run.sweeps << " sweeps, relocalised " << run.relocalised << ", lost " << run.lost << ", restarted "
-                           << run.restarted << " at " << run.restarted_t);
-    CHECK(run.restarted == 1);
-    CHECK(run.lost < 20);  // one search in vain a second, then the restart
-    CHECK(run.converged_while_lost == 0);
-    ev::Trajectory after;
-    for (const auto& p : run.trajectory) {
-      if (p.t > run.restarted_t + 0.5) after.push_back(p);
-    }
-    REQUIRE(after.size() > 50);
-    const auto m = ev::evaluate(ev::associate(after, truth, false));
-    INFO("after the restart: " << after.size() << " sweeps over " << m.length_m << " m, ATE " << m.ate_rmse_m << " m");
-    CHECK(m.ate_rmse_m < 2.0 * clean_ate);
-  }
   for (const auto& c : cases) {
     const auto lossy = dir / (std::string("lossy-") + c.loss[0] + ".pcap");
     const auto st = pceslam::drivers::remove_packets(dir / "drive.pcap", lossy, pceslam::drivers::parse_packet_loss(c.loss));

@@ -82,6 +82,9 @@ struct TrackingConfig {
   /// simulated drives, 0.75-0.95 later), so the share is compared with the recent ones, not with
   /// a fixed floor (0.4 lost a new map's track when its first sweep was cut short).
   double min_paired_ratio = 0.5;
+  /// In a stored map (continued or localised in), the first registration's share of points
+  /// paired below which it is not taken: the map holds the place, a wrong start pairs few.
+  double min_stored_paired_share = 0.4;
   double max_jump_m = 2.0;               ///< a result farther than this from the prediction (plus 3 sigma of it) is not taken
   double max_jump_deg = 10.0;            ///< ... or turned this much more than the prediction (plus 3 sigma)
   /// How fast the velocity may change while no data arrives (a car braking hard, 3-5 m/s^2): the
@@ -100,6 +103,9 @@ struct TrackingConfig {
   double min_error_gate_m = 0.1;
   double max_search_radius_m = 12.0;     ///< the search covers 3 sigma of the prediction, at most this far
   double max_search_yaw_deg = 90.0;      ///< ... and headings this far either way at most (a junction turned within a 2-3 s gap)
+  /// Lost at least this long (data time), the search in vain and the prediction's 3 sigma beyond
+  /// max_search_radius_m: a new map restarts from the dead-reckoned pose (Track::restarted).
+  double restart_after_s = 3.0;
   double search_interval_s = 1.0;        ///< while lost, a search at most this often (of data time); the sweeps between are dead-reckoned
   /// The search's grid is coarsened to stay within this many starts (about 10 ms each on the
   /// demo drive's sweeps, 2 cores).

@@ -39,6 +39,7 @@ enum class Track : std::uint8_t {
   restarted,
 };
 inline constexpr std::size_t kTracks = 6;
+static_assert(static_cast<std::size_t>(Track::restarted) + 1 == kTracks);
 [[nodiscard]] const char* to_string(Track t);
 
 /// Why ICP's result from the prediction was not taken (and the pose searched for).
@@ -51,6 +52,7 @@ enum class Refusal : std::uint8_t {
   jump,      ///< farther from the prediction than the vehicle can have moved (max_jump_m, max_jump_deg)
 };
 inline constexpr std::size_t kRefusals = 6;
+static_assert(static_cast<std::size_t>(Refusal::jump) + 1 == kRefusals);
 [[nodiscard]] const char* to_string(Refusal r);
 
 struct SweepResult {
@@ -126,6 +128,7 @@ class Odometry {
   bool seeded_ = false;
   std::optional<PoseSearch> search_;     ///< the start's search (start_at)
   std::uint64_t registrations_ = 0;
+  std::uint64_t segment_registrations_ = 0;  ///< since the map started or restarted: the gates' running means cover these
   double prediction_dev2_ = 0.0;         ///< running mean square of the prediction's error per sweep (m^2)
   double error_mean_ = 0.0;              ///< running mean of the taken registrations' mean residual (m)
   double paired_mean_ = 0.0;             ///< ... and of the share of their points paired
