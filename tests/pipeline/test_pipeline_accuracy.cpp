@@ -92,6 +92,8 @@ LossDrive loss_drive(const std::string& name) {
   d.truth = ev::read_trajectory(d.dir / "groundtruth.tum");
   d.clean = run_pipeline("pcap:" + (d.dir / "drive.pcap").string());
   d.clean_ate = ev::evaluate(ev::associate(d.clean.trajectory, d.truth, false)).ate_rmse_m;
+  INFO("loss-free ATE " << d.clean_ate << " m");
+  REQUIRE(d.clean_ate < 0.05);
   return d;
 }
 
@@ -244,11 +246,7 @@ TEST_CASE("the pipeline's variants on a simulated drive: the map searched on the
 
 TEST_CASE("lost data: a new map whose first sweep is cut short keeps its track", "[pipeline][sim][loss]") {
   const auto d = loss_drive("pipeline-loss-cut");
-  const auto& dir = d.dir;
-  const auto& truth = d.truth;
-  const double clean_ate = d.clean_ate;
-  INFO("loss-free ATE " << clean_ate << " m");
-  REQUIRE(clean_ate < 0.05);
+  const auto& [dir, truth, clean, clean_ate] = d;
   // A new map whose first sweep holds only its last third (pceslamd started mid-rotation, the
   // start of the sweep lost): the first registrations pair few of their points, a share below
   // the 0.4 a fixed floor once required; the track is kept, not searched for or lost.
@@ -269,11 +267,7 @@ TEST_CASE("lost data: a new map whose first sweep is cut short keeps its track",
 
 TEST_CASE("lost data: after 30 s of silence, beyond the search's reach, the track restarts", "[pipeline][sim][loss]") {
   const auto d = loss_drive("pipeline-loss-restart");
-  const auto& dir = d.dir;
-  const auto& truth = d.truth;
-  const double clean_ate = d.clean_ate;
-  INFO("loss-free ATE " << clean_ate << " m");
-  REQUIRE(clean_ate < 0.05);
+  const auto& [dir, truth, clean, clean_ate] = d;
   // The sensor silent for 30 s: when data returns the vehicle may be farther from the dead
   // reckoning than any search reaches (it is, 40-50 m). The track is searched for, then
   // restarted from the dead-reckoned pose: the odometry goes on from there, as good as before
@@ -301,12 +295,7 @@ TEST_CASE("lost data does not lose the track: the demo drive with packets remove
   // Copies of the demo drive with data removed as a network or a sensor would remove it; each
   // run within twice the loss-free ATE, no sweep lost (issue 16).
   const auto d = loss_drive("pipeline-loss");
-  const auto& dir = d.dir;
-  const auto& truth = d.truth;
-  const double clean_ate = d.clean_ate;
-  INFO("loss-free ATE " << clean_ate << " m");
-  REQUIRE(clean_ate < 0.05);
-  const auto& clean = d.clean;
+  const auto& [dir, truth, clean, clean_ate] = d;
   CHECK(clean.lost == 0);
   CHECK(clean.relocalised == 0);
   struct Case {
