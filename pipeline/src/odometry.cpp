@@ -58,11 +58,6 @@ Pose normalised(const Pose& p) {
   return out;
 }
 
-/// The share of the registered points ICP paired with the map.
-double paired_share(const IcpResult& icp, std::size_t points) {
-  return points > 0 ? static_cast<double>(icp.correspondences) / static_cast<double>(points) : 0.0;
-}
-
 double angle_of(const Pose& d) { return Eigen::AngleAxisd(d.linear()).angle(); }
 
 /// A pose's error as one length: translation plus rotation as the displacement at kLeverM.

@@ -120,7 +120,7 @@ PoseSearchResult search_pose(const std::vector<Eigen::Vector3f>& points, const M
     }
   }
   if (!have) out.best.pose = centre;
-  out.inlier_fraction = points.empty() ? 0.0 : static_cast<double>(out.best.correspondences) / static_cast<double>(points.size());
+  out.inlier_fraction = paired_share(out.best, points.size());
   return out;
 }
 

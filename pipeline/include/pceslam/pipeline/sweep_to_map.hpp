@@ -28,6 +28,11 @@ struct IcpResult {
   std::size_t searched_points = 0;  ///< map searches made, over all associations (the main cost)
 };
 
+/// The share of `points` registered that ICP paired with the map (0 without points).
+[[nodiscard]] inline double paired_share(const IcpResult& icp, std::size_t points) noexcept {
+  return points > 0 ? static_cast<double>(icp.correspondences) / static_cast<double>(points) : 0.0;
+}
+
 /// Continuous-time deskew inside ICP: the points were measured at sweep fractions `times`, and
 /// at every association they are put in the end frame with the motion from `start` (T_world at
 /// the sweep's start) to the current estimate.
