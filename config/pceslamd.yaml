@@ -103,8 +103,10 @@ pipeline:
     reassociate_deg: 0.75
     # until ICP first settles, only every n-th point is searched and used (1: all) (integer [1, 64])
     coarse_stride: 4
-    # continuous deskew: times the points are deskewed within ICP (integer [1, 10])
-    deskew_passes: 2
+    # continuous deskew: how far the sweep's start may be from the last pose, m (real [1e-06, 100])
+    continuity_sigma_m: 0.002
+    # ... and how far turned from it, deg (real [1e-06, 180])
+    continuity_sigma_deg: 0.01
     # map neighbourhoods less planar than this give no plane, m (real [0, 10])
     max_plane_rms_m: 0.1
     # map points per plane or line fit (integer [4, 8])
@@ -134,6 +136,8 @@ pipeline:
     yaw_accel_dps2: 20
     # ICP starts from the prediction while its uncertainty is below this; beyond it the pose is searched for, m (real [0, 1000])
     max_icp_sigma_m: 1
+    # a gap of more than two sweeps is bridged with the mean velocity over this much of the last sweeps, s (real [0, 60])
+    velocity_window_s: 1
     # over a longer gap the heading turns on no further than over this, s (real [0, 3600])
     turn_hold_s: 1.5
     # a registration whose mean residual is over this many times the recent ones' is not taken (real [1, 1000])

@@ -73,7 +73,8 @@ const std::vector<Entry>& table() {
     real("mapping.reassociate_m", "m", 0, 100, "ICP searches the map again once the estimate moved this far", [](PipelineConfig& c) { return &c.mapping.reassociate_m; });
     real("mapping.reassociate_deg", "deg", 0, 180, "... or turned this much since the last search", [](PipelineConfig& c) { return &c.mapping.reassociate_deg; });
     count("mapping.coarse_stride", 1, 64, "until ICP first settles, only every n-th point is searched and used (1: all)", [](PipelineConfig& c) { return &c.mapping.coarse_stride; });
-    count("mapping.deskew_passes", 1, 10, "continuous deskew: times the points are deskewed within ICP", [](PipelineConfig& c) { return &c.mapping.deskew_passes; });
+    real("mapping.continuity_sigma_m", "m", 1e-6, 100, "continuous deskew: how far the sweep's start may be from the last pose", [](PipelineConfig& c) { return &c.mapping.continuity_sigma_m; });
+    real("mapping.continuity_sigma_deg", "deg", 1e-6, 180, "... and how far turned from it", [](PipelineConfig& c) { return &c.mapping.continuity_sigma_deg; });
     real("mapping.max_plane_rms_m", "m", 0, 10, "map neighbourhoods less planar than this give no plane", [](PipelineConfig& c) { return &c.mapping.max_plane_rms_m; });
     count("mapping.normal_neighbours", 4, 8, "map points per plane or line fit", [](PipelineConfig& c) { return &c.mapping.normal_neighbours; });
     real("mapping.degeneracy_eigenvalue", "", 0, kInf, "ICP normal-matrix eigenvalue below which a direction keeps the prediction", [](PipelineConfig& c) { return &c.mapping.degeneracy_eigenvalue; });
@@ -88,6 +89,7 @@ const std::vector<Entry>& table() {
     real("tracking.accel_mps2", "m/s^2", 0, 100, "how fast the velocity may change unseen: the prediction's uncertainty grows by a t^2/2 over a gap", [](PipelineConfig& c) { return &c.tracking.accel_mps2; });
     real("tracking.yaw_accel_dps2", "deg/s^2", 0, 10000, "the same for the heading", [](PipelineConfig& c) { return &c.tracking.yaw_accel_dps2; });
     real("tracking.max_icp_sigma_m", "m", 0, 1000, "ICP starts from the prediction while its uncertainty is below this; beyond it the pose is searched for", [](PipelineConfig& c) { return &c.tracking.max_icp_sigma_m; });
+    real("tracking.velocity_window_s", "s", 0, 60, "a gap of more than two sweeps is bridged with the mean velocity over this much of the last sweeps", [](PipelineConfig& c) { return &c.tracking.velocity_window_s; });
     real("tracking.turn_hold_s", "s", 0, 3600, "over a longer gap the heading turns on no further than over this", [](PipelineConfig& c) { return &c.tracking.turn_hold_s; });
     real("tracking.max_error_ratio", "", 1, 1000, "a registration whose mean residual is over this many times the recent ones' is not taken", [](PipelineConfig& c) { return &c.tracking.max_error_ratio; });
     real("tracking.min_error_gate_m", "m", 0, 100, "the residual gate is at least this", [](PipelineConfig& c) { return &c.tracking.min_error_gate_m; });

@@ -196,13 +196,25 @@ Odometry::Prediction Odometry::predict(const drivers::Sweep& sweep, FeatureSet& 
   // jitter of a firing or two, 0.05-0.1 %) keeps the motion as it is: the difference is below
   // what ICP resolves, and the clean path's trajectory stays the same bits.
   if (count_ > 0 && velocity_ns_ > 0 && std::abs(static_cast<double>(interval - velocity_ns_)) > 0.01 * static_cast<double>(velocity_ns_)) {
-    pred.motion = scale_motion(velocity_, static_cast<double>(interval) / static_cast<double>(velocity_ns_));
+    // Over more than two sweeps, the mean velocity of the last registered ones: one sweep's
+    // error, scaled by a long gap, grows with it (a sweep 0.25 m off before 10 s of silence on
+    // the demo drive left the prediction 30 m off, beyond the search).
+    Vector6d velocity = twist(velocity_);
+    auto per_ns = static_cast<double>(velocity_ns_);
+    if (interval > 2 * velocity_ns_ && recent_motions_.size() > 1) {
+      velocity.setZero();
+      per_ns = 0.0;
+      for (const auto& [m, ns] : recent_motions_) {
+        velocity += m;
+        per_ns += static_cast<double>(ns);
+      }
+    }
+    const auto scaled = [&](double ns) { return from_twist(velocity * (ns / per_ns)); };
+    pred.motion = scaled(static_cast<double>(interval));
     // Over a gap longer than can be bridged the heading turns no further than over the bridge:
     // a car's turn does not last (its yaw rate held for 10 s turned the demo drive 35 degrees off).
     const double bridge_ns = tc.turn_hold_s * 1e9;
-    if (static_cast<double>(interval - velocity_ns_) > bridge_ns) {
-      pred.motion.linear() = scale_motion(velocity_, (bridge_ns + static_cast<double>(velocity_ns_)) / static_cast<double>(velocity_ns_)).linear();
-    }
+    if (static_cast<double>(interval - velocity_ns_) > bridge_ns) pred.motion.linear() = scaled(bridge_ns + static_cast<double>(velocity_ns_)).linear();
   } else {
     pred.motion = velocity_;
   }
@@ -376,15 +388,43 @@ void Odometry::register_sweep(const Source& src, const std::shared_ptr<MapSnapsh
     }
   }
   const bool redeskew = config_.deskew == Deskew::continuous;
-  auto icp_from = [&](const Pose& start, double sigma, bool deskewed_at_start) {
-    const IcpDeskew continuous{src.times, pose_, deskewed_at_start ? &src.deskewed : nullptr};
-    return register_to_map(redeskew ? src.raw : src.deskewed, *snap, start, config_.mapping, redeskew ? &continuous : nullptr,
-                           sigma);
+  // The sweep's motion may differ from constant velocity by what acceleration changes over the
+  // interval since the last sweep (a T^2: braking at accel_mps2 over the last and this one).
+  const double interval_s = count_ > 0 ? static_cast<double>(res.stamp_ns - last_end_ns_) * 1e-9 : 0.0;
+  const TrackingConfig& tc = config_.tracking;
+  // The sweep starts at the last pose, within its error; while lost that pose is dead-reckoned,
+  // so the start is as uncertain. Its motion is `velocity` (the last one), within what
+  // acceleration changes. Without a velocity (the first registration) the points are deskewed
+  // with the prediction's (standing still) and the start moves with the end; that pose gives
+  // the velocity, and ICP runs again with it. (Estimating the start and a free motion from one
+  // sweep, the static VeloView capture ran away: 0.16 m and 56 degrees per sweep. Held at the
+  // standing start's motion, a car pulling away at 15 m/s stayed at 4 m/s.)
+  const MappingConfig& mc = config_.mapping;
+  auto icp_from = [&](const Pose& start, double sigma, bool deskewed_at_start, const Pose* velocity) {
+    const bool loose_start = lost_ || !velocity;
+    const IcpDeskew continuous{src.times,
+                               pose_,
+                               deskewed_at_start ? &src.deskewed : nullptr,
+                               velocity ? velocity : &pred.motion,
+                               std::max(1e-3, tc.accel_mps2 * interval_s * interval_s),
+                               std::max(0.01, tc.yaw_accel_dps2 * interval_s * interval_s),
+                               loose_start ? std::max(mc.continuity_sigma_m, sigma) : mc.continuity_sigma_m,
+                               loose_start ? std::max(mc.continuity_sigma_deg, pred.sigma_yaw_deg) : mc.continuity_sigma_deg};
+    IcpResult r = register_to_map(redeskew ? src.raw : src.deskewed, *snap, start, config_.mapping, redeskew ? &continuous : nullptr, sigma);
+    if (redeskew && !velocity && r.pose.matrix().allFinite()) {
+      const Pose found = pose_.inverse() * r.pose;
+      const IcpDeskew with_velocity{src.times, pose_, nullptr, &found, continuous.motion_sigma_m, continuous.motion_sigma_deg,
+                                    lost_ ? continuous.start_sigma_m : mc.continuity_sigma_m,
+                                    lost_ ? continuous.start_sigma_deg : mc.continuity_sigma_deg};
+      r = register_to_map(src.raw, *snap, r.pose, config_.mapping, &with_velocity, sigma);
+    }
+    return r;
   };
+  const Pose* velocity = registrations_ > 0 ? &pred.motion : nullptr;
   // After a gap or a search ICP ran with a widened reach, whose residuals are not comparable with
   // the recent ones: it settles again at the usual reach before the residual gate.
   const double usual_sigma = std::sqrt(prediction_dev2_);
-  auto settled = [&](const IcpResult& wide) { return icp_from(wide.pose, usual_sigma, false); };
+  auto settled = [&](const IcpResult& wide) { return icp_from(wide.pose, usual_sigma, false, velocity); };
   // (Not when only the recent errors widened the reach, a swerve with no gap: settling those
   // moved urban-loop from 0.114 to 0.135 m. Their residuals may exceed the gate's, which then
   // refuses them and searches: the safe side.)
@@ -394,7 +434,7 @@ void Odometry::register_sweep(const Source& src, const std::shared_ptr<MapSnapsh
   const bool long_gap = count_ > 0 && pred.unseen_s > 0.0 && pred.sigma_icp_m > config_.tracking.max_icp_sigma_m;
   res.refused = Refusal::basin;
   if (!long_gap) {
-    res.icp = icp_from(from.pose, from.sigma_icp_m, res.searched == 0);
+    res.icp = icp_from(from.pose, from.sigma_icp_m, res.searched == 0, velocity);
     if (unusual && res.icp.pose.matrix().allFinite()) res.icp = settled(res.icp);
     res.refused = refusal(res.icp, from, src.deskewed.size());
   }
@@ -420,7 +460,6 @@ void Odometry::register_sweep(const Source& src, const std::shared_ptr<MapSnapsh
     // than a search reaches: no search finds it any more (the dead reckoning drifts on: 44 m
     // after 30 s of silence on the demo drive). A new map continues from here, as it started;
     // a stored map (continued or localised in) is not written with an offset: it stays lost.
-    const TrackingConfig& tc = config_.tracking;
     const bool beyond_reach = 3.0 * pred.sigma_m > tc.max_search_radius_m;
     const bool long_lost = static_cast<double>(res.stamp_ns - good_end_ns_) >= tc.restart_after_s * 1e9;
     if (res.track == Track::lost && lost_ && res.searched > 0 && beyond_reach && long_lost && config_.mapping.update_map && !seeded_) {
@@ -448,11 +487,38 @@ void Odometry::register_sweep(const Source& src, const std::shared_ptr<MapSnapsh
 /// sweep adds nothing to the map.
 void Odometry::update(Deskewed d, SweepResult& res) {
   const Pose m = res.motion;
-  // Continuous deskew: the points again with the motion ICP found (the map gets them as measured).
-  if (config_.deskew == Deskew::continuous) deskew(d.raw, d.times, {SweepMotion(m)}, {}, d.points);
+  // Continuous deskew: the points again with the motion ICP estimated (the map gets them as
+  // ICP registered them).
+  if (config_.deskew == Deskew::continuous) deskew(d.raw, d.times, {SweepMotion(res.registered ? res.icp.motion : m)}, {}, d.points);
   const std::int64_t interval = res.stamp_ns - last_end_ns_;
   velocity_ = m.matrix().allFinite() ? normalised(m) : Pose::Identity();
   velocity_ns_ = count_ > 0 ? interval : 0;
+  const bool degenerate = res.registered && res.icp.degenerate > 0;
+  if (degenerate && recent_motions_.size() > 1) {
+    // Directions the points do not constrain kept the prediction: they hold the velocity they
+    // had when the scene lost them (a tunnel's axis), so that velocity is the mean of the last
+    // constrained sweeps, not the last one's with its error. The simulated tunnel, seeds 1-3:
+    // ATE 2.2 / 1.2 / 0.57 m with the last sweep's, 0.39 / 0.24 / 0.29 m with the mean over 1 s
+    // (0.55 / 1.13 / 0.54 m before ICP estimated the sweep's start).
+    Vector6d sum = Vector6d::Zero();
+    double ns = 0.0;
+    for (const auto& [v, dt] : recent_motions_) {
+      sum += v;
+      ns += static_cast<double>(dt);
+    }
+    velocity_ = from_twist(sum * (static_cast<double>(interval) / ns));
+  }
+  if (res.registered && !lost_ && count_ > 0 && !degenerate) {
+    recent_motions_.emplace_back(twist(velocity_), interval);
+    std::int64_t span_ns = 0;
+    for (const auto& r : recent_motions_) span_ns += r.second;
+    while (recent_motions_.size() > 1 && static_cast<double>(span_ns - recent_motions_.front().second) >= config_.tracking.velocity_window_s * 1e9) {
+      span_ns -= recent_motions_.front().second;
+      recent_motions_.pop_front();
+    }
+  } else if (!res.registered) {
+    recent_motions_.clear();
+  }
   pose_ = normalised(res.pose);
   last_end_ns_ = res.stamp_ns;
   lost_ = res.track == Track::lost;

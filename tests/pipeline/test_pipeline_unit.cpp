@@ -94,88 +94,112 @@ TEST_CASE("ICP converges from a 1 m and 5 degree offset", "[pipeline][icp]") {
   CHECK(r.iterations <= cfg.max_iterations);
 }
 
-TEST_CASE("ICP with deskew: from 3 degrees off the coarse stage deskews again first, from 5 mm off its points keep their neighbourhoods", "[pipeline][icp][deskew]") {
-  std::mt19937 rng(3);
-  pl::TiledMap map(0.1);
-  map.insert(room(0.1, rng, 0.005));
-  const auto snap = map.snapshot(Vector3d::Zero(), 100);
-  // The sensor turns 3 degrees and moves 0.8 m during the sweep; each point is measured at its
-  // own time s in [0, 1], in the sensor frame of that time.
-  const pl::Pose start = make_pose(-20, {0.3, -0.5, 1.5});
-  pl::Pose motion = pl::Pose::Identity();
-  motion.linear() = Eigen::AngleAxisd(3.0 * M_PI / 180, Vector3d::UnitZ()).toRotationMatrix();
-  motion.translation() = Vector3d(0.8, 0.05, 0.0);
-  const Vector3d w = pl::log_so3(motion.linear());
-  std::uniform_real_distribution<double> u(0.0, 1.0);
+namespace {
+
+/// A sweep of the room measured while the sensor moves by `motion` from `start`: each point at
+/// its own sweep fraction (the azimuth it is seen at, as a spinning sensor measures, or at
+/// random), in the sensor frame of that time.
+struct MovingSweep {
   std::vector<Vector3f> measured;
   std::vector<float> times;
+};
+MovingSweep moving_sweep(std::mt19937& rng, const pl::Pose& start, const pl::Pose& motion, bool by_azimuth) {
+  const Vector3d w = pl::log_so3(motion.linear());
+  std::uniform_real_distribution<double> u(0.0, 1.0);
+  MovingSweep out;
   for (const auto& p : room(0.25, rng, 0.005)) {
-    const double s = u(rng);
+    const Vector3d in_start = start.inverse() * p.cast<double>();
+    const double s = by_azimuth ? (std::atan2(in_start.y(), in_start.x()) + M_PI) / (2.0 * M_PI) : u(rng);
     pl::Pose at = pl::Pose::Identity();
     at.linear() = pl::exp_so3(s * w);
     at.translation() = s * motion.translation();
     const Vector3d q = (start * at).inverse() * p.cast<double>();
     if (q.norm() > 25.0) continue;
-    measured.push_back(q.cast<float>());
-    times.push_back(static_cast<float>(s));
+    out.measured.push_back(q.cast<float>());
+    out.times.push_back(static_cast<float>(s));
   }
-  const std::size_t n = measured.size();
-  const pl::Pose truth = start * motion;
-  // Constant velocity from a sweep that drove straight: the translation right, no turn.
-  pl::Pose prediction = start;
-  prediction.translation() = truth.translation();
-  const pl::IcpDeskew deskew{times, start};
-  const auto error_deg = [&](const pl::IcpResult& r) { return Eigen::AngleAxisd(r.pose.linear().transpose() * truth.linear()).angle() * 180 / M_PI; };
+  return out;
+}
 
-  // Each deskew pass halves the error of the one before: with enough of them ICP gets there.
-  pl::MappingConfig many;
-  many.deskew_passes = 8;
-  many.max_iterations = 60;
-  const auto exact = pl::register_to_map(measured, *snap, prediction, many, &deskew);
-  INFO("8 passes: " << error_deg(exact) << " deg, " << (exact.pose.translation() - truth.translation()).norm() << " m");
-  CHECK(exact.converged);
-  CHECK(error_deg(exact) < 0.05);
-  CHECK((exact.pose.translation() - truth.translation()).norm() < 0.005);
+}  // namespace
 
-  // With the default two, the full search comes once the coarse stage has settled on the
-  // points deskewed again: one full search, not a full search that the next deskew undoes.
+TEST_CASE("ICP with deskew estimates the sweep's motion: 3 degrees of turn the prediction missed, a static sensor after an error", "[pipeline][icp][deskew]") {
+  std::mt19937 rng(3);
+  pl::TiledMap map(0.1);
+  map.insert(room(0.1, rng, 0.005));
+  const auto snap = map.snapshot(Vector3d::Zero(), 100);
+  const auto angle_deg = [](const pl::Pose& a, const pl::Pose& b) { return Eigen::AngleAxisd(a.linear().transpose() * b.linear()).angle() * 180 / M_PI; };
   const pl::MappingConfig cfg;
-  const auto r = pl::register_to_map(measured, *snap, prediction, cfg, &deskew);
-  const std::size_t coarse = (n + cfg.coarse_stride - 1) / cfg.coarse_stride;
-  INFO("points " << n << " iterations " << r.iterations << " associations " << r.associations << " searched " << r.searched_points
-                 << " error " << error_deg(r) << " deg");
-  CHECK(r.converged);
-  CHECK(error_deg(r) < 1.0);
-  CHECK(r.searched_points <= n + (r.associations - 1) * coarse);
 
-  // Given the points already deskewed at the prediction (as Odometry does), ICP starts from
-  // them and ends where it ends without: the same pose, bit for bit. Points deskewed with
-  // another motion are taken as given, so the result moves.
-  const pl::SweepMotion to_prediction(start.inverse() * prediction);
-  std::vector<Vector3f> at_prediction(n), wrong(n);
-  for (std::size_t i = 0; i < n; ++i) {
-    at_prediction[i] = to_prediction.to_end(times[i], measured[i].cast<double>()).cast<float>();
-    wrong[i] = measured[i];  // not deskewed at all
+  SECTION("the sensor turns 3 degrees and moves 0.8 m; constant velocity drove straight") {
+    const pl::Pose start = make_pose(-20, {0.3, -0.5, 1.5});
+    pl::Pose motion = pl::Pose::Identity();
+    motion.linear() = Eigen::AngleAxisd(3.0 * M_PI / 180, Vector3d::UnitZ()).toRotationMatrix();
+    motion.translation() = Vector3d(0.8, 0.05, 0.0);
+    const auto [measured, times] = moving_sweep(rng, start, motion, true);
+    const std::size_t n = measured.size();
+    const pl::Pose truth = start * motion;
+    pl::Pose prediction = start;
+    prediction.translation() = truth.translation();
+    const pl::IcpDeskew deskew{times, start};
+    const auto r = pl::register_to_map(measured, *snap, prediction, cfg, &deskew);
+    INFO("points " << n << " iterations " << r.iterations << " associations " << r.associations << " error " << angle_deg(r.pose, truth)
+                   << " deg, " << (r.pose.translation() - truth.translation()).norm() << " m; motion off by " << angle_deg(r.motion, motion)
+                   << " deg");
+    CHECK(r.converged);
+    CHECK(angle_deg(r.pose, truth) < 0.05);
+    CHECK((r.pose.translation() - truth.translation()).norm() < 0.005);
+    // The motion the points were deskewed with: the turn, found from the points.
+    CHECK(angle_deg(r.motion, motion) < 0.1);
+    CHECK((r.motion.translation() - motion.translation()).norm() < 0.01);
+
+    // Given the points already deskewed at the prediction (as Odometry does), ICP starts from
+    // them and ends where it ends without: the same pose, bit for bit. Points deskewed with
+    // another motion are taken as given, so the result moves.
+    const pl::SweepMotion to_prediction(start.inverse() * prediction);
+    std::vector<Vector3f> at_prediction(n), wrong(n);
+    for (std::size_t i = 0; i < n; ++i) {
+      at_prediction[i] = to_prediction.to_end(times[i], measured[i].cast<double>()).cast<float>();
+      wrong[i] = measured[i];  // not deskewed at all
+    }
+    const pl::IcpDeskew given{times, start, &at_prediction};
+    const auto g = pl::register_to_map(measured, *snap, prediction, cfg, &given);
+    CHECK(g.pose.matrix() == r.pose.matrix());
+    CHECK(g.searched_points == r.searched_points);
+    const pl::IcpDeskew given_wrong{times, start, &wrong};
+    CHECK(pl::register_to_map(measured, *snap, prediction, cfg, &given_wrong).pose.matrix() != r.pose.matrix());
+
+    // From a prediction 5 mm off, the coarse stage settles next to it: its points keep their
+    // neighbourhoods at the switch, and only the other three quarters are searched.
+    pl::Pose close = truth;
+    close.translation() += Vector3d(0.004, -0.003, 0.0);
+    const pl::Pose close_motion = start.inverse() * close;
+    const pl::IcpDeskew exact{times, start, nullptr, &close_motion};
+    const auto c = pl::register_to_map(measured, *snap, close, cfg, &exact);
+    INFO("from 5 mm: iterations " << c.iterations << " associations " << c.associations << " searched " << c.searched_points);
+    CHECK(c.converged);
+    CHECK(c.associations == 2);
+    CHECK(c.searched_points == n);  // a quarter, then the other three quarters
+    CHECK(angle_deg(c.pose, truth) < 0.01);
+    CHECK((c.pose.translation() - truth.translation()).norm() < 0.003);
   }
-  const pl::IcpDeskew given{times, start, &at_prediction};
-  const auto g = pl::register_to_map(measured, *snap, prediction, cfg, &given);
-  CHECK(g.pose.matrix() == r.pose.matrix());
-  CHECK(g.searched_points == r.searched_points);
-  const pl::IcpDeskew given_wrong{times, start, &wrong};
-  CHECK(pl::register_to_map(measured, *snap, prediction, cfg, &given_wrong).pose.matrix() != r.pose.matrix());
 
-  // From a prediction 5 mm off, the coarse stage settles next to it: its points keep their
-  // neighbourhoods at the switch, and only the other three quarters are searched.
-  pl::Pose close = truth;
-  close.translation() += Vector3d(0.004, -0.003, 0.0);
-  const pl::IcpDeskew exact_deskew{times, start};
-  const auto c = pl::register_to_map(measured, *snap, close, cfg, &exact_deskew);
-  INFO("from 5 mm: iterations " << c.iterations << " associations " << c.associations << " searched " << c.searched_points);
-  CHECK(c.converged);
-  CHECK(c.associations == 2);
-  CHECK(c.searched_points == n);  // a quarter, then the other three quarters
-  CHECK(error_deg(c) < 0.01);
-  CHECK((c.pose.translation() - truth.translation()).norm() < 0.003);
+  SECTION("a static sensor whose last pose is 0.2 degrees and 5 mm off") {
+    // Deskewing with the motion from that pose to the estimate (the motion tied to the last
+    // pose) has its fixed point at the opposite error: a static sensor's noise alternated and
+    // grew. With the sweep's start estimated, the points say it stands still.
+    const pl::Pose truth = make_pose(10, {0.2, 0.1, 1.5});
+    const auto [measured, times] = moving_sweep(rng, truth, pl::Pose::Identity(), true);
+    const pl::Pose last = make_pose(10.2, {0.205, 0.1, 1.5});
+    const pl::Pose still = pl::Pose::Identity();
+    const pl::IcpDeskew deskew{times, last, nullptr, &still, 0.0075, 0.05};
+    const auto r = pl::register_to_map(measured, *snap, last, cfg, &deskew);
+    INFO("error " << angle_deg(r.pose, truth) << " deg, " << (r.pose.translation() - truth.translation()).norm() << " m; motion "
+                  << Eigen::AngleAxisd(r.motion.linear()).angle() * 180 / M_PI << " deg, " << r.motion.translation().norm() << " m");
+    CHECK(r.converged);
+    CHECK(angle_deg(r.pose, truth) < 0.02);
+    CHECK((r.pose.translation() - truth.translation()).norm() < 0.002);
+  }
 }
 
 TEST_CASE("the pose search finds the sensor 3.6 m and 40 degrees from the guess", "[pipeline][icp][search]") {

@@ -58,7 +58,10 @@ struct MappingConfig {
   /// 2026-12-14: the same accuracy, and the slowest sweeps searched 7-10 times; BENCHMARK.md)
   double reassociate_m = 0.15;
   double reassociate_deg = 0.75;         ///< ... or turned this much since the last search
-  std::size_t deskew_passes = 2;         ///< continuous deskew: times the points are deskewed (prediction, then each settled estimate)
+  /// Continuous deskew: how far the sweep's start may be from the last pose (that pose's error);
+  /// the sweep's motion is estimated with its pose, held by this and the constant velocity.
+  double continuity_sigma_m = 0.002;
+  double continuity_sigma_deg = 0.01;
   /// Until ICP first settles, only every n-th point is searched and used (1: all). 4 since
   /// 2026-12-14: map searches per sweep on the demo drive -37 % at the median, -30 % at p99,
   /// the same accuracy (demo 0.0326 -> 0.0329 m, urban-loop 0.125 -> 0.113 m, KITTI within 1 mm).
@@ -94,6 +97,9 @@ struct TrackingConfig {
   /// ICP starts from the prediction while its uncertainty is below this (ICP's basin is about
   /// 2 m and 10 degrees wide); beyond it (after a gap of about half a second) the pose is searched for.
   double max_icp_sigma_m = 1.0;
+  /// A gap of more than two sweeps is bridged with the mean velocity over this much of the last
+  /// registered sweeps (one sweep's error would grow with the gap).
+  double velocity_window_s = 1.0;
   double turn_hold_s = 1.5;              ///< over a longer gap the heading turns on no further than over this
   /// A registration whose mean residual is over this many times the recent ones' (and over
   /// min_error_gate_m) is not taken: 3.0 on the demo drive and 5.8 on urban-loop are the

@@ -4,6 +4,7 @@
 /// transform integration, map update.
 #include <cstdint>
 #include <functional>
+#include <deque>
 #include <memory>
 #include <optional>
 
@@ -122,6 +123,9 @@ class Odometry {
   Pose pose_ = Pose::Identity();         ///< T_world_sensor at the last sweep's end (last_end_ns_)
   Pose velocity_ = Pose::Identity();     ///< the last motion, over velocity_ns_: the constant-velocity prediction
   std::int64_t last_end_ns_ = 0, velocity_ns_ = 0;
+  /// The motions (twists) of the last sweeps registered one after the other, within
+  /// tracking.velocity_window_s, with their intervals: the velocity a long gap is bridged with.
+  std::deque<std::pair<Vector6d, std::int64_t>> recent_motions_;
   std::int64_t good_end_ns_ = 0;         ///< the end of the last sweep whose registration was taken
   std::int64_t last_search_ns_ = 0;      ///< the last sweep that searched for the track
   std::uint64_t count_ = 0;

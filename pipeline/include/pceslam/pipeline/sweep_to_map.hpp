@@ -23,6 +23,9 @@ struct IcpResult {
   /// The last normal matrix J^T W J (rotation about the sensor, then translation; world axes):
   /// the pose's covariance is about sigma^2 times its inverse.
   Matrix6d information = Matrix6d::Zero();
+  /// With deskew: the sweep's motion (T_start_end) estimated with the pose, that the points are
+  /// deskewed with; else the identity.
+  Pose motion = Pose::Identity();
   bool converged = false;
   std::size_t associations = 0;   ///< how many times the map neighbourhoods were searched
   std::size_t searched_points = 0;  ///< map searches made, over all associations (the main cost)
@@ -34,14 +37,23 @@ struct IcpResult {
 }
 
 /// Continuous-time deskew inside ICP: the points were measured at sweep fractions `times`, and
-/// at every association they are put in the end frame with the motion from `start` (T_world at
-/// the sweep's start) to the current estimate.
+/// are put in the end frame with the sweep's motion, estimated with the pose from two priors: it
+/// starts at `start` (T_world at the sweep's start: the last pose, MappingConfig's
+/// continuity_sigma), and it is the motion from `start` to the prediction (constant velocity)
+/// within motion_sigma (what acceleration can change over the sweep).
 struct IcpDeskew {
   const std::vector<float>& times;
   Pose start;
   /// The points already deskewed with the motion from `start` to the prediction (optional):
   /// the first association uses them instead of deskewing again.
   const std::vector<Eigen::Vector3f>* at_prediction = nullptr;
+  /// The constant-velocity motion (T_start_end); nullptr: the motion from `start` to the prediction.
+  const Pose* velocity = nullptr;
+  double motion_sigma_m = 0.03;
+  double motion_sigma_deg = 0.2;
+  /// How far the sweep's start may be from `start` (0: MappingConfig's continuity_sigma).
+  double start_sigma_m = 0.0;
+  double start_sigma_deg = 0.0;
 };
 
 /// Sweep-to-map point-to-plane ICP: `points` (in the sweep's end frame, or as measured with
