@@ -159,10 +159,13 @@ IcpResult register_to_map(const std::vector<Eigen::Vector3f>& points, const MapS
   std::vector<Eigen::Vector3f> pts = given ? *deskew->at_prediction : points;
   Pose deskewed_at = start.inverse() * prediction;  // the motion `pts` are deskewed with
   if (deskew && !given) pceslam::pipeline::deskew(points, deskew->times, {SweepMotion(deskewed_at)}, {}, pts);
+  // Again only once the motion has changed by more than moves a point 1 mm (at 50 m): the
+  // last steps change it by less, and a deskew of every point at every step cost 1 ms a sweep.
   const auto redeskew = [&] {
     if (!deskew) return;
     const Pose m = start.inverse() * out.pose;
-    if (m.matrix() == deskewed_at.matrix()) return;
+    const Pose change = deskewed_at.inverse() * m;
+    if (change.translation().norm() < 1e-3 && Eigen::AngleAxisd(change.linear()).angle() < 2e-5) return;
     pceslam::pipeline::deskew(points, deskew->times, {SweepMotion(m)}, {}, pts);
     deskewed_at = m;
   };

@@ -1,5 +1,6 @@
 #pragma once
 /// Rigid motions: small-angle updates, interpolation along a motion, and a KD-tree over points.
+#include <cmath>
 #include <cstdint>
 #include <memory>
 #include <limits>
@@ -28,13 +29,31 @@ using Vector6d = Eigen::Matrix<double, 6, 1>;  ///< a twist: rotation vector, th
 /// logarithm taken once): to_end() puts a point measured at fraction s into the end frame.
 class SweepMotion {
  public:
-  explicit SweepMotion(const Pose& m) : w_(log_so3(m.linear())), t_(m.translation()), inv_(m.inverse()) {}
+  explicit SweepMotion(const Pose& m) : t_(m.translation()), inv_(m.inverse()) {
+    const Eigen::Vector3d w = log_so3(m.linear());
+    angle_ = w.norm();
+    axis_ = angle_ > 1e-12 ? Eigen::Vector3d(w / angle_) : Eigen::Vector3d::UnitZ();
+  }
+  /// Rodrigues' formula on the point; the sine and cosine of the sweep's small angles by their
+  /// series (to 1e-9 below 0.5 rad): the deskew inside ICP runs over every point at every step.
   [[nodiscard]] Eigen::Vector3d to_end(double s, const Eigen::Vector3d& p) const {
-    return inv_ * (exp_so3(s * w_) * p + s * t_);
+    const double a = s * angle_;
+    double sn = 0.0, cs = 1.0;
+    if (angle_ < 0.5) {
+      const double a2 = a * a;
+      sn = a * (1.0 - a2 / 6.0 * (1.0 - a2 / 20.0 * (1.0 - a2 / 42.0)));
+      cs = 1.0 - a2 / 2.0 * (1.0 - a2 / 12.0 * (1.0 - a2 / 30.0 * (1.0 - a2 / 56.0)));
+    } else {
+      sn = std::sin(a);
+      cs = std::cos(a);
+    }
+    const Eigen::Vector3d rotated = p * cs + axis_.cross(p) * sn + axis_ * (axis_.dot(p) * (1.0 - cs));
+    return inv_ * (rotated + s * t_);
   }
 
  private:
-  Eigen::Vector3d w_, t_;
+  Eigen::Vector3d axis_, t_;
+  double angle_ = 0.0;
   Pose inv_;
 };
 
