@@ -29,6 +29,20 @@ Pose apply_left(const Eigen::Matrix<double, 6, 1>& delta, const Pose& t) {
   return d * t;
 }
 
+Vector6d twist(const Pose& m) {
+  Vector6d x;
+  x.head<3>() = log_so3(m.linear());
+  x.tail<3>() = m.translation();
+  return x;
+}
+
+Pose from_twist(const Vector6d& x) {
+  Pose m = Pose::Identity();
+  m.linear() = exp_so3(x.head<3>());
+  m.translation() = x.tail<3>();
+  return m;
+}
+
 Pose scale_motion(const Pose& m, double s) {
   Pose out = Pose::Identity();
   out.linear() = exp_so3(s * log_so3(m.linear()));

@@ -8,6 +8,7 @@
 #include <chrono>
 #include <cmath>
 #include <stdexcept>
+#include <tuple>
 
 namespace pceslam::pipeline {
 namespace {
@@ -36,20 +37,6 @@ constexpr double kLeverM = 20.0;
 constexpr std::size_t kMinMapPoints = 50;
 /// A ring batch with fewer sweep-to-sweep pairs than this says nothing (6 unknowns, noisy pairs).
 constexpr std::size_t kMinBatchPairs = 12;
-
-Vector6d twist(const Pose& m) {
-  Vector6d x;
-  x.head<3>() = log_so3(m.linear());
-  x.tail<3>() = m.translation();
-  return x;
-}
-
-Pose from_twist(const Vector6d& x) {
-  Pose m = Pose::Identity();
-  m.linear() = exp_so3(x.head<3>());
-  m.translation() = x.tail<3>();
-  return m;
-}
 
 /// Re-orthonormalises the rotation (products of many poses drift from SO(3)).
 Pose normalised(const Pose& p) {
@@ -201,14 +188,7 @@ Odometry::Prediction Odometry::predict(const drivers::Sweep& sweep, FeatureSet& 
     // the demo drive left the prediction 30 m off, beyond the search).
     Vector6d velocity = twist(velocity_);
     auto per_ns = static_cast<double>(velocity_ns_);
-    if (interval > 2 * velocity_ns_ && recent_motions_.size() > 1) {
-      velocity.setZero();
-      per_ns = 0.0;
-      for (const auto& [m, ns] : recent_motions_) {
-        velocity += m;
-        per_ns += static_cast<double>(ns);
-      }
-    }
+    if (interval > 2 * velocity_ns_ && recent_motions_.size() > 1) std::tie(velocity, per_ns) = recent_motion();
     const auto scaled = [&](double ns) { return from_twist(velocity * (ns / per_ns)); };
     pred.motion = scaled(static_cast<double>(interval));
     // Over a gap longer than can be bridged the heading turns no further than over the bridge:
@@ -482,6 +462,17 @@ void Odometry::register_sweep(const Source& src, const std::shared_ptr<MapSnapsh
   ++segment_registrations_;
 }
 
+/// The summed motions of the recent registered sweeps and the time they span (ns).
+std::pair<Vector6d, double> Odometry::recent_motion() const {
+  Vector6d sum = Vector6d::Zero();
+  double ns = 0.0;
+  for (const auto& [v, dt] : recent_motions_) {
+    sum += v;
+    ns += static_cast<double>(dt);
+  }
+  return {sum, ns};
+}
+
 /// Transform integration and the map update: the map thread inserts the points and prepares the
 /// local map around the next sweep's predicted position while this thread goes on. A lost
 /// sweep adds nothing to the map.
@@ -500,12 +491,7 @@ void Odometry::update(Deskewed d, SweepResult& res) {
     // constrained sweeps, not the last one's with its error. The simulated tunnel, seeds 1-3:
     // ATE 2.2 / 1.2 / 0.57 m with the last sweep's, 0.39 / 0.24 / 0.29 m with the mean over 1 s
     // (0.55 / 1.13 / 0.54 m before ICP estimated the sweep's start).
-    Vector6d sum = Vector6d::Zero();
-    double ns = 0.0;
-    for (const auto& [v, dt] : recent_motions_) {
-      sum += v;
-      ns += static_cast<double>(dt);
-    }
+    const auto [sum, ns] = recent_motion();
     velocity_ = from_twist(sum * (static_cast<double>(interval) / ns));
   }
   if (res.registered && !lost_ && count_ > 0 && !degenerate) {

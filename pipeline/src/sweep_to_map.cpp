@@ -74,13 +74,6 @@ struct Normal {
   }
 };
 
-/// The rotation vector and the translation of a small transform (a prior's residual).
-Vector6d residual(const Pose& d) {
-  Vector6d v;
-  v << log_so3(d.linear()), d.translation();
-  return v;
-}
-
 /// T * exp(step) for a step (rotation, translation) in T's own frame.
 Pose right_step(const Pose& t, const Vector6d& step) {
   Pose out = t;
@@ -280,8 +273,8 @@ IcpResult register_to_map(const std::vector<Eigen::Vector3f>& points, const MapS
       // residual, at least 1.7 cm), the priors by their own standard deviations.
       const double v = 1.0 / ((k_robust / 3.0) * (k_robust / 3.0));
       const Pose m = start.inverse() * pose;
-      const Vector6d rc = residual(deskew->start.inverse() * start);  // continuity: d/db = I
-      const Vector6d rv = residual(velocity.inverse() * m);           // constant velocity: d/de = I
+      const Vector6d rc = twist(deskew->start.inverse() * start);  // continuity: d/db = I
+      const Vector6d rv = twist(velocity.inverse() * m);           // constant velocity: d/de = I
       const Matrix6d vb = -adjoint(m.inverse());                      // ... d/db = -Ad(m^-1)
       Eigen::Matrix<double, 12, 12> h;
       const Matrix6d eb = v * sum.eb + steady * vb;

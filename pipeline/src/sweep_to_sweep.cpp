@@ -48,9 +48,7 @@ SweepModel make_sweep_model(const std::vector<Eigen::Vector3f>& edges, const std
 MotionEstimate estimate_sweep_motion(const std::vector<FeaturePoint>& edges, const std::vector<FeaturePoint>& planes,
                                      const SweepModel& model, const Pose& initial, const SweepToSweepConfig& cfg) {
   MotionEstimate out;
-  Vector6d xi;
-  xi.head<3>() = log_so3(initial.linear());
-  xi.tail<3>() = initial.translation();
+  Vector6d xi = twist(initial);
   double lambda = cfg.lambda0;
   std::vector<Pair> pairs;
   auto residual = [](const Pair& q, const Vector6d& x) {
@@ -117,13 +115,7 @@ MotionEstimate estimate_sweep_motion(const std::vector<FeaturePoint>& edges, con
       Vector6d delta = a.ldlt().solve(-g);
       out.degenerate = project_degenerate(h, cfg.degeneracy_eigenvalue, delta);
       // The step as a left update of the motion (the Jacobian's convention), back to a twist.
-      Pose mm = Pose::Identity();
-      mm.linear() = exp_so3(xi.head<3>());
-      mm.translation() = xi.tail<3>();
-      mm = apply_left(delta, mm);
-      Vector6d cand;
-      cand.head<3>() = log_so3(mm.linear());
-      cand.tail<3>() = mm.translation();
+      const Vector6d cand = twist(apply_left(delta, from_twist(xi)));
       double new_cost = 0.0;
       for (const auto& q : pairs) {
         const double r = residual(q, cand);
@@ -142,9 +134,7 @@ MotionEstimate estimate_sweep_motion(const std::vector<FeaturePoint>& edges, con
     if (!accepted) break;
     out.rms = std::sqrt(cost / static_cast<double>(pairs.size()));
   }
-  out.motion = Pose::Identity();
-  out.motion.linear() = exp_so3(xi.head<3>());
-  out.motion.translation() = xi.tail<3>();
+  out.motion = from_twist(xi);
   return out;
 }
 

@@ -21,6 +21,10 @@ using Vector6d = Eigen::Matrix<double, 6, 1>;  ///< a twist: rotation vector, th
 [[nodiscard]] Eigen::Vector3d log_so3(const Eigen::Matrix3d& r);
 /// exp of a twist (rotation vector, translation) applied as a left update: [exp(w) | v] * T.
 [[nodiscard]] Pose apply_left(const Eigen::Matrix<double, 6, 1>& delta, const Pose& t);
+/// A motion as the rotation vector and the translation (not SE(3)'s log: the translation as
+/// it is), and back: the parameters LOAM's interpolation and the motion priors use.
+[[nodiscard]] Vector6d twist(const Pose& m);
+[[nodiscard]] Pose from_twist(const Vector6d& x);
 /// The pose a fraction `s` along the motion `m` (rotation vector scaled, translation scaled): the
 /// constant-velocity interpolation LOAM uses for points inside a sweep.
 [[nodiscard]] Pose scale_motion(const Pose& m, double s);

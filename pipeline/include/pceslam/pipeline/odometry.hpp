@@ -6,6 +6,7 @@
 #include <functional>
 #include <deque>
 #include <memory>
+#include <utility>
 #include <optional>
 
 #include "pceslam/drivers/sweep.hpp"
@@ -112,6 +113,7 @@ class Odometry {
   Source source_filter(const Deskewed& d) const;
   void register_sweep(const Source& src, const std::shared_ptr<MapSnapshot>& snap, const Prediction& pred, SweepResult& res);
   void update(Deskewed d, SweepResult& res);
+  std::pair<Vector6d, double> recent_motion() const;
   // Helpers of register_sweep.
   Refusal refusal(const IcpResult& icp, const Prediction& pred, std::size_t points) const;
   PoseSearchResult search_around(const Source& src, const MapSnapshot& snap, const Prediction& pred) const;
