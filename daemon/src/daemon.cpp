@@ -154,6 +154,10 @@ struct Daemon::Impl {
   std::optional<drv::GpsFix> last_fix;
   std::int64_t last_fix_wall_ns = 0;
   std::int64_t first_sweep_ns = 0;  // pipeline thread: the first sweep's start (map.gps_wait_s)
+  // Pipeline thread, until the odometry starts: the fixes of the last seconds, to start from the
+  // one of the sweep's time. A replay's reader runs ahead of the pipeline, so the last fix read
+  // may be seconds newer than the sweep (and how much newer depends on the machine's load).
+  std::deque<drv::GpsFix> start_fixes;
   std::string last_error;
 
   const Clock::time_point started = Clock::now();
@@ -247,10 +251,12 @@ struct Daemon::Impl {
   /// of sweeps (false meanwhile); then any fix is taken (all headings searched), else none.
   bool start_fix_for(const drv::Sweep& s, std::optional<drv::GpsFix>& fix) {
     if (!start_from_gps()) return true;
+    // The last fix at the sweep's end in the sensor's time, within 2 s (fixes come at 1-10 Hz):
+    // what a live sensor would have given, and the same on every replay (the assembler hands it
+    // over before the sweep it precedes).
     std::optional<drv::GpsFix> f;
-    {
-      std::lock_guard lock(mutex);
-      f = last_fix;
+    for (const auto& c : start_fixes) {
+      if (c.stamp_ns <= s.end_ns && s.end_ns - c.stamp_ns <= 2'000'000'000) f = c;
     }
     if (first_sweep_ns == 0) first_sweep_ns = s.start_ns;
     const bool waited = static_cast<double>(s.end_ns - first_sweep_ns) * 1e-9 >= cfg.map.gps_wait_s;
@@ -316,6 +322,10 @@ struct Daemon::Impl {
           geo_fit->add_fix(fix.utc_ns.value_or(fix.stamp_ns), {fix.latitude_deg, fix.longitude_deg, fix.altitude_m.value_or(0.0)},
                            fix.altitude_m.has_value(), fix.speed_mps, fix.course_deg);
         }
+        if (!odometry && start_from_gps()) {
+          start_fixes.push_back(fix);
+          while (start_fixes.size() > 1 && start_fixes.back().stamp_ns - start_fixes.front().stamp_ns > 10'000'000'000) start_fixes.pop_front();
+        }
         std::lock_guard lock(mutex);
         last_fix = fix;
         last_fix_wall_ns = realtime_ns();
@@ -348,6 +358,7 @@ struct Daemon::Impl {
             continue;
           }
           make_odometry(drv::laser_table(s.model).lasers, start_fix, s.end_ns);
+          start_fixes.clear();
           // The first sweep in a stored map may search for itself for seconds.
           if (map->had_map()) pinger = watchdog_pinger();
         }

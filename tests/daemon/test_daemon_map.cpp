@@ -1,6 +1,7 @@
 // pceslamd's tiled map: it survives SIGKILL at any moment, and it is continued after a restart.
 #include <map>
 #include <random>
+#include <cmath>
 #include <regex>
 #include <sstream>
 
@@ -406,5 +407,16 @@ TEST_CASE("pceslamd localises in the map of an earlier pass without changing it"
   const std::string log = text.str();
   INFO(log);
   CHECK(log.find("localising from the GPS fix and course") != std::string::npos);
+  // The fix of the first sweep's time carried to its end, not the last one read: a replay reads
+  // ahead of the pipeline by up to the sweep queue (1.6 s, 9 m here, depending on the load), so
+  // the search must find the vehicle within its radius of the fix of its own time.
+  const std::regex start_re(R"(localising from the GPS fix and course, \(([-0-9.]+), ([-0-9.]+), [-0-9.]+\) m, heading [-0-9.]+ deg, searching ([0-9.]+) m)");
+  const std::regex found_re(R"(found at \(([-0-9.]+), ([-0-9.]+), [-0-9.]+\) m)");
+  std::smatch start_m, found_m;
+  REQUIRE(std::regex_search(log, start_m, start_re));
+  REQUIRE(std::regex_search(log, found_m, found_re));
+  const double from_fix = std::hypot(std::stod(found_m[1]) - std::stod(start_m[1]), std::stod(found_m[2]) - std::stod(start_m[2]));
+  INFO("found " << from_fix << " m from where the fix put the first sweep");
+  CHECK(from_fix < std::stod(start_m[3]));
   check_localised(ev::read_trajectory(dir / "pass2-gps.tum"));
 }
