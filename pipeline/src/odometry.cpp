@@ -358,13 +358,18 @@ void Odometry::register_sweep(const Source& src, const std::shared_ptr<MapSnapsh
     return;
   }
   Prediction from = pred;
+  // Where the sweep starts: the last pose, or the start search's candidate. It becomes the last
+  // pose only once the registration from it is taken (a refused candidate left as the last pose
+  // made the motion to the dead-reckoned pose the velocity: a localisation started 16 m off ran
+  // away by 480 m in 30 s, turning).
+  Pose sweep_start = pose_;
   if (search_ && registrations_ == 0) {
     // Starting in a stored map from a rough pose: search around it; the sweep starts there too
     // (the first sweep is taken as still: no motion to deskew with).
     const PoseSearchResult found = search_pose(src.deskewed, *snap, pred.pose, *search_, config_.mapping);
     res.searched = found.candidates;
     if (found.best.correspondences >= config_.tracking.min_pairs && found.best.pose.matrix().allFinite()) {
-      from.pose = pose_ = normalised(found.best.pose);
+      from.pose = sweep_start = normalised(found.best.pose);
     }
   }
   const bool redeskew = config_.deskew == Deskew::continuous;
@@ -378,12 +383,15 @@ void Odometry::register_sweep(const Source& src, const std::shared_ptr<MapSnapsh
   // with the prediction's (standing still) and the start moves with the end; that pose gives
   // the velocity, and ICP runs again with it. (Estimating the start and a free motion from one
   // sweep, the static VeloView capture ran away: 0.16 m and 56 degrees per sweep. Held at the
-  // standing start's motion, a car pulling away at 15 m/s stayed at 4 m/s.)
+  // standing start's motion, a car pulling away at 15 m/s stayed at 4 m/s.) Only a last pose
+  // that is known gives that velocity: a searched or dead-reckoned one is off by what ICP
+  // corrects, and the correction is no motion (from 16 m off, it gave 38 m/s).
   const MappingConfig& mc = config_.mapping;
+  const bool start_known = !lost_ && !(seeded_ && registrations_ == 0);
   auto icp_from = [&](const Pose& start, double sigma, bool deskewed_at_start, const Pose* velocity) {
     const bool loose_start = lost_ || !velocity;
     const IcpDeskew continuous{src.times,
-                               pose_,
+                               sweep_start,
                                deskewed_at_start ? &src.deskewed : nullptr,
                                velocity ? velocity : &pred.motion,
                                std::max(1e-3, tc.accel_mps2 * interval_s * interval_s),
@@ -391,11 +399,10 @@ void Odometry::register_sweep(const Source& src, const std::shared_ptr<MapSnapsh
                                loose_start ? std::max(mc.continuity_sigma_m, sigma) : mc.continuity_sigma_m,
                                loose_start ? std::max(mc.continuity_sigma_deg, pred.sigma_yaw_deg) : mc.continuity_sigma_deg};
     IcpResult r = register_to_map(redeskew ? src.raw : src.deskewed, *snap, start, config_.mapping, redeskew ? &continuous : nullptr, sigma);
-    if (redeskew && !velocity && r.pose.matrix().allFinite()) {
-      const Pose found = pose_.inverse() * r.pose;
-      const IcpDeskew with_velocity{src.times, pose_, nullptr, &found, continuous.motion_sigma_m, continuous.motion_sigma_deg,
-                                    lost_ ? continuous.start_sigma_m : mc.continuity_sigma_m,
-                                    lost_ ? continuous.start_sigma_deg : mc.continuity_sigma_deg};
+    if (redeskew && !velocity && start_known && r.pose.matrix().allFinite()) {
+      const Pose found = sweep_start.inverse() * r.pose;
+      const IcpDeskew with_velocity{src.times, sweep_start, nullptr, &found, continuous.motion_sigma_m, continuous.motion_sigma_deg,
+                                    mc.continuity_sigma_m, mc.continuity_sigma_deg};
       r = register_to_map(src.raw, *snap, r.pose, config_.mapping, &with_velocity, sigma);
     }
     return r;
@@ -449,6 +456,13 @@ void Odometry::register_sweep(const Source& src, const std::shared_ptr<MapSnapsh
     return;
   }
   res.registered = true;
+  // A registration from a last pose that was not known (dead-reckoned while lost, or searched
+  // for at the start in a stored map) measures where the sweep is, not how fast it moves: the
+  // start it estimates is free, and a wrong place (a street repeating itself) separates start and
+  // end at will. The velocity stays the one the dead reckoning had; the next registration, from a
+  // known pose, measures it. (The correction taken as velocity, 38 m/s from one found 13 m off,
+  // ran a localisation started 16 m off away by 300 m in 15 s.)
+  pose_ = start_known ? sweep_start : normalised(res.icp.pose * pred.motion.inverse());
   res.pose = res.icp.pose;
   search_.reset();  // the start's search is done
   // The prediction's error per sweep, for the next uncertainty (a gap's error spread over it).

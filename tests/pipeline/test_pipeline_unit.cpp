@@ -3,6 +3,7 @@
 
 #include <algorithm>
 #include <filesystem>
+#include <map>
 #include <memory>
 #include <optional>
 #include <cmath>
@@ -51,14 +52,16 @@ pl::Pose make_pose(double yaw_deg, const Vector3d& t) {
 }
 
 /// A demo drive of `duration` seconds written and decoded: noise-free and without traffic, or as
-/// the scenario has them.
+/// the scenario has them (drawn from `seed`, in the world of `world_seed`, 0: seed's).
 struct SimulatedDrive {
   std::unique_ptr<pceslam::sim::Drive> drive;
   pceslam::test::Decoded decoded;
 };
-SimulatedDrive simulate(const std::string& scratch, double duration, bool clean) {
+SimulatedDrive simulate(const std::string& scratch, double duration, bool clean, std::uint64_t seed = 1, std::uint64_t world_seed = 0) {
   auto c = *pceslam::sim::scenario_defaults("demo");
   c.duration_s = duration;
+  c.seed = seed;
+  c.world_seed = world_seed;
   if (clean) {
     c.world.traffic = 0;
     c.sensor.range_noise_m = 0;
@@ -493,4 +496,89 @@ TEST_CASE("the pipeline follows a simulated drive", "[pipeline][odometry][sim]")
   // Segments of 11-88 m here: a tenth of a degree per segment is already 0.3 deg/100 m, so the
   // issue's 0.3 (for urban-loop's 100-800 m) is checked on the long drive, not here.
   CHECK(m.kitti_rot_deg_per_100m < 1.0);
+}
+
+namespace {
+
+/// A tile store in RAM: what one pass maps, the next localises in.
+struct MemoryTiles final : pl::TileBackend {
+  bool has(pl::TileKey k) override { return tiles.count(k) > 0; }
+  std::optional<pl::Tile> fetch(pl::TileKey k) override {
+    const auto it = tiles.find(k);
+    return it == tiles.end() ? std::nullopt : std::optional<pl::Tile>(*it->second);
+  }
+  void changed(std::vector<std::shared_ptr<const pl::Tile>> changed, std::vector<pl::TileKey> /*evicted*/) override {
+    for (auto& t : changed) tiles[t->key] = std::move(t);
+  }
+  std::map<pl::TileKey, std::shared_ptr<const pl::Tile>> tiles;
+};
+
+}  // namespace
+
+TEST_CASE("localising from a start the search cannot reach: the dead reckoning takes no correction for motion",
+          "[pipeline][odometry][localize]") {
+  // 15 s of the demo drive mapped, then a second pass on the same streets (its own noise and
+  // traffic) localised in from 16 m ahead of the truth with a search of 6.4 m: the truth is out of
+  // reach, so the first registrations are refused or wrong. A refused candidate left as the last
+  // pose, or a relocalisation's jump taken as the sweep's motion, ran the dead reckoning away
+  // (0.5-2.7 km in 30 s in pceslamd, turning).
+  const auto first = simulate("pipeline-localise-1", 15.0, false, 11, 7);
+  const auto second = simulate("pipeline-localise-2", 15.0, false, 12, 7);
+  REQUIRE(first.decoded.sweeps.size() > 100);
+  REQUIRE(second.decoded.sweeps.size() > 100);
+  MemoryTiles tiles;
+  {
+    pl::Odometry mapping(pl::PipelineConfig{}, 16, &tiles);
+    for (const auto& s : first.decoded.sweeps) (void)mapping.process(s);
+    mapping.flush_map();
+  }
+  REQUIRE(tiles.tiles.size() >= 2);
+  pl::PipelineConfig cfg;
+  cfg.mapping.update_map = false;
+  auto localise_from = [&](double x_m) {
+    pl::Odometry odo(cfg, 16, &tiles);
+    pl::Pose start = pl::Pose::Identity();
+    start.translation() = Vector3d(x_m, 0, 0);
+    pl::PoseSearch search;
+    search.radius_m = 6.4;
+    search.yaw_range_deg = 30;
+    odo.start_at(start, search);
+    std::vector<pl::SweepResult> out;
+    for (const auto& s : second.decoded.sweeps) out.push_back(odo.process(s));
+    return out;
+  };
+  // The map's frame is the first pass's first pose; the second pass starts there too.
+  const auto truth = pceslam::eval::read_trajectory(std::filesystem::path(PCESLAM_BINARY_DIR) / "test-scratch" / "pipeline-localise-2" / "groundtruth.tum");
+  const auto origin = pceslam::eval::interpolate(truth, static_cast<double>(second.decoded.sweeps.front().end_ns) * 1e-9);
+  REQUIRE(origin);
+  auto error_m = [&](const pl::SweepResult& r) {
+    const auto t = pceslam::eval::interpolate(truth, static_cast<double>(r.stamp_ns) * 1e-9);
+    return t ? (r.pose.translation() - (origin->inverse() * *t).translation()).norm() : 1e9;
+  };
+  const auto far = localise_from(16.0);
+  double fastest = 0.0, worst = 0.0;
+  std::size_t lost = 0;
+  for (std::size_t i = 1; i < far.size(); ++i) {
+    const double dt = static_cast<double>(far[i].stamp_ns - far[i - 1].stamp_ns) * 1e-9;
+    if (!far[i].registered) fastest = std::max(fastest, far[i].motion.translation().norm() / dt);
+    worst = std::max(worst, error_m(far[i]));
+    lost += far[i].track == pl::Track::lost ? 1U : 0U;
+  }
+  INFO("from 16 m off: " << lost << " sweeps lost, dead-reckoned at up to " << fastest << " m/s, worst " << worst << " m off");
+  // The demo car drives at up to 10 m/s.
+  CHECK(fastest < 12.0);
+  CHECK(worst < 40.0);
+
+  // From 3 m off, within the search: found at once, never lost, each pose within 0.2 m.
+  const auto near = localise_from(3.0);
+  CHECK(near.front().registered);
+  worst = 0.0;
+  lost = 0;
+  for (const auto& r : near) {
+    lost += r.track == pl::Track::lost ? 1U : 0U;
+    worst = std::max(worst, error_m(r));
+  }
+  INFO("from 3 m off: " << lost << " sweeps lost, worst " << worst << " m off");
+  CHECK(lost == 0);
+  CHECK(worst < 0.2);
 }
