@@ -721,9 +721,10 @@ int Daemon::run() {
   std::jthread map_publisher;
   if (d.map_publisher) map_publisher = std::jthread([&d] { d.map_thread(); });
   std::jthread publisher([&d] { d.publisher_thread(); });
-  d.notifier.ready(d.summary());
+  // The line before the notification: whoever waits for READY=1 finds it written.
   log.info("ready ({} source{})", d.cfg.source.type,
            d.cfg.source.type == "pcap" ? ": " + d.cfg.source.pcap.path.string() : std::string());
+  d.notifier.ready(d.summary());
 
   sigset_t set;
   sigemptyset(&set);
