@@ -152,6 +152,16 @@ pipeline:
     restart_after_s: 3
     # while lost, a pose search at most this often (data time), s (real [0, 3600])
     search_interval_s: 1
+  standstill:
+    # a registration that shows no motion from where the sensor came to rest keeps that pose (boolean)
+    enabled: true
+    # chi-square bound (6 degrees of freedom) on the registration's distance from the resting pose (real [0, 1000])
+    max_d2: 16.8
+    # held only where the points would show a motion of this much in every direction, m (real [0, 10])
+    resolution_m: 0.03
+    # ... and a turn of this much, deg (real [0, 180])
+    resolution_deg: 0.5
+  tracking:
     # the pose search's grid is coarsened to stay within this many starts (integer [1, 1000000])
     max_search_candidates: 150
   # pin the pipeline thread to this CPU (0-based); -1: any (integer [-1, 1023])

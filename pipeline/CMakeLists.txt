@@ -12,7 +12,8 @@ add_library(pceslam_pipeline STATIC
   src/odometry.cpp
   src/sweep_to_map.cpp
   src/sweep_to_sweep.cpp
-  src/relocalise.cpp)
+  src/relocalise.cpp
+  src/standstill.cpp)
 add_library(pceslam::pipeline ALIAS pceslam_pipeline)
 target_include_directories(pceslam_pipeline PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_link_libraries(pceslam_pipeline PUBLIC pceslam::drivers Eigen3::Eigen TBB::tbb Threads::Threads)

@@ -386,7 +386,8 @@ struct Daemon::Impl {
           p.flags = (r.converged() ? tr::pose_flags::converged : 0U) | (r.registered && r.icp.degenerate > 0 ? tr::pose_flags::degenerate : 0U) |
                     (r.track == pipeline::Track::lost ? tr::pose_flags::lost : 0U) |
                     (r.track == pipeline::Track::relocalised ? tr::pose_flags::relocalised : 0U) |
-                    (r.track == pipeline::Track::restarted ? tr::pose_flags::restarted : 0U);
+                    (r.track == pipeline::Track::restarted ? tr::pose_flags::restarted : 0U) |
+                    (r.still ? tr::pose_flags::still : 0U);
           poses.push(p);
           latency_ms = live && s.completed_receive_ns > 0 ? static_cast<double>(realtime_ns() - s.completed_receive_ns) * 1e-6
                                                           : std::chrono::duration<double, std::milli>(Clock::now() - t0).count();

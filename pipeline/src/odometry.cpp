@@ -464,6 +464,7 @@ void Odometry::register_sweep(const Source& src, const std::shared_ptr<MapSnapsh
   // ran a localisation started 16 m off away by 300 m in 15 s.)
   pose_ = start_known ? sweep_start : normalised(res.icp.pose * pred.motion.inverse());
   res.pose = res.icp.pose;
+  hold_still(pred, interval_s, res);
   search_.reset();  // the start's search is done
   // The prediction's error per sweep, for the next uncertainty (a gap's error spread over it).
   const double dev = deviation(pred.pose, res.pose) / pred.sweeps_since_good;
@@ -474,6 +475,32 @@ void Odometry::register_sweep(const Source& src, const std::shared_ptr<MapSnapsh
   paired_mean_ = first ? share : 0.9 * paired_mean_ + 0.1 * share;
   ++registrations_;
   ++segment_registrations_;
+}
+
+/// Standstill (a zero-velocity update): while the sweeps' registrations show no motion from the
+/// pose where the sensor came to rest, the pose stays that one. Only from a pose tracked without
+/// a gap, and when the vehicle was slow enough to
+/// stop within the sweep (its last motion within 3 sigma of what acceleration changes over the
+/// interval), and only where the points would show a motion of standstill.resolution_m (and
+/// _deg) in every direction: a degenerate scene (a tunnel's axis) shows no motion while the
+/// vehicle drives.
+void Odometry::hold_still(const Prediction& pred, double interval_s, SweepResult& res) {
+  const TrackingConfig& tc = config_.tracking;
+  const StandstillConfig& sc = config_.standstill;
+  const Vector6d v = twist(pred.motion);
+  const bool slow = v.tail<3>().norm() <= 3.0 * tc.accel_mps2 * interval_s * interval_s &&
+                    v.head<3>().norm() * 180.0 / kPi <= 3.0 * tc.yaw_accel_dps2 * interval_s * interval_s;
+  const StandstillTest t = standstill_test(rest_pose_ ? *rest_pose_ : pose_, res.icp);
+  const double bound = std::sqrt(sc.max_d2);
+  const bool observable = bound * t.worst_sigma_m <= sc.resolution_m && bound * t.worst_sigma_deg <= sc.resolution_deg;
+  res.still_d2 = t.d2;
+  res.still = sc.enabled && res.track == Track::tracking && slow && observable && t.d2 < sc.max_d2;
+  if (!res.still) {
+    rest_pose_.reset();
+    return;
+  }
+  if (!rest_pose_) rest_pose_ = pose_;
+  res.pose = *rest_pose_;
 }
 
 /// The summed motions of the recent registered sweeps and the time they span (ns).
@@ -494,7 +521,7 @@ void Odometry::update(Deskewed d, SweepResult& res) {
   const Pose m = res.motion;
   // Continuous deskew: the points again with the motion ICP estimated (the map gets them as
   // ICP registered them).
-  if (config_.deskew == Deskew::continuous) deskew(d.raw, d.times, {SweepMotion(res.registered ? res.icp.motion : m)}, {}, d.points);
+  if (config_.deskew == Deskew::continuous) deskew(d.raw, d.times, {SweepMotion(res.registered && !res.still ? res.icp.motion : m)}, {}, d.points);
   const std::int64_t interval = res.stamp_ns - last_end_ns_;
   velocity_ = m.matrix().allFinite() ? normalised(m) : Pose::Identity();
   velocity_ns_ = count_ > 0 ? interval : 0;

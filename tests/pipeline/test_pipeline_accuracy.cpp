@@ -1,5 +1,7 @@
 // The pipeline on real data and on the long simulated drive: accuracy against ground truth, and
 // every real capture run through without an exception, a NaN or a jump the vehicle cannot make.
+#include <algorithm>
+#include <vector>
 #include <catch2/catch.hpp>
 
 #include <cmath>
@@ -31,6 +33,7 @@ struct Run {
   std::size_t motion_told_wrong = 0;  ///< sweeps whose motion (velocity) the pose sink got differently from the result
   double distance_m = 0.0;            ///< the motions' lengths summed
   std::size_t sweeps = 0;
+  std::vector<bool> still;            ///< per sweep: held at its resting pose (standstill)
 };
 
 /// The pipeline over `input` (a feed spec) with its default configuration for that input (or
@@ -65,6 +68,7 @@ Run run_pipeline(const std::string& input, const std::function<void(pceslam::dri
       out.worst_turn_deg = std::max(out.worst_turn_deg, Eigen::AngleAxisd(d.linear()).angle() * 180.0 / M_PI / dt);
     }
     out.trajectory.push_back({t, r.pose});
+    out.still.push_back(r.still);
     ++out.sweeps;
     out.lost += r.track == pl::Track::lost ? 1 : 0;
     out.relocalised += r.track == pl::Track::relocalised ? 1 : 0;
@@ -189,6 +193,52 @@ TEST_CASE("every real VLP-16 and HDL-32E capture runs through the pipeline, as f
   }
 }
 
+namespace {
+
+/// The median of `v` (which it sorts).
+double median(std::vector<double> v) {
+  if (v.empty()) return 0.0;
+  std::sort(v.begin(), v.end());
+  return v[v.size() / 2];
+}
+
+}  // namespace
+
+TEST_CASE("a sensor standing still stays still: the VeloView capture with a car passing", "[pipeline][standstill][accuracy]") {
+  // 5 s of a VLP-16 on a tripod (SOURCE.md), with something moving beside it from about the
+  // 37th sweep. Each registration alone is 4-6 mm and 0.04-0.08 degrees uncertain (250 pairs):
+  // without standstill the poses wander by that much per sweep.
+  const auto path = shared_data("velodyne-veloview-testdata/vlp-16-test-90deg-1-50-frames.pcap");
+  require_pinned(path, "a38739e33308fb6e5344a29cb117552dbd1477127a773e9010910b53d2645d8b");
+  auto per_sweep = [](const Run& run) {
+    std::vector<double> mm, deg;
+    for (std::size_t i = 1; i < run.trajectory.size(); ++i) {
+      const pl::Pose d = run.trajectory[i - 1].pose.inverse() * run.trajectory[i].pose;
+      mm.push_back(1000.0 * d.translation().norm());
+      deg.push_back(Eigen::AngleAxisd(d.linear()).angle() * 180.0 / M_PI);
+    }
+    return std::pair{median(mm), median(deg)};
+  };
+  const Run held = run_pipeline("pcap:" + path.string());
+  const Run free = run_pipeline("pcap:" + path.string(), {}, [](pl::PipelineConfig& c) { c.standstill.enabled = false; });
+  REQUIRE(held.sweeps == 50);
+  const auto [held_mm, held_deg] = per_sweep(held);
+  const auto [free_mm, free_deg] = per_sweep(free);
+  const auto still = static_cast<std::size_t>(std::count(held.still.begin(), held.still.end(), true));
+  INFO("median per sweep: held " << held_mm << " mm, " << held_deg << " deg (" << still << " sweeps held); free " << free_mm << " mm, "
+                                 << free_deg << " deg");
+  // The issue's bound: below 1 mm and 0.02 degrees per sweep (5.0 mm and 0.040 deg free, 2026-12-17).
+  CHECK(held_mm < 1.0);
+  CHECK(held_deg < 0.02);
+  CHECK(still >= 30);
+  CHECK(free_mm > 2.0);
+  // The whole capture: the passing car still pulls a few registrations beyond the test (0.11 m
+  // and 0.25 deg end to end, against 0.12 m and 0.24 deg free), hence this run's figure pinned.
+  const double moved = (held.trajectory.back().pose.translation() - held.trajectory.front().pose.translation()).norm();
+  INFO("end to end " << moved << " m");
+  CHECK(moved < 0.15);
+}
+
 TEST_CASE("urban-loop: 1 km without loop closure within the KITTI-metric targets", "[pipeline][sim][accuracy]") {
   const auto dir = pceslam::test::scratch_dir("pipeline-urban-loop");
   pceslam::sim::Drive(*pceslam::sim::scenario_defaults("urban-loop")).write(dir);
@@ -201,6 +251,20 @@ TEST_CASE("urban-loop: 1 km without loop closure within the KITTI-metric targets
   CHECK(m.kitti_trans_pct < 0.5);
   CHECK(m.kitti_rot_deg_per_100m < 0.3);
   CHECK(m.ate_rmse_m < 0.5);
+  // Held at a resting pose only while the car stands (at its stops: 40 sweeps held, at most
+  // 0.023 m/s true speed, 2026-12-17).
+  const auto truth = ev::read_trajectory(dir / "groundtruth.tum");
+  std::size_t held = 0, held_moving = 0;
+  for (std::size_t i = 1; i < run.trajectory.size(); ++i) {
+    if (!run.still[i]) continue;
+    ++held;
+    const auto a = ev::interpolate(truth, run.trajectory[i - 1].t), b = ev::interpolate(truth, run.trajectory[i].t);
+    REQUIRE((a && b));
+    if ((b->translation() - a->translation()).norm() / (run.trajectory[i].t - run.trajectory[i - 1].t) > 0.05) ++held_moving;
+  }
+  INFO(held << " sweeps held still, " << held_moving << " of them moving");
+  CHECK(held >= 10);
+  CHECK(held_moving == 0);
 }
 
 TEST_CASE("the pipeline's variants on a simulated drive: the map searched on the pipeline thread, batch deskew, sweep-to-sweep", "[pipeline][sim][variants]") {

@@ -16,6 +16,7 @@
 #include "pceslam/eval/trajectory.hpp"
 #include "pceslam/pipeline/odometry.hpp"
 #include "pceslam/pipeline/relocalise.hpp"
+#include "pceslam/pipeline/standstill.hpp"
 #include "pceslam/pipeline/sweep_to_map.hpp"
 #include "pceslam/pipeline/sweep_to_sweep.hpp"
 #include "pceslam/sim/drive.hpp"
@@ -581,4 +582,28 @@ TEST_CASE("localising from a start the search cannot reach: the dead reckoning t
   INFO("from 3 m off: " << lost << " sweeps lost, worst " << worst << " m off");
   CHECK(lost == 0);
   CHECK(worst < 0.2);
+}
+
+TEST_CASE("the standstill test: a registration's distance from the resting pose in its points' units", "[pipeline][standstill]") {
+  // Unit-weight information 1 on each translation and 100 on each rotation, from residuals that
+  // average 0.01 * sqrt(2 / pi) (sigma 1 cm): translation sigma 1 cm, rotation 1e-3 rad.
+  pl::IcpResult icp;
+  icp.information.diagonal() << 100, 100, 100, 1, 1, 1;
+  icp.mean_error = 0.01 * std::sqrt(2.0 / M_PI);
+  const pl::Pose rest = make_pose(30, Vector3d(5, -2, 1));
+  icp.pose = rest;
+  icp.pose.translation() += Vector3d(0.03, 0, 0.04);  // 5 cm: 5 sigma
+  auto t = pl::standstill_test(rest, icp);
+  CHECK(t.d2 == Approx(25.0).epsilon(1e-9));
+  CHECK(t.worst_sigma_m == Approx(0.01).epsilon(1e-6));
+  CHECK(t.worst_sigma_deg == Approx(1e-3 * 180 / M_PI).epsilon(1e-6));
+  // A turn of 2 mrad about any axis through the sensor: 2 sigma, d2 = 4.
+  icp.pose = rest;
+  icp.pose.linear() = Eigen::AngleAxisd(2e-3, Vector3d(1, 2, 3).normalized()).toRotationMatrix() * rest.linear();
+  CHECK(pl::standstill_test(rest, icp).d2 == Approx(4.0).epsilon(1e-6));
+  // A direction the points do not measure (y): its sigma is practically infinite.
+  icp.information(4, 4) = 0.0;
+  t = pl::standstill_test(rest, icp);
+  CHECK(t.worst_sigma_m > 100.0);
+  CHECK(t.worst_sigma_deg == Approx(1e-3 * 180 / M_PI).epsilon(1e-6));
 }

@@ -118,11 +118,26 @@ struct TrackingConfig {
   std::size_t max_search_candidates = 150;
 };
 
+/// Standstill (standstill.hpp): a registration that shows no motion from the pose where the
+/// sensor came to rest keeps that pose.
+struct StandstillConfig {
+  bool enabled = true;
+  /// The chi-square bound of 6 degrees of freedom on standstill_d2(): 16.8 is 99 % of a still
+  /// sensor's registrations (a creep of 1 cm per sweep shows within two to three sweeps at the
+  /// static capture's 4 mm).
+  double max_d2 = 16.8;
+  /// Only where the points would show a motion of this much in their worst-measured direction
+  /// (at max_d2): the most a slow creep can be held before it shows.
+  double resolution_m = 0.03;
+  double resolution_deg = 0.5;
+};
+
 struct PipelineConfig {
   FeatureConfig features;
   SweepToSweepConfig sweep_to_sweep;
   MappingConfig mapping;
   TrackingConfig tracking;
+  StandstillConfig standstill;
   Deskew deskew = Deskew::continuous;
 };
 

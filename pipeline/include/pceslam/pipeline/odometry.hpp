@@ -17,6 +17,7 @@
 #include "pceslam/pipeline/sweep_to_map.hpp"
 #include "pceslam/pipeline/sweep_to_sweep.hpp"
 #include "pceslam/pipeline/relocalise.hpp"
+#include "pceslam/pipeline/standstill.hpp"
 
 namespace pceslam::pipeline {
 
@@ -73,6 +74,11 @@ struct SweepResult {
   Refusal refused = Refusal::none;  ///< why the registration from the prediction was not taken
   bool registered = false;        ///< ICP's result was taken (tracking, bridged, relocalised)
   std::size_t searched = 0;       ///< candidates tried by a pose search (at the start, or to find the track again)
+  /// How far ICP's pose is from where the sensor came to rest (or from the last pose), in the
+  /// points' own units (standstill_d2()); `still`: not far enough to show a motion, so the pose
+  /// is that resting pose.
+  double still_d2 = 0.0;
+  bool still = false;
   StageTimes ms;
   /// Registered, and ICP converged: the pose is what the map says.
   [[nodiscard]] bool converged() const noexcept { return registered && icp.converged; }
@@ -114,6 +120,7 @@ class Odometry {
   void register_sweep(const Source& src, const std::shared_ptr<MapSnapshot>& snap, const Prediction& pred, SweepResult& res);
   void update(Deskewed d, SweepResult& res);
   std::pair<Vector6d, double> recent_motion() const;
+  void hold_still(const Prediction& pred, double interval_s, SweepResult& res);
   // Helpers of register_sweep.
   Refusal refusal(const IcpResult& icp, const Prediction& pred, std::size_t points) const;
   PoseSearchResult search_around(const Source& src, const MapSnapshot& snap, const Prediction& pred) const;
@@ -121,6 +128,7 @@ class Odometry {
   PipelineConfig config_;
   std::size_t rings_;
   std::unique_ptr<LocalMap> map_;
+  std::optional<Pose> rest_pose_;  ///< where the sensor came to rest, while it stands (standstill)
   std::optional<SweepModel> previous_;   ///< the last sweep's features, for sweep-to-sweep
   Pose pose_ = Pose::Identity();         ///< T_world_sensor at the last sweep's end (last_end_ns_)
   Pose velocity_ = Pose::Identity();     ///< the last motion, over velocity_ns_: the constant-velocity prediction

@@ -47,6 +47,9 @@ constexpr std::uint32_t relocalised = 16;  ///< found again by a pose search: th
 /// Lost beyond the search's reach: the map continues from this dead-reckoned pose, so poses (and
 /// the map) from here on are offset from the earlier ones by its error.
 constexpr std::uint32_t restarted = 32;
+/// Standing still: the registration shows no motion from where the sensor came to rest, so the
+/// pose is that resting pose and the velocity zero (standstill.hpp).
+constexpr std::uint32_t still = 64;
 }  // namespace pose_flags
 
 /// A drop counter: why samples or packets were dropped, and how many since start.
