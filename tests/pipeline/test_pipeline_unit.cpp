@@ -45,6 +45,13 @@ std::vector<Vector3f> room(double step, std::mt19937& rng, double noise) {
   return pts;
 }
 
+/// The room's map (0.1 m voxels, 5 mm noise), drawn from `rng`, as ICP searches it.
+std::shared_ptr<pl::MapSnapshot> room_map(std::mt19937& rng) {
+  pl::TiledMap map(0.1);
+  map.insert(room(0.1, rng, 0.005));
+  return map.snapshot(Vector3d::Zero(), 100);
+}
+
 pl::Pose make_pose(double yaw_deg, const Vector3d& t) {
   pl::Pose p = pl::Pose::Identity();
   p.linear() = Eigen::AngleAxisd(yaw_deg * M_PI / 180, Vector3d(0.2, 0.1, 1).normalized()).toRotationMatrix();
@@ -79,9 +86,7 @@ SimulatedDrive simulate(const std::string& scratch, double duration, bool clean,
 
 TEST_CASE("ICP converges from a 1 m and 5 degree offset", "[pipeline][icp]") {
   std::mt19937 rng(1);
-  pl::TiledMap map(0.1);
-  map.insert(room(0.1, rng, 0.005));
-  const auto snap = map.snapshot(Vector3d::Zero(), 100);
+  const auto snap = room_map(rng);
   REQUIRE(snap->size() > 1000);
   // The sensor's points: the room seen from a pose `truth`, expressed in the sensor frame.
   const pl::Pose truth = make_pose(3, {0.4, -0.2, 1.5});
@@ -129,9 +134,7 @@ MovingSweep moving_sweep(std::mt19937& rng, const pl::Pose& start, const pl::Pos
 
 TEST_CASE("ICP with deskew estimates the sweep's motion: 3 degrees of turn the prediction missed, a static sensor after an error", "[pipeline][icp][deskew]") {
   std::mt19937 rng(3);
-  pl::TiledMap map(0.1);
-  map.insert(room(0.1, rng, 0.005));
-  const auto snap = map.snapshot(Vector3d::Zero(), 100);
+  const auto snap = room_map(rng);
   const auto angle_deg = [](const pl::Pose& a, const pl::Pose& b) { return Eigen::AngleAxisd(a.linear().transpose() * b.linear()).angle() * 180 / M_PI; };
   const pl::MappingConfig cfg;
 
@@ -208,9 +211,7 @@ TEST_CASE("ICP with deskew estimates the sweep's motion: 3 degrees of turn the p
 
 TEST_CASE("the pose search finds the sensor 3.6 m and 40 degrees from the guess", "[pipeline][icp][search]") {
   std::mt19937 rng(2);
-  pl::TiledMap map(0.1);
-  map.insert(room(0.1, rng, 0.005));
-  const auto snap = map.snapshot(Vector3d::Zero(), 100);
+  const auto snap = room_map(rng);
   pl::Pose truth = pl::Pose::Identity();
   truth.linear() = Eigen::AngleAxisd(10 * M_PI / 180, Vector3d::UnitZ()).toRotationMatrix();
   truth.translation() = Vector3d(0.4, -0.2, 1.5);
