@@ -76,8 +76,24 @@ pipeline:
     max_correspondence_m: 1.5
     # initial LM damping (relative to the diagonal) (real [0, 1000000])
     lambda0: 0.001
-    # normal-matrix eigenvalue below which a direction keeps the initial guess (real [0, inf])
-    degeneracy_eigenvalue: 10
+    # a batch with fewer pairs says nothing (the prior stands) (integer [6, 100000])
+    min_correspondences: 12
+    # standard deviation of a point-to-plane or point-to-line distance between two sweeps, m (real [0.001, 10])
+    residual_sigma_m: 0.03
+    # Cauchy kernel width of the pairs, m (real [0.001, 10])
+    kernel_m: 0.05
+    # constant-velocity prior: standard deviation of a sweep's translation from the last one's, m (real [0.0001, 100])
+    prior_sigma_m: 0.02
+    # constant-velocity prior: standard deviation of a sweep's roll and pitch from the last one's, deg (real [0.0001, 180])
+    prior_sigma_deg: 0.03
+    # constant-velocity prior: standard deviation of a sweep's yaw from the last one's, deg (real [0.0001, 180])
+    prior_sigma_yaw_deg: 0.3
+    # a batch's roll and pitch error its normal matrix does not show (standard deviation), deg (real [0, 180])
+    batch_sigma_deg: 0.3
+    # a batch's yaw error its normal matrix does not show (standard deviation), deg (real [0, 180])
+    batch_sigma_yaw_deg: 0.02
+    # a batch's translation error its normal matrix does not show (standard deviation), m (real [0, 100])
+    batch_sigma_m: 0.04
   mapping:
     # map points within this of the vehicle form the local map, m (real [1, 10000])
     local_radius_m: 80

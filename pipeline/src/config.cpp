@@ -60,7 +60,15 @@ const std::vector<Entry>& table() {
     count("sweep_to_sweep.max_iterations", 1, 100, "Levenberg-Marquardt iterations per batch", [](PipelineConfig& c) { return &c.sweep_to_sweep.max_iterations; });
     real("sweep_to_sweep.max_correspondence_m", "m", 0.01, 100, "nearest-neighbour distance limit", [](PipelineConfig& c) { return &c.sweep_to_sweep.max_correspondence_m; });
     real("sweep_to_sweep.lambda0", "", 0, 1e6, "initial LM damping (relative to the diagonal)", [](PipelineConfig& c) { return &c.sweep_to_sweep.lambda0; });
-    real("sweep_to_sweep.degeneracy_eigenvalue", "", 0, kInf, "normal-matrix eigenvalue below which a direction keeps the initial guess", [](PipelineConfig& c) { return &c.sweep_to_sweep.degeneracy_eigenvalue; });
+    count("sweep_to_sweep.min_correspondences", 6, 100000, "a batch with fewer pairs says nothing (the prior stands)", [](PipelineConfig& c) { return &c.sweep_to_sweep.min_correspondences; });
+    real("sweep_to_sweep.residual_sigma_m", "m", 0.001, 10, "standard deviation of a point-to-plane or point-to-line distance between two sweeps", [](PipelineConfig& c) { return &c.sweep_to_sweep.residual_sigma_m; });
+    real("sweep_to_sweep.kernel_m", "m", 0.001, 10, "Cauchy kernel width of the pairs", [](PipelineConfig& c) { return &c.sweep_to_sweep.kernel_m; });
+    real("sweep_to_sweep.prior_sigma_m", "m", 0.0001, 100, "constant-velocity prior: standard deviation of a sweep's translation from the last one's", [](PipelineConfig& c) { return &c.sweep_to_sweep.prior_sigma_m; });
+    real("sweep_to_sweep.prior_sigma_deg", "deg", 0.0001, 180, "constant-velocity prior: standard deviation of a sweep's roll and pitch from the last one's", [](PipelineConfig& c) { return &c.sweep_to_sweep.prior_sigma_deg; });
+    real("sweep_to_sweep.prior_sigma_yaw_deg", "deg", 0.0001, 180, "constant-velocity prior: standard deviation of a sweep's yaw from the last one's", [](PipelineConfig& c) { return &c.sweep_to_sweep.prior_sigma_yaw_deg; });
+    real("sweep_to_sweep.batch_sigma_deg", "deg", 0, 180, "a batch's roll and pitch error its normal matrix does not show (standard deviation)", [](PipelineConfig& c) { return &c.sweep_to_sweep.batch_sigma_deg; });
+    real("sweep_to_sweep.batch_sigma_yaw_deg", "deg", 0, 180, "a batch's yaw error its normal matrix does not show (standard deviation)", [](PipelineConfig& c) { return &c.sweep_to_sweep.batch_sigma_yaw_deg; });
+    real("sweep_to_sweep.batch_sigma_m", "m", 0, 100, "a batch's translation error its normal matrix does not show (standard deviation)", [](PipelineConfig& c) { return &c.sweep_to_sweep.batch_sigma_m; });
     real("mapping.local_radius_m", "m", 1, 10000, "map points within this of the vehicle form the local map", [](PipelineConfig& c) { return &c.mapping.local_radius_m; });
     real("mapping.voxel_m", "m", 0.01, 100, "map voxel filter: at most one point per voxel", [](PipelineConfig& c) { return &c.mapping.voxel_m; });
     real("mapping.source_voxel_m", "m", 0, 100, "registered points: at most one per voxel (0 = all)", [](PipelineConfig& c) { return &c.mapping.source_voxel_m; });

@@ -1,9 +1,5 @@
 #include "pceslam/pipeline/odometry.hpp"
 
-#include <tbb/task_group.h>
-
-#include <Eigen/Eigenvalues>
-
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -35,8 +31,6 @@ constexpr double kPi = 3.14159265358979;
 constexpr double kLeverM = 20.0;
 /// A local map this small holds nothing to register against (the first sweeps of a new map).
 constexpr std::size_t kMinMapPoints = 50;
-/// A ring batch with fewer sweep-to-sweep pairs than this says nothing (6 unknowns, noisy pairs).
-constexpr std::size_t kMinBatchPairs = 12;
 
 /// Re-orthonormalises the rotation (products of many poses drift from SO(3)).
 Pose normalised(const Pose& p) {
@@ -174,7 +168,7 @@ FeatureSet Odometry::extract(const drivers::Sweep& sweep, SweepResult& res) cons
 /// The prediction: constant velocity scaled to the time since the last sweep, or the ring
 /// batches' sweep-to-sweep estimates (one oneTBB task each) fused by their information; its
 /// uncertainty grows with the time no registration was taken.
-Odometry::Prediction Odometry::predict(const drivers::Sweep& sweep, FeatureSet& f, SweepResult& res) {
+Odometry::Prediction Odometry::predict(const drivers::Sweep& sweep, const FeatureSet& f, SweepResult& res) {
   Prediction pred;
   const std::int64_t interval = res.stamp_ns - last_end_ns_;
   const TrackingConfig& tc = config_.tracking;
@@ -198,39 +192,19 @@ Odometry::Prediction Odometry::predict(const drivers::Sweep& sweep, FeatureSet& 
   } else {
     pred.motion = velocity_;
   }
-  const std::size_t nb = std::max<std::size_t>(1, config_.sweep_to_sweep.batches);
   if (previous_ && config_.sweep_to_sweep.enabled) {
-    pred.batches.resize(nb);
-    pred.batch_ok.assign(nb, false);
-    std::vector<std::vector<FeaturePoint>> be(nb), bp(nb);
-    auto batch_of = [&](std::uint16_t ring) { return std::min(nb - 1, static_cast<std::size_t>(ring) * nb / rings_); };
-    for (const auto& p : f.edges) be[batch_of(p.ring)].push_back(p);
-    for (const auto& p : f.planes) bp[batch_of(p.ring)].push_back(p);
-    std::vector<double> took(nb, 0.0);
-    tbb::task_group tasks;
-    const Pose initial = pred.motion;
-    for (std::size_t b = 0; b < nb; ++b) {
-      tasks.run([&, b] {
-        Stopwatch tb;
-        pred.batches[b] = estimate_sweep_motion(be[b], bp[b], *previous_, initial, config_.sweep_to_sweep);
-        took[b] = tb.lap();
-      });
-    }
-    tasks.wait();
-    Matrix6d h = Matrix6d::Zero();
-    Vector6d hx = Vector6d::Zero();
-    for (std::size_t b = 0; b < nb; ++b) {
-      res.ms.batch_max = std::max(res.ms.batch_max, took[b]);
-      res.ms.batch_sum += took[b];
-      pred.batch_ok[b] = pred.batches[b].correspondences >= kMinBatchPairs;
-      if (!pred.batch_ok[b]) continue;
-      h += pred.batches[b].information;
-      hx += pred.batches[b].information * twist(pred.batches[b].motion);
-      res.s2s_degenerate = std::max(res.s2s_degenerate, pred.batches[b].degenerate);
-    }
-    // Information-weighted mean of the batch motions; the constant velocity where they say nothing.
-    const Eigen::SelfAdjointEigenSolver<Matrix6d> es(h + 1e-6 * Matrix6d::Identity());
-    if (es.eigenvalues()(0) > config_.sweep_to_sweep.degeneracy_eigenvalue) pred.motion = from_twist(h.ldlt().solve(hx));
+    // The ring batches against the last sweep, the constant velocity a term of each batch's
+    // cost (none before the first registration: no velocity has been measured yet).
+    const double ratio = velocity_ns_ > 0 ? static_cast<double>(interval) / static_cast<double>(velocity_ns_) : 1.0;
+    MotionPrior prior = constant_velocity_prior(pred.motion, ratio, config_.sweep_to_sweep);
+    if (registrations_ == 0) prior.information.setZero();
+    SweepToSweep s2s = estimate_sweep_to_sweep(f.edges, f.planes, rings_, *previous_, prior, config_.sweep_to_sweep);
+    pred.motion = s2s.motion;
+    res.s2s_degenerate = s2s.degenerate;
+    res.ms.batch_max = s2s.batch_max_ms;
+    res.ms.batch_sum = s2s.batch_sum_ms;
+    pred.batches = std::move(s2s.batches);
+    pred.batch_ok = std::move(s2s.batch_ok);
   }
   pred.pose = pose_ * pred.motion;
   res.prediction_motion = pred.motion;

@@ -352,10 +352,70 @@ TEST_CASE("sweep-to-sweep LM recovers a known motion to 1e-4", "[pipeline][lm]")
   }
   pl::SweepToSweepConfig cfg;
   cfg.max_iterations = 30;
-  const auto est = pl::estimate_sweep_motion(edges, planes, *&model, pl::Pose::Identity(), cfg);
+  const auto est = pl::estimate_sweep_motion(edges, planes, model, pl::MotionPrior{}, cfg);
   INFO("pairs " << est.correspondences << " iterations " << est.iterations);
   CHECK((est.motion.translation() - motion.translation()).norm() < 1e-4);
   CHECK(Eigen::AngleAxisd(est.motion.linear().transpose() * motion.linear()).angle() < 1e-4);
+}
+
+/// The room's points seen from `motion` as one sweep's features at its end (s = 1), in 16 rings
+/// by height, every `every`-th point; `keep` picks the world points the scene has.
+template <class Keep>
+std::vector<pl::FeaturePoint> seen_from(const std::vector<Vector3f>& world, const pl::Pose& motion, std::size_t every, const Keep& keep) {
+  std::vector<pl::FeaturePoint> out;
+  for (std::size_t i = 0; i < world.size(); i += every) {
+    if (!keep(world[i])) continue;
+    const Vector3f q = (motion.inverse() * world[i].cast<double>()).cast<float>();
+    const auto ring = static_cast<std::uint16_t>(std::clamp(world[i].z() / 8.0F * 16.0F, 0.0F, 15.0F));
+    out.push_back({q, 1.0F, ring, 0.0F});
+  }
+  return out;
+}
+
+TEST_CASE("sweep-to-sweep: the batches find a yaw-rate step the prior does not know, and keep the prior where the scene says nothing",
+          "[pipeline][lm]") {
+  std::mt19937 rng(5);
+  const auto world = room(0.1, rng, 0.0);
+  auto yawed = [](double deg, const Vector3d& t) {
+    pl::Pose p = pl::Pose::Identity();
+    p.linear() = Eigen::AngleAxisd(deg * M_PI / 180, Vector3d::UnitZ()).toRotationMatrix();
+    p.translation() = t;
+    return p;
+  };
+  const pl::SweepToSweepConfig cfg;
+  const pl::Pose truth = yawed(0.0, {0.5, 0.1, 0.0});
+  SECTION("a turn that ends: the last sweep turned 3 degrees, this one goes straight") {
+    const auto model = pl::make_sweep_model({}, world);
+    const auto planes = seen_from(world, truth, 5, [](const Vector3f&) { return true; });
+    const pl::MotionPrior prior = pl::constant_velocity_prior(yawed(3.0, {0.5, 0.1, 0.0}), 1.0, cfg);
+    const auto s2s = pl::estimate_sweep_to_sweep({}, planes, 16, model, prior, cfg);
+    const pl::Pose err = truth.inverse() * s2s.motion;
+    INFO("translation " << err.translation().transpose() << " m, rotation " << Eigen::AngleAxisd(err.linear()).angle() * 180 / M_PI << " deg");
+    for (std::size_t b = 0; b < 4; ++b) CHECK(s2s.batch_ok[b]);
+    CHECK(Eigen::AngleAxisd(err.linear()).angle() * 180 / M_PI < 0.1);  // 3 degrees with the prior's 0.03 sigma in yaw
+    CHECK(err.translation().norm() < 0.03);
+    CHECK(s2s.degenerate == 0);
+    // With the yaw's prior as tight as roll and pitch's, the batches' pairs, Cauchy-weighted at
+    // 3 degrees off, cannot pull the LM off it.
+    pl::SweepToSweepConfig tight = cfg;
+    tight.prior_sigma_yaw_deg = tight.prior_sigma_deg;
+    const auto held = pl::estimate_sweep_to_sweep({}, planes, 16, model, pl::constant_velocity_prior(prior.motion, 1.0, tight), tight);
+    CHECK(Eigen::AngleAxisd((truth.inverse() * held.motion).linear()).angle() * 180 / M_PI > 0.3);
+  }
+  SECTION("a corridor: nothing constrains its axis, which keeps the prior's") {
+    // Floor and one wall (y = 15): x is free; the prior says 0.55 m where the truth is 0.5.
+    auto corridor = [](const Vector3f& p) { return std::abs(p.z()) < 0.01F || std::abs(p.y() - 15) < 0.01F; };
+    std::vector<Vector3f> scene;
+    for (const auto& p : world) if (corridor(p)) scene.push_back(p);
+    const auto model = pl::make_sweep_model({}, scene);
+    const auto planes = seen_from(world, truth, 5, corridor);
+    const pl::MotionPrior prior = pl::constant_velocity_prior(yawed(0.0, {0.55, 0.1, 0.0}), 1.0, cfg);
+    const auto s2s = pl::estimate_sweep_to_sweep({}, planes, 16, model, prior, cfg);
+    INFO("motion " << s2s.motion.translation().transpose());
+    CHECK(std::abs(s2s.motion.translation().x() - 0.55) < 0.005);
+    CHECK(std::abs(s2s.motion.translation().y() - 0.1) < 0.01);
+    CHECK(s2s.degenerate >= 1);
+  }
 }
 
 TEST_CASE("the KD-tree finds what a brute-force search finds", "[pipeline][kdtree]") {

@@ -31,14 +31,50 @@ struct FeatureConfig {
 };
 
 struct SweepToSweepConfig {
-  /// Off by default: measured today, its prediction is worse than constant velocity (demo drive:
-  /// 0.14 against 0.03 degrees median error per sweep) and it jumps on a static indoor capture.
+  /// Off by default (issue 16, BENCHMARK.md "Sweep-to-sweep with the constant-velocity prior"):
+  /// its prediction beats constant velocity's in translation (demo drive 1.17 against 1.57 cm
+  /// median, 6.3 against 12.0 cm p99) and in yaw-rate steps (0.48 against 2.27 deg p99), but is
+  /// worse in rotation at the median (0.033 against 0.027 deg) and after a 1 s gap (2.4 against
+  /// 0.8 deg); ICP, which estimates the sweep's start and end with its own constant-velocity
+  /// prior, ends where it ends from either (ATE demo 0.0221 / 0.0219 m, urban-loop 0.0796 /
+  /// 0.0774 m, the same ICP iterations), and the batches cost 4-5 ms a sweep (7.6 -> 12.4 ms).
   bool enabled = false;
   std::size_t batches = 4;               ///< ring batches, solved in parallel
   std::size_t max_iterations = 12;       ///< Levenberg-Marquardt iterations per batch
   double max_correspondence_m = 1.5;     ///< nearest-neighbour distance limit
   double lambda0 = 1e-3;                 ///< initial LM damping (relative to the diagonal)
-  double degeneracy_eigenvalue = 10.0;   ///< directions of the normal matrix below this keep the initial guess
+  std::size_t min_correspondences = 12;  ///< a batch with fewer pairs says nothing (6 unknowns, noisy pairs; the prior stands)
+  /// Standard deviation of a point-to-plane or point-to-line distance between two sweeps (m):
+  /// it turns the pairs' normal matrix into information, to be weighed against the prior's.
+  /// Two VLP-16 ranges of about 2 cm noise each and a plane fitted to 5 sparse points: the
+  /// robust RMS of the pairs is 2.7-4.5 cm on the static VeloView capture.
+  double residual_sigma_m = 0.03;
+  /// Cauchy kernel width (m). 0.2 m before issue 16: prediction error on the demo drive 2.3 cm /
+  /// 0.14 deg median; 0.05 m: 1.7 cm / 0.10 deg; 1 m: 12 cm / 0.33 deg.
+  double kernel_m = 0.05;
+  /// The constant-velocity prior: how far one sweep's motion differs from the last one's (one
+  /// standard deviation over a sweep as long as the last; after a gap it grows with the square of
+  /// the elapsed time, as a bounded acceleration makes it). A car's 2 m/s^2 changes a 0.1 s
+  /// sweep's translation by 2 cm; the demo drive's constant-velocity error is 1.6 cm and 0.027
+  /// degrees at the median.
+  double prior_sigma_m = 0.02;
+  double prior_sigma_deg = 0.03;         ///< the same for roll and pitch (deg)
+  /// ... and for yaw (deg): wider, so that a batch's LM reaches a yaw-rate step (the simulator's
+  /// arcs meet their straights with one: 3 degrees in one sweep, 100 sigma of a 0.03 degree
+  /// prior, whose Cauchy-weighted pairs then cannot pull the LM off it). Demo drive, p99 of the
+  /// prediction's rotation error: 0.03 deg 2.25 deg (constant velocity 2.27); 0.09: 1.81;
+  /// 0.3: 0.48 (the median 0.028 -> 0.033 deg); 0.9: 0.62.
+  double prior_sigma_yaw_deg = 0.3;
+  /// A batch's error its normal matrix does not show (one standard deviation per sweep), added
+  /// to its covariance in the fusion. Measured on the demo drive: the batches' roll and pitch are
+  /// biased with speed (the top batch's pitch by -0.2 to -0.34 degrees at 0.4-1 m per sweep)
+  /// where their normal matrices claim 0.03 degrees; their yaw is unbiased (mean within 0.02
+  /// degrees); the lowest batch's forward translation is 4.5 cm short on average. The fusion
+  /// therefore takes roll and pitch from the prior, yaw (turns) and translation (speed changes)
+  /// mostly from the batches.
+  double batch_sigma_deg = 0.3;          ///< roll and pitch (deg)
+  double batch_sigma_yaw_deg = 0.02;     ///< yaw, about the sensor's z (deg)
+  double batch_sigma_m = 0.04;           ///< translation (m)
 };
 
 struct MappingConfig {

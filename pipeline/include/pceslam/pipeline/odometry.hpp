@@ -114,7 +114,7 @@ class Odometry {
   struct Source;
   // The steps of process(), in order.
   FeatureSet extract(const drivers::Sweep& sweep, SweepResult& res) const;
-  Prediction predict(const drivers::Sweep& sweep, FeatureSet& f, SweepResult& res);
+  Prediction predict(const drivers::Sweep& sweep, const FeatureSet& f, SweepResult& res);
   Deskewed deskew_features(const FeatureSet& f, const Prediction& pred) const;
   Source source_filter(const Deskewed& d) const;
   void register_sweep(const Source& src, const std::shared_ptr<MapSnapshot>& snap, const Prediction& pred, SweepResult& res);
