@@ -168,6 +168,8 @@ pipeline:
     restart_after_s: 3
     # while lost, a pose search at most this often (data time), s (real [0, 3600])
     search_interval_s: 1
+    # the pose search's grid is coarsened to stay within this many starts (integer [1, 1000000])
+    max_search_candidates: 150
   standstill:
     # a registration that shows no motion from where the sensor came to rest keeps that pose (boolean)
     enabled: true
@@ -177,9 +179,6 @@ pipeline:
     resolution_m: 0.03
     # ... and a turn of this much, deg (real [0, 180])
     resolution_deg: 0.5
-  tracking:
-    # the pose search's grid is coarsened to stay within this many starts (integer [1, 1000000])
-    max_search_candidates: 150
   # pin the pipeline thread to this CPU (0-based); -1: any (integer [-1, 1023])
   cpu: -1
   # SCHED_FIFO priority of the pipeline thread; 0: normal scheduling (needs CAP_SYS_NICE, else a warning) (integer [0, 99])

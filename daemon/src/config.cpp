@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <charconv>
 #include <cmath>
+#include <cstdint>
 #include <fstream>
 #include <functional>
 #include <limits>
@@ -316,17 +317,79 @@ std::string where(const std::filesystem::path& file, const YAML::Mark& m) {
   return file.string() + ":" + std::to_string(m.line + 1) + ":" + std::to_string(m.column + 1);
 }
 
-void apply_node(DaemonConfig& c, const std::filesystem::path& file, const std::string& prefix, const YAML::Node& node) {
+/// The first byte of `text` that is not UTF-8 (overlong forms, surrogates and code points beyond
+/// U+10FFFF included), as a line and column counted from 1; none: line 0.
+std::pair<std::size_t, std::size_t> first_invalid_utf8(const std::string& text) {
+  std::size_t line = 1, column = 1;
+  for (std::size_t i = 0; i < text.size();) {
+    const auto b = static_cast<unsigned char>(text[i]);
+    std::size_t n = b < 0x80 ? 1 : (b >> 5) == 0x6 ? 2 : (b >> 4) == 0xE ? 3 : (b >> 3) == 0x1E ? 4 : 0;
+    if (n == 0 || i + n > text.size()) return {line, column};
+    std::uint32_t cp = n == 1 ? b : n == 2 ? (b & 0x1FU) : n == 3 ? (b & 0x0FU) : (b & 0x07U);
+    for (std::size_t j = 1; j < n; ++j) {
+      const auto c = static_cast<unsigned char>(text[i + j]);
+      if ((c >> 6) != 0x2) return {line, column};
+      cp = (cp << 6) | (c & 0x3FU);
+    }
+    const bool overlong = (n == 2 && cp < 0x80) || (n == 3 && cp < 0x800) || (n == 4 && cp < 0x10000);
+    if (overlong || cp > 0x10FFFF || (cp >= 0xD800 && cp <= 0xDFFF)) return {line, column};
+    if (b == '\n') {
+      ++line;
+      column = 1;
+    } else {
+      ++column;
+    }
+    i += n;
+  }
+  return {0, 0};
+}
+
+/// The file being read: its name and its lines (for what yaml-cpp does not check).
+struct Source {
+  std::filesystem::path file;
+  std::vector<std::string> lines;
+};
+
+/// A quoted value must close on its line: yaml-cpp takes an unclosed quote to the end of the
+/// file as one value (the keys after it swallowed), which a configuration never means.
+void check_quote_closed(const Source& src, const YAML::Node& v, const std::string& key) {
+  if (!v.IsScalar() || v.Tag() != "!") return;  // yaml-cpp tags quoted scalars "!"
+  const YAML::Mark m = v.Mark();
+  if (m.line < 0 || static_cast<std::size_t>(m.line) >= src.lines.size()) return;
+  const std::string& l = src.lines[static_cast<std::size_t>(m.line)];
+  const auto open = static_cast<std::size_t>(m.column);
+  if (open >= l.size() || (l[open] != '"' && l[open] != '\'')) return;
+  const char q = l[open];
+  for (std::size_t i = open + 1; i < l.size(); ++i) {
+    if (q == '"' && l[i] == '\\') {
+      ++i;
+    } else if (l[i] == q) {
+      if (q == '\'' && i + 1 < l.size() && l[i + 1] == '\'') {
+        ++i;  // '' is a quote inside single quotes
+      } else {
+        return;
+      }
+    }
+  }
+  throw ConfigError(where(src.file, m) + ": " + key + ": the quote opened here is not closed on its line");
+}
+
+void apply_node(DaemonConfig& c, const Source& src, const std::string& prefix, const YAML::Node& node) {
+  const std::filesystem::path& file = src.file;
+  std::map<std::string, YAML::Mark> seen;
   for (const auto& kv : node) {
     const YAML::Node& k = kv.first;
     const YAML::Node& v = kv.second;
     const std::string at = where(file, k.Mark());
     if (!k.IsScalar()) throw ConfigError(at + ": a key must be a plain name");
     const std::string key = prefix.empty() ? k.Scalar() : prefix + "." + k.Scalar();
+    if (const auto [first, fresh] = seen.emplace(k.Scalar(), k.Mark()); !fresh) {
+      throw ConfigError(at + ": " + key + " is given twice (first at line " + std::to_string(first->second.line + 1) + ")");
+    }
     const Entry* e = find(key);
     if (e == nullptr) {
       if (v.IsMap() && is_group(key)) {
-        apply_node(c, file, key, v);
+        apply_node(c, src, key, v);
         continue;
       }
       if (is_group(key)) throw ConfigError(at + ": " + key + " is a group of keys, not a value");
@@ -341,6 +404,7 @@ void apply_node(DaemonConfig& c, const std::filesystem::path& file, const std::s
           std::string joined;
           for (const auto& item : v) {
             if (!item.IsScalar()) throw std::invalid_argument("the list holds something that is not a plain value");
+            check_quote_closed(src, item, key);
             if (item.Scalar().find(',') != std::string::npos) throw std::invalid_argument("'" + item.Scalar() + "' holds a comma");
             joined += (joined.empty() ? "" : ",") + item.Scalar();
           }
@@ -354,6 +418,7 @@ void apply_node(DaemonConfig& c, const std::filesystem::path& file, const std::s
       } else if (!v.IsScalar()) {
         throw std::invalid_argument(std::string("must be a single ") + e->info.type + " value, not a " + (v.IsMap() ? "map" : "list"));
       } else {
+        check_quote_closed(src, v, key);
         e->set(c, v.Scalar());
       }
     } catch (const std::invalid_argument& ex) {
@@ -419,9 +484,22 @@ DaemonConfig load_config(const std::filesystem::path& file, const std::vector<st
   if (!file.empty()) {
     std::ifstream probe(file);
     if (!probe) throw ConfigError(file.string() + ": cannot read the file (" + (std::filesystem::exists(file) ? "permission denied" : "no such file") + ")");
+    Source src{file, {}};
+    std::ostringstream whole;
+    whole << probe.rdbuf();
+    const std::string text = whole.str();
+    if (const auto [line, column] = first_invalid_utf8(text); line > 0) {
+      throw ConfigError(file.string() + ":" + std::to_string(line) + ":" + std::to_string(column) + ": not valid UTF-8");
+    }
+    std::istringstream split(text);
+    for (std::string l; std::getline(split, l);) src.lines.push_back(l);
     YAML::Node root;
     try {
-      root = YAML::LoadFile(file.string());
+      const std::vector<YAML::Node> docs = YAML::LoadAll(text);
+      if (docs.size() > 1) {
+        throw ConfigError(where(file, docs[1].Mark()) + ": a second YAML document (after ---); the configuration is one");
+      }
+      if (!docs.empty()) root = docs.front();
     } catch (const YAML::Exception& ex) {
       throw ConfigError(where(file, ex.mark) + ": not valid YAML: " + ex.msg);
     }
@@ -430,7 +508,7 @@ DaemonConfig load_config(const std::filesystem::path& file, const std::vector<st
     } else if (!root.IsMap()) {
       throw ConfigError(where(file, root.Mark()) + ": the file must be a map of groups (source:, dds:, ...)");
     } else {
-      apply_node(c, file, "", root);
+      apply_node(c, src, "", root);
     }
   }
   for (const auto& o : overrides) {

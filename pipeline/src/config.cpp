@@ -105,11 +105,11 @@ const std::vector<Entry>& table() {
     real("tracking.max_search_yaw_deg", "deg", 0, 180, "... and headings this far either way at most", [](PipelineConfig& c) { return &c.tracking.max_search_yaw_deg; });
     real("tracking.restart_after_s", "s", 0, 3600, "lost this long, the search in vain and the vehicle beyond its reach: a new map restarts from the dead-reckoned pose", [](PipelineConfig& c) { return &c.tracking.restart_after_s; });
     real("tracking.search_interval_s", "s", 0, 3600, "while lost, a pose search at most this often (data time)", [](PipelineConfig& c) { return &c.tracking.search_interval_s; });
+    count("tracking.max_search_candidates", 1, 1000000, "the pose search's grid is coarsened to stay within this many starts", [](PipelineConfig& c) { return &c.tracking.max_search_candidates; });
     flag("standstill.enabled", "a registration that shows no motion from where the sensor came to rest keeps that pose", [](PipelineConfig& c) { return &c.standstill.enabled; });
     real("standstill.max_d2", "", 0, 1000, "chi-square bound (6 degrees of freedom) on the registration's distance from the resting pose", [](PipelineConfig& c) { return &c.standstill.max_d2; });
     real("standstill.resolution_m", "m", 0, 10, "held only where the points would show a motion of this much in every direction", [](PipelineConfig& c) { return &c.standstill.resolution_m; });
     real("standstill.resolution_deg", "deg", 0, 180, "... and a turn of this much", [](PipelineConfig& c) { return &c.standstill.resolution_deg; });
-    count("tracking.max_search_candidates", 1, 1000000, "the pose search's grid is coarsened to stay within this many starts", [](PipelineConfig& c) { return &c.tracking.max_search_candidates; });
     return t;
   }();
   return entries;

@@ -127,6 +127,16 @@ TEST_CASE("config: each bad value names the file, the line and the reason", "[da
       {"root.yaml", "- a\n- b\n", ":1:1: the file must be a map of groups"},
       {"whole.yaml", "source:\n  type: pcap\n", ": source.type is pcap but source.pcap.path is empty"},
       {"ports.yaml", "source:\n  udp:\n    data_port: 5000\n    position_port: 5000\n", ": source.udp.data_port and source.udp.position_port are both 5000"},
+      // YAML that is not what it seems (issue 17): yaml-cpp accepts each of these silently.
+      {"twice.yaml", "dds:\n  domain_id: 3\n  domain_id: 4\n", ":3:3: dds.domain_id is given twice (first at line 2)"},
+      {"group_twice.yaml", "dds:\n  domain_id: 3\nsensor:\n  model: vlp16\ndds:\n  domain_id: 4\n", ":5:1: dds is given twice (first at line 1)"},
+      {"quote.yaml", "map:\n  directory: \"/var/lib/x\nsensor:\n  model: vlp16\n", ":2:14: map.directory: the quote opened here is not closed on its line"},
+      {"quote1.yaml", "map:\n  directory: '/var/lib/x\n", ":2:14: map.directory: the quote opened here is not closed on its line"},
+      {"quotes.yaml", "dds:\n  peers: [\"127.0.0.1\", \"127.0.0.2]\n", ":3:1: not valid YAML"},  // yaml-cpp finds this one
+      {"documents.yaml", "dds:\n  domain_id: 3\n---\ndds:\n  domain_id: 4\n", ":4:1: a second YAML document (after ---); the configuration is one"},
+      {"utf8.yaml", "map:\n  directory: \"/var/lib/\xff\xfe\"\n", ":2:24: not valid UTF-8"},
+      {"overlong.yaml", "# \xc0\xaf\n", ":1:3: not valid UTF-8"},
+      {"truncated.yaml", "map:\n  directory: x\xe2\x82", ":2:15: not valid UTF-8"},
   };
   for (const auto& c : cases) {
     const auto f = write_yaml(c.name, c.yaml);
@@ -136,6 +146,22 @@ TEST_CASE("config: each bad value names the file, the line and the reason", "[da
     CHECK_THAT(err, Catch::Contains(c.expect));
   }
   CHECK_THAT(error_of("/nonexistent/pceslamd.yaml"), Catch::StartsWith("/nonexistent/pceslamd.yaml: cannot read the file (no such file)"));
+}
+
+TEST_CASE("config: quotes that close, escaped quotes, UTF-8 and one document's end marker are valid", "[daemon][config]") {
+  const auto f = write_yaml("fine.yaml",
+                            "# d\xc3\xa9j\xc3\xa0 vu, \xe2\x82\xac, \xf0\x9f\x9a\x97\n"
+                            "map:\n  directory: 'it''s here'\n"
+                            "logging:\n  level: \"info\"  # \"a comment\n"
+                            "dds:\n  peers: [\"127.0.0.1\", '127.0.0.2']\n...\n");
+  INFO(error_of(f));
+  REQUIRE(error_of(f).empty());
+  const DaemonConfig c = load_config(f, {});
+  CHECK(c.map.directory == "it's here");
+  const auto g = write_yaml("escaped.yaml", "map:\n  directory: \"a\\\"b\"\n");
+  INFO(error_of(g));
+  REQUIRE(error_of(g).empty());
+  CHECK(load_config(g, {}).map.directory == "a\"b");
 }
 
 TEST_CASE("config: bad --set values name the override", "[daemon][config]") {
