@@ -243,7 +243,7 @@ Odometry::Deskewed Odometry::deskew_features(const FeatureSet& f, const Predicti
       d.raw.push_back(p.p);
       d.times.push_back(p.time);
       d.intensity.push_back(p.intensity);
-      if (per_batch) batch.push_back(static_cast<std::uint8_t>(std::min(nb - 1, static_cast<std::size_t>(p.ring) * nb / rings_)));
+      if (per_batch) batch.push_back(static_cast<std::uint8_t>(ring_batch(p.ring, rings_, nb)));
     }
   }
   if (config_.deskew == Deskew::none) {

@@ -178,9 +178,8 @@ SweepToSweep estimate_sweep_to_sweep(const std::vector<FeaturePoint>& edges, con
   out.batches.resize(nb);
   out.batch_ok.assign(nb, false);
   std::vector<std::vector<FeaturePoint>> be(nb), bp(nb);
-  auto batch_of = [&](std::uint16_t ring) { return std::min(nb - 1, static_cast<std::size_t>(ring) * nb / std::max<std::size_t>(1, rings)); };
-  for (const auto& p : edges) be[batch_of(p.ring)].push_back(p);
-  for (const auto& p : planes) bp[batch_of(p.ring)].push_back(p);
+  for (const auto& p : edges) be[ring_batch(p.ring, rings, nb)].push_back(p);
+  for (const auto& p : planes) bp[ring_batch(p.ring, rings, nb)].push_back(p);
   // Each batch with its share of the prior: the fusion below adds the shares back to one prior.
   MotionPrior share = prior;
   share.information /= static_cast<double>(nb);

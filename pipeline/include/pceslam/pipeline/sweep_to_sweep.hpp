@@ -4,6 +4,7 @@
 /// oneTBB task by Levenberg-Marquardt on point-to-line and point-to-plane distances, with the
 /// constant-velocity prior a term of its cost; the batches fused by their information, so that
 /// what no batch constrains stays at the prior.
+#include <algorithm>
 #include <cstddef>
 #include <vector>
 
@@ -50,6 +51,11 @@ struct MotionEstimate {
 [[nodiscard]] MotionEstimate estimate_sweep_motion(const std::vector<FeaturePoint>& edges,
                                                    const std::vector<FeaturePoint>& planes, const SweepModel& model,
                                                    const MotionPrior& prior, const SweepToSweepConfig& config);
+
+/// The batch (of `batches`) that ring `ring` of `rings` belongs to: consecutive rings together.
+[[nodiscard]] inline std::size_t ring_batch(std::size_t ring, std::size_t rings, std::size_t batches) {
+  return std::min(batches - 1, ring * batches / std::max<std::size_t>(1, rings));
+}
 
 /// The fused sweep-to-sweep motion.
 struct SweepToSweep {
