@@ -3,6 +3,7 @@ add_library(pceslam_drivers STATIC
   src/capture_edit.cpp
   src/counters.cpp
   src/data_packet.cpp
+  src/files.cpp
   src/kitti_source.cpp
   src/nmea.cpp
   src/packet_writer.cpp

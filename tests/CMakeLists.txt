@@ -6,7 +6,7 @@ add_library(pceslam_test_child STATIC support/child.cpp)
 target_include_directories(pceslam_test_child PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 pceslam_warnings(pceslam_test_child)
 
-add_library(pceslam_test_main STATIC support/main.cpp support/support.cpp)
+add_library(pceslam_test_main STATIC support/main.cpp support/support.cpp support/small_disk.cpp)
 target_include_directories(pceslam_test_main PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(pceslam_test_main PUBLIC Catch2::Catch2 pceslam::drivers pceslam::pipeline pceslam_test_child)
 target_compile_definitions(pceslam_test_main PUBLIC

@@ -495,6 +495,12 @@ struct Daemon::Impl {
     st.state = signalled.load() ? "stopping" : pipeline_done.load() ? "finished" : track_lost.load() ? "lost" : "running";
     // Sweeps the track was lost for: not registered, so their points are not in the map.
     if (lost_sweeps.load() > 0) st.drops.push_back({"sweep_not_registered", lost_sweeps.load()});
+    st.map_state = "ram";
+    if (map && map->persistent()) {
+      const auto ms = map->stats();
+      st.map_state = map->read_only() ? "read_only" : ms.not_saving.empty() ? "saving" : "not_saving";
+      st.map_unsaved_tiles = ms.tiles_pending;
+    }
     return st;
   }
 
@@ -636,6 +642,10 @@ struct Daemon::Impl {
                     ms.tiles_pending, static_cast<unsigned long long>(ms.tiles_written), static_cast<unsigned long long>(ms.tiles_damaged),
                     static_cast<double>(ms.disk_bytes) * 1e-6);
       out += buf;
+      if (!ms.not_saving.empty()) {
+        std::snprintf(buf, sizeof(buf), ", MAP NOT SAVED: %s (next try in %.0f s)", ms.not_saving.c_str(), ms.retry_in_s);
+        out += buf;
+      }
     }
     return out;
   }

@@ -1,6 +1,9 @@
 #include "pceslam/daemon/map_service.hpp"
 
 #include <chrono>
+#include <system_error>
+
+#include "pceslam/drivers/files.hpp"
 
 namespace pceslam::daemon {
 namespace pl = pceslam::pipeline;
@@ -26,7 +29,14 @@ MapService::~MapService() {
   writer_.request_stop();
   cv_.notify_all();
   if (writer_.joinable()) writer_.join();
-  if (store_ && !config_.read_only) save_now();
+  if (store_ && !config_.read_only) {
+    save_now();
+    const std::lock_guard lock(mutex_);
+    if (!pending_.empty()) {
+      log_.error("map: {} changed tiles could not be saved to {} before stopping ({}): they are lost", pending_.size(),
+                 config_.directory.string(), stats_.not_saving);
+    }
+  }
 }
 
 bool MapService::has(pl::TileKey key) {
@@ -72,6 +82,18 @@ void MapService::changed(std::vector<std::shared_ptr<const pl::Tile>> tiles, std
   cv_.notify_all();
 }
 
+namespace {
+
+/// What the file system says of its free space, for the log: "12 kB free of 2048 kB".
+std::string free_space(const std::filesystem::path& dir) {
+  std::error_code ec;
+  const auto sp = std::filesystem::space(dir, ec);
+  if (ec) return "free space unknown: " + ec.message();
+  return std::to_string(sp.available / 1024) + " kB free of " + std::to_string(sp.capacity / 1024) + " kB";
+}
+
+}  // namespace
+
 bool MapService::save_pending() {
   const std::lock_guard one(save_mutex_);
   std::vector<std::shared_ptr<const pl::Tile>> batch;
@@ -79,25 +101,64 @@ bool MapService::save_pending() {
     const std::lock_guard lock(mutex_);
     for (const auto& [k, t] : pending_) batch.push_back(t);
   }
-  if (batch.empty()) return true;
+  std::size_t written = 0;
   try {
-    // The files without the lock (the map thread may load meanwhile), the index with it.
-    const auto written = store_->write_files(batch);
-    const std::lock_guard lock(mutex_);
-    store_->commit(written);
-    for (const auto& t : batch) {
-      const auto it = pending_.find(t->key);
-      if (it != pending_.end() && it->second->version <= t->version) pending_.erase(it);
+    // The files without the lock (the map thread may load meanwhile), the index with it. A
+    // write that fails stops the writing; what was written before it is committed.
+    std::exception_ptr failure;
+    const auto files = store_->write_files(batch, &failure);
+    {
+      const std::lock_guard lock(mutex_);
+      store_->commit(files);
+      for (const auto& f : files) {
+        const auto it = pending_.find(f.key);
+        if (it != pending_.end() && it->second->version <= f.version) pending_.erase(it);
+      }
+      stats_.tiles_written += files.size();
+      written = files.size();
     }
-    stats_.tiles_written += written.size();
-    ++stats_.saves;
-    return true;
+    if (failure) std::rethrow_exception(failure);
   } catch (const std::exception& e) {
+    const auto* sys = dynamic_cast<const std::system_error*>(&e);
+    const bool full = sys != nullptr && drivers::is_disk_full(sys->code());
     const std::lock_guard lock(mutex_);
     ++stats_.save_errors;
-    log_.error("map: saving {} tiles failed, kept for the next try: {}", batch.size(), e.what());
+    const std::string why = full ? "no space left on the disk" : e.what();
+    const auto now = std::chrono::steady_clock::now();
+    if (failed_in_row_++ == 0) failing_since_ = now;
+    // Logged when the saves start failing or fail for another reason; while a nearly full disk
+    // lets some saves through and stops others, at most once every kLogAgain.
+    if (why != logged_failure_ || now - logged_at_ >= kLogAgain) {
+      logged_failure_ = why;
+      logged_at_ = now;
+      told_failing_ = true;
+      log_.error("map: not saved to {}: {}; {} of {} tiles saved, {} kept in RAM and tried again with back-off (now {})",
+                 config_.directory.string(), e.what(), written, batch.size(), pending_.size(), free_space(config_.directory));
+    }
+    stats_.not_saving = why;
+    next_save_ = std::chrono::steady_clock::now() + next_wait();
     return false;
   }
+  const std::lock_guard lock(mutex_);
+  if (!batch.empty()) ++stats_.saves;
+  if (failed_in_row_ > 0 && told_failing_) {
+    told_failing_ = false;
+    const double for_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - failing_since_).count();
+    log_.info("map: saving to {} again ({} tiles written; {} tries had failed over {:.0f} s; {})", config_.directory.string(), written,
+              failed_in_row_, for_s, free_space(config_.directory));
+  }
+  failed_in_row_ = 0;
+  stats_.not_saving.clear();
+  next_save_ = std::chrono::steady_clock::now() + next_wait();
+  return true;
+}
+
+std::chrono::milliseconds MapService::next_wait() const {
+  const auto period = std::chrono::duration_cast<std::chrono::milliseconds>(std::chrono::duration<double>(config_.save_period_s));
+  if (failed_in_row_ == 0) return period;
+  const auto cap = std::max(period, std::min<std::chrono::milliseconds>(kMaxBackoff, period * 16));
+  const auto shift = std::min<std::uint64_t>(failed_in_row_ - 1, 20);
+  return std::min(cap, period * (std::int64_t{1} << shift));
 }
 
 void MapService::save_now() {
@@ -105,11 +166,15 @@ void MapService::save_now() {
 }
 
 void MapService::writer(std::stop_token stop) {
-  const auto period = std::chrono::duration<double>(config_.save_period_s);
+  {
+    const std::lock_guard lock(mutex_);
+    next_save_ = std::chrono::steady_clock::now() + next_wait();
+  }
   while (!stop.stop_requested()) {
     {
       std::unique_lock lock(mutex_);
-      cv_.wait_for(lock, stop, std::chrono::duration_cast<std::chrono::milliseconds>(period), [] { return false; });
+      const auto until = next_save_;
+      cv_.wait_until(lock, stop, until, [] { return false; });
     }
     if (stop.stop_requested()) break;
     save_pending();
@@ -230,6 +295,9 @@ MapService::Stats MapService::stats() const {
   const std::lock_guard lock(mutex_);
   Stats s = stats_;
   s.tiles_pending = pending_.size();
+  if (!s.not_saving.empty()) {
+    s.retry_in_s = std::max(0.0, std::chrono::duration<double>(next_save_ - std::chrono::steady_clock::now()).count());
+  }
   if (store_) {
     s.tiles_stored = store_->entries().size();
     s.disk_bytes = store_->disk_bytes();

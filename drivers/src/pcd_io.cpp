@@ -6,6 +6,7 @@
 #include <cstring>
 #include <stdexcept>
 
+#include "pceslam/drivers/files.hpp"
 #include "pceslam/drivers/sweep_source.hpp"
 
 namespace pceslam::drivers {
@@ -13,13 +14,6 @@ namespace pceslam::drivers {
 namespace fs = std::filesystem;
 
 namespace {
-
-const pcl::PCLPointField* find_field(const pcl::PCLPointCloud2& c, const char* name) {
-  for (const auto& f : c.fields) {
-    if (f.name == name) return &f;
-  }
-  return nullptr;
-}
 
 /// One field of one point as double, whatever its PCD type.
 double read_field(const std::uint8_t* p, const pcl::PCLPointField& f) {
@@ -48,17 +42,17 @@ Sweep read_sweep_pcd(const fs::path& path, const SweepFileConfig& config, std::u
   pcl::PCLPointCloud2 cloud;
   pcl::PCDReader reader;
   if (reader.read(path.string(), cloud) < 0) throw std::runtime_error("cannot read PCD " + path.string());
-  const auto* fx = find_field(cloud, "x");
-  const auto* fy = find_field(cloud, "y");
-  const auto* fz = find_field(cloud, "z");
+  const auto* fx = find_pcd_field(cloud, "x");
+  const auto* fy = find_pcd_field(cloud, "y");
+  const auto* fz = find_pcd_field(cloud, "z");
   if (fx == nullptr || fy == nullptr || fz == nullptr) throw std::runtime_error(path.string() + ": no x, y, z fields");
-  const auto* fi = find_field(cloud, "intensity");
-  const auto* fr = find_field(cloud, "ring");
-  if (fr == nullptr) fr = find_field(cloud, "channel");
-  const auto* ft_rel_s = find_field(cloud, "time");
-  const auto* ft_rel_ns = find_field(cloud, "t");
-  if (ft_rel_ns == nullptr) ft_rel_ns = find_field(cloud, "time_stamp");
-  const auto* ft_abs_s = find_field(cloud, "timestamp");
+  const auto* fi = find_pcd_field(cloud, "intensity");
+  const auto* fr = find_pcd_field(cloud, "ring");
+  if (fr == nullptr) fr = find_pcd_field(cloud, "channel");
+  const auto* ft_rel_s = find_pcd_field(cloud, "time");
+  const auto* ft_rel_ns = find_pcd_field(cloud, "t");
+  if (ft_rel_ns == nullptr) ft_rel_ns = find_pcd_field(cloud, "time_stamp");
+  const auto* ft_abs_s = find_pcd_field(cloud, "timestamp");
   const std::size_t n = static_cast<std::size_t>(cloud.width) * cloud.height;
   if (cloud.data.size() < n * cloud.point_step) throw std::runtime_error(path.string() + ": data shorter than header");
 
@@ -140,10 +134,7 @@ void write_sweep_pcd(const fs::path& path, const Sweep& sweep) {
     dst[22] = p.return_type;
     dst += cloud.point_step;
   }
-  const fs::path tmp = path.string() + ".tmp";
-  pcl::PCDWriter writer;
-  if (writer.writeBinary(tmp.string(), cloud) != 0) throw std::runtime_error("cannot write " + tmp.string());
-  fs::rename(tmp, path);
+  write_file_atomic(path, pcd_binary_bytes(cloud));
 }
 
 }  // namespace pceslam::drivers

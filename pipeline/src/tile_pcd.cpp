@@ -7,22 +7,14 @@
 #include <cstring>
 #include <stdexcept>
 
+#include "pceslam/drivers/files.hpp"
 #include "pceslam/pipeline/tile_store.hpp"
 
 namespace pceslam::pipeline {
 namespace fs = std::filesystem;
-namespace {
+using drivers::find_pcd_field;
 
-const pcl::PCLPointField* field(const pcl::PCLPointCloud2& c, const char* name) {
-  for (const auto& f : c.fields) {
-    if (f.name == name) return &f;
-  }
-  return nullptr;
-}
-
-}  // namespace
-
-void write_tile_pcd(const fs::path& path, const Tile& tile) {
+std::string tile_pcd_bytes(const Tile& tile) {
   pcl::PCLPointCloud2 cloud;
   const char* names[] = {"x", "y", "z", "intensity"};
   for (std::uint32_t i = 0; i < 4; ++i) {
@@ -46,18 +38,17 @@ void write_tile_pcd(const fs::path& path, const Tile& tile) {
     std::memcpy(dst, v, sizeof v);
     dst += cloud.point_step;
   }
-  const fs::path tmp = path.string() + ".tmp";
-  pcl::PCDWriter writer;
-  if (writer.writeBinary(tmp.string(), cloud) != 0) throw std::runtime_error("cannot write " + tmp.string());
-  fs::rename(tmp, path);
+  return drivers::pcd_binary_bytes(cloud);
 }
+
+void write_tile_pcd(const fs::path& path, const Tile& tile) { drivers::write_file_atomic(path, tile_pcd_bytes(tile)); }
 
 Tile read_tile_pcd(const fs::path& path) {
   pcl::PCLPointCloud2 cloud;
   pcl::PCDReader reader;
   if (!fs::is_regular_file(path)) throw std::runtime_error(path.string() + ": no such file");
   if (reader.read(path.string(), cloud) < 0) throw std::runtime_error(path.string() + ": not a readable PCD file");
-  const pcl::PCLPointField* f[4] = {field(cloud, "x"), field(cloud, "y"), field(cloud, "z"), field(cloud, "intensity")};
+  const pcl::PCLPointField* f[4] = {find_pcd_field(cloud, "x"), find_pcd_field(cloud, "y"), find_pcd_field(cloud, "z"), find_pcd_field(cloud, "intensity")};
   for (int i = 0; i < 3; ++i) {
     if (f[i] == nullptr || f[i]->datatype != pcl::PCLPointField::FLOAT32) {
       throw std::runtime_error(path.string() + ": needs float32 fields x, y and z");

@@ -1,12 +1,11 @@
 #include "pceslam/pipeline/tile_store.hpp"
 
-#include <fcntl.h>
+#include "pceslam/drivers/files.hpp"
+
 #include <openssl/evp.h>
-#include <unistd.h>
 
 #include <algorithm>
 #include <array>
-#include <cerrno>
 #include <cmath>
 #include <cstring>
 #include <fstream>
@@ -37,30 +36,6 @@ std::string sha256_bytes(const std::string& bytes) {
   unsigned int len = 0;
   EVP_Digest(bytes.data(), bytes.size(), md.data(), &len, EVP_sha256(), nullptr);
   return hex(md.data(), len);
-}
-
-/// fsync of a file or directory: what makes a rename durable (the data before the name).
-void sync_path(const fs::path& p, bool directory) {
-  const int fd = ::open(p.c_str(), (directory ? O_DIRECTORY : 0) | O_RDONLY | O_CLOEXEC);
-  if (fd < 0) throw std::runtime_error("cannot open " + p.string() + " to sync: " + std::strerror(errno));
-  const int rc = ::fsync(fd);
-  const int err = errno;
-  ::close(fd);
-  if (rc != 0) throw std::runtime_error("fsync " + p.string() + ": " + std::strerror(err));
-}
-
-/// Writes `bytes` to `path` atomically: a temporary file beside it, fsync, rename, fsync of the directory.
-void write_atomic(const fs::path& path, const std::string& bytes) {
-  const fs::path tmp = path.string() + ".tmp";
-  {
-    std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
-    out.write(bytes.data(), static_cast<std::streamsize>(bytes.size()));
-    out.close();
-    if (!out) throw std::runtime_error("cannot write " + tmp.string());
-  }
-  sync_path(tmp, false);
-  fs::rename(tmp, path);
-  sync_path(path.parent_path(), true);
 }
 
 std::string tile_file_name(const TileKey& k, std::uint64_t version) {
@@ -223,7 +198,7 @@ std::optional<Tile> TileStore::load(const TileEntry& e, std::string* error) cons
   }
 }
 
-std::vector<TileEntry> TileStore::write_files(const std::vector<std::shared_ptr<const Tile>>& tiles) const {
+std::vector<TileEntry> TileStore::write_files(const std::vector<std::shared_ptr<const Tile>>& tiles, std::exception_ptr* failure) const {
   if (!writable_) throw std::runtime_error(dir_.string() + ": the map is open read-only");
   std::vector<TileEntry> out;
   for (const auto& t : tiles) {
@@ -235,20 +210,31 @@ std::vector<TileEntry> TileStore::write_files(const std::vector<std::shared_ptr<
     e.version = t->version;
     e.points = t->size();
     e.file = tile_file_name(t->key, t->version);
-    const fs::path path = dir_ / e.file;
-    write_tile_pcd(path, *t);
-    sync_path(path, false);
-    e.sha256 = sha256_file(path);
-    e.bytes = fs::file_size(path);
+    const std::string bytes = tile_pcd_bytes(*t);
+    try {
+      drivers::write_file_atomic(dir_ / e.file, bytes, false);
+    } catch (...) {
+      if (failure != nullptr) {
+        *failure = std::current_exception();
+        break;
+      }
+      // No index names these files yet: removed, they leave the disk as it was.
+      for (const auto& w : out) fs::remove(dir_ / w.file);
+      throw;
+    }
+    e.sha256 = sha256_bytes(bytes);
+    e.bytes = bytes.size();
     out.push_back(std::move(e));
   }
   // The new names durable before the index names them.
-  if (!out.empty()) sync_path(dir_ / kTileDir, true);
+  if (!out.empty()) drivers::sync_directory(dir_ / kTileDir);
   return out;
 }
 
 void TileStore::commit(const std::vector<TileEntry>& written) {
   if (written.empty()) return;
+  const auto entries_before = entries_;
+  const auto bytes_before = disk_bytes_;
   std::vector<std::string> replaced;
   for (const auto& e : written) {
     auto& slot = entries_[e.key];
@@ -259,10 +245,17 @@ void TileStore::commit(const std::vector<TileEntry>& written) {
     slot = e;
     disk_bytes_ += e.bytes;
   }
-  write_index();
+  try {
+    write_index();
+  } catch (...) {
+    entries_ = entries_before;
+    disk_bytes_ = bytes_before;
+    for (const auto& e : written) fs::remove(dir_ / e.file);
+    throw;
+  }
   // Only now, with the index naming the new files, the old versions may go.
   for (const auto& f : replaced) fs::remove(dir_ / f);
-  if (!replaced.empty()) sync_path(dir_ / kTileDir, true);
+  if (!replaced.empty()) drivers::sync_directory(dir_ / kTileDir);
 }
 
 std::size_t TileStore::save(const std::vector<std::shared_ptr<const Tile>>& tiles) {
@@ -299,7 +292,7 @@ void TileStore::write_index() {
   const std::string body = o.str();
   const std::string bytes = body + "end " + sha256_bytes(body) + "\n";
   const auto before = fs::exists(dir_ / kIndexName) ? fs::file_size(dir_ / kIndexName) : 0;
-  write_atomic(dir_ / kIndexName, bytes);
+  drivers::write_file_atomic(dir_ / kIndexName, bytes);
   disk_bytes_ = disk_bytes_ - std::min<std::uint64_t>(disk_bytes_, before) + bytes.size();
 }
 

@@ -9,6 +9,7 @@
 #include <array>
 #include <cmath>
 #include <fstream>
+#include <regex>
 #include <sstream>
 
 #include "notify_socket.hpp"
@@ -89,6 +90,15 @@ inline bool wait_ready(NotifySocket& n, std::vector<std::string>& seen, std::chr
   return false;
 }
 
+/// Waits until the child's output matches `pattern`, at most `timeout`; whether it did.
+inline bool wait_output(const Child& c, const std::regex& pattern, std::chrono::milliseconds timeout) {
+  const auto until = std::chrono::steady_clock::now() + timeout;
+  while (std::chrono::steady_clock::now() < until) {
+    if (std::regex_search(c.output(), pattern)) return true;
+    std::this_thread::sleep_for(100ms);
+  }
+  return std::regex_search(c.output(), pattern);
+}
 
 /// pceslamd in udp mode on loopback, pceslam-replay sending the capture, pceslam-echo
 /// receiving; returns echo's trajectory and the daemon's log.

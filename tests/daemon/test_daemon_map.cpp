@@ -12,6 +12,7 @@
 #include "pceslam/drivers/capture_edit.hpp"
 #include "pceslam/pipeline/geo.hpp"
 #include "pceslam/pipeline/tile_store.hpp"
+#include "support/small_disk.hpp"
 
 namespace pl = pceslam::pipeline;
 using namespace pceslam::test::daemon;
@@ -419,4 +420,61 @@ TEST_CASE("pceslamd localises in the map of an earlier pass without changing it"
   INFO("found " << from_fix << " m from where the fix put the first sweep");
   CHECK(from_fix < std::stod(start_m[3]));
   check_localised(ev::read_trajectory(dir / "pass2-gps.tum"));
+}
+
+TEST_CASE("pceslamd on a full disk goes on tracking, says its map is not saved, and saves it once there is room again",
+          "[daemon][integration][map][disk]") {
+  const auto dir = pceslam::test::scratch_dir("daemon-map-full");
+  pceslam::test::SmallDisk disk(dir / "disk", 8 * 1024 * 1024);  // the whole map fits 8 times
+  if (!disk.mounted()) {
+    WARN("not run: " << disk.why_not());
+    return;
+  }
+  const fs::path pcap = simulated_drive(dir / "sim", 20.0);
+  const fs::path map_dir = disk.dir() / "map";
+  disk.fill(0);
+  NotifySocket notify(dir / "notify.sock");
+  Child d(daemon_args({"source.type=pcap", "source.pcap.path=" + pcap.string(), "source.pcap.rate=2", "source.pcap.loop=true",
+                       "map.directory=" + map_dir.string(), "map.save_period_s=0.2", "map.publish_tiles=false"}),
+          {notify.env()}, dir / "pceslamd.log");
+  std::vector<std::string> seen;
+  REQUIRE(wait_ready(notify, seen, 15s));
+  const auto status = [&] {
+    const auto r = pceslam::test::run_command(kEcho + " --domain " + domain() + " --interface lo --topic status --count 1 --timeout 20 2>&1");
+    INFO(r.out);
+    CHECK(r.status == 0);
+    return r.out;
+  };
+  INFO(d.output());
+  REQUIRE(wait_output(d, std::regex("map: not saved to " + map_dir.string() + ": .*No space left on device"), 30s));
+  std::this_thread::sleep_for(3s);  // several tries fail meanwhile
+  const std::string full = status();
+  CHECK(std::regex_search(full, std::regex(R"(state=running .* map=not_saving map_unsaved=[1-9])")));
+  std::smatch m;
+  REQUIRE(std::regex_search(full, m, std::regex(R"(sweeps=(\d+))")));
+  const auto sweeps_full = std::stoull(m[1]);
+  // The systemd STATUS line says so too.
+  bool said = false;
+  for (const auto until = std::chrono::steady_clock::now() + 5s; !said && std::chrono::steady_clock::now() < until;) {
+    if (const auto n = notify.next(200ms)) said = n->find("MAP NOT SAVED: no space left on the disk") != std::string::npos;
+  }
+  CHECK(said);
+
+  disk.unfill();
+  REQUIRE(wait_output(d, std::regex("map: saving to " + map_dir.string() + " again"), 60s));
+  std::this_thread::sleep_for(1s);
+  const std::string again = status();
+  CHECK(std::regex_search(again, std::regex(R"(state=running .* map=saving )")));
+  REQUIRE(std::regex_search(again, m, std::regex(R"(sweeps=(\d+))")));
+  CHECK(std::stoull(m[1]) > sweeps_full);  // tracking went on all along
+  d.signal(SIGTERM);
+  CHECK(d.wait(10s) == 0);
+  const std::string log = d.output();
+  // One error for the whole time the disk was full, however many tries failed.
+  std::size_t errors = 0;
+  for (std::size_t at = log.find("map: not saved to"); at != std::string::npos; at = log.find("map: not saved to", at + 1)) ++errors;
+  CHECK(errors == 1);
+  CHECK(log.find("could not be saved") == std::string::npos);
+  CHECK(unfinished_files(map_dir) == 0);
+  CHECK(check_consistent(map_dir) > 4);
 }

@@ -10,6 +10,8 @@
 #include "pceslam/pipeline/local_map.hpp"
 #include "pceslam/pipeline/tile_store.hpp"
 #include "pceslam/pipeline/tiled_map.hpp"
+#include "pceslam/drivers/files.hpp"
+#include "support/small_disk.hpp"
 #include "support/support.hpp"
 
 namespace pl = pceslam::pipeline;
@@ -308,4 +310,94 @@ TEST_CASE("the index keeps where GPS placed the map, to the last digit", "[tiles
   REQUIRE(third.info().origin);
   REQUIRE(third.info().origin->course_to_sensor_yaw_deg);
   CHECK(*third.info().origin->course_to_sensor_yaw_deg == 91.5);
+}
+
+namespace {
+
+/// Tile (x, 0) of the default 50 m grid at `version`, `n` points inside it (16 bytes each on disk).
+std::shared_ptr<const pl::Tile> tile_at(std::int32_t x, std::uint64_t version, std::size_t n) {
+  std::mt19937 rng(static_cast<std::uint32_t>(x * 1000 + static_cast<std::int32_t>(version)));
+  std::uniform_real_distribution<float> u(0.5F, 49.5F);
+  pl::Tile t;
+  t.key = {x, 0};
+  t.version = version;
+  for (std::size_t i = 0; i < n; ++i) {
+    t.points.emplace_back(static_cast<float>(x) * 50.0F + u(rng), u(rng), u(rng) - 10.0F);
+    t.intensity.push_back(static_cast<std::uint8_t>(i % 256));
+  }
+  return std::make_shared<const pl::Tile>(std::move(t));
+}
+
+std::size_t files_in(const fs::path& dir) {
+  return static_cast<std::size_t>(std::distance(fs::directory_iterator(dir), fs::directory_iterator()));
+}
+
+}  // namespace
+
+TEST_CASE("a full disk is an error from the tile store, never a signal; what fits is kept and the map stays whole",
+          "[tiles][store][disk]") {
+  const fs::path dir = pceslam::test::scratch_dir("tile-store-full");
+  pceslam::test::SmallDisk disk(dir / "disk", 512 * 1024);
+  if (!disk.mounted()) {
+    WARN("not run: " << disk.why_not());
+    return;
+  }
+  const fs::path map_dir = disk.dir() / "map";
+  // Ten tiles of 40 kB into 512 kB, with room for about six once 250 kB are taken.
+  std::vector<std::shared_ptr<const pl::Tile>> tiles;
+  for (std::int32_t x = 0; x < 10; ++x) tiles.push_back(tile_at(x, 1, 2500));
+  pl::TileStore store(map_dir, {}, true);
+  disk.fill(260 * 1024);
+  INFO("free before: " << disk.free_bytes());
+
+  SECTION("save() throws ENOSPC naming the file, and leaves only what the index names") {
+    try {
+      (void)store.save(tiles);
+      FAIL("save on a full disk did not fail");
+    } catch (const std::system_error& e) {
+      CHECK(pceslam::drivers::is_disk_full(e.code()));
+      CHECK_THAT(e.what(), Catch::Contains(".pcd.tmp") && Catch::Contains("bytes written"));
+    }
+    CHECK(store.entries().empty());
+    CHECK(files_in(map_dir / "tiles") == 0);  // the files it wrote are removed, the torn one too
+  }
+  SECTION("write_files() with a failure slot keeps what fits; commit() names it; the rest fits once space returns") {
+    std::exception_ptr failure;
+    const auto written = store.write_files(tiles, &failure);
+    REQUIRE(failure);
+    CHECK_THROWS_AS(std::rethrow_exception(failure), std::system_error);
+    CHECK(written.size() >= 3);
+    CHECK(written.size() < tiles.size());
+    store.commit(written);
+    CHECK(files_in(map_dir / "tiles") == written.size());  // no torn file beside them
+    {
+      const pl::TileStore back(map_dir, {}, false);
+      REQUIRE(back.entries().size() == written.size());
+      for (const auto& e : written) {
+        const auto t = back.load(e.key);
+        REQUIRE(t);
+        CHECK(same_tile(*t, *tiles[static_cast<std::size_t>(e.key.x)]));
+      }
+    }
+    disk.unfill();
+    CHECK(store.save(tiles) == tiles.size() - written.size());
+    const pl::TileStore back(map_dir, {}, false);
+    CHECK(back.entries().size() == tiles.size());
+    for (const auto& t : tiles) CHECK(back.load(t->key));
+  }
+  SECTION("an index that cannot be written leaves the store as it was, with the tiles' files removed") {
+    CHECK(store.save({tiles[0]}) == 1);
+    const auto before = store.entries();
+    const auto files = store.write_files({tiles[1], tile_at(0, 2, 2500)});
+    REQUIRE(files.size() == 2);
+    disk.fill(0);
+    CHECK_THROWS_AS(store.commit(files), std::system_error);
+    CHECK(store.entries().size() == before.size());
+    CHECK(store.entries().at({0, 0}).file == before.at({0, 0}).file);
+    CHECK(files_in(map_dir / "tiles") == 1);
+    disk.unfill();
+    const pl::TileStore back(map_dir, {}, false);
+    REQUIRE(back.entries().size() == 1);
+    CHECK(same_tile(*back.load(pl::TileKey{0, 0}), *tiles[0]));
+  }
 }

@@ -53,6 +53,8 @@ tr::StatusSample test_status(std::uint64_t n) {
   s.gps_state = "locked";
   s.satellites = 9;
   s.state = "running " + std::to_string(n);
+  s.map_state = "not_saving";
+  s.map_unsaved_tiles = 3 * n;
   return s;
 }
 

@@ -137,6 +137,8 @@ TEST_CASE("status round trip and a late joiner gets the last status", "[transpor
   CHECK(got.gps_state == last.gps_state);
   CHECK(got.satellites == last.satellites);
   CHECK(got.state == "running 42");
+  CHECK(got.map_state == "not_saving");
+  CHECK(got.map_unsaved_tiles == 126);
   // Depth 1: only the last one is kept for late joiners.
   CHECK_FALSE(late.take(got, milliseconds(500)));
 }

@@ -6,7 +6,11 @@
 #include <algorithm>
 #include <array>
 
+#include <sstream>
+
+#include "pceslam/drivers/files.hpp"
 #include "pceslam/drivers/sweep_source.hpp"
+#include "support/small_disk.hpp"
 
 using namespace pceslam::drivers;
 namespace fs = std::filesystem;
@@ -171,5 +175,43 @@ TEST_CASE("PCD round trip keeps x y z, intensity, ring and time", "[files]") {
     CHECK(r.points[i].intensity == s.points[i].intensity);
     CHECK(r.points[i].ring == s.points[i].ring);
     CHECK(std::abs(r.points[i].stamp_ns - s.points[i].stamp_ns) < 1000);
+  }
+}
+
+TEST_CASE("an atomic write that runs out of space in the middle leaves the old file and no temporary one", "[files][disk]") {
+  const fs::path dir = temp_dir("atomic-full");
+  pceslam::test::SmallDisk disk(dir / "disk", 256 * 1024);
+  if (!disk.mounted()) {
+    WARN("not run: " << disk.why_not());
+    return;
+  }
+  const fs::path target = disk.dir() / "a.bin";
+  write_file_atomic(target, std::string(10000, 'a'));
+  disk.fill(64 * 1024);
+  const std::string big(200 * 1024, 'b');  // more than is left: the disk fills during the write
+  try {
+    write_file_atomic(target, big);
+    FAIL("the write did not fail");
+  } catch (const std::system_error& e) {
+    CHECK(is_disk_full(e.code()));
+    INFO(e.what());
+    CHECK_THAT(e.what(), Catch::Contains("a.bin.tmp") && Catch::Contains("of 204800 bytes written"));
+    CHECK_THAT(e.what(), !Catch::Contains("(0 of"));  // it did fill in the middle
+  }
+  CHECK_FALSE(fs::exists(disk.dir() / "a.bin.tmp"));
+  std::ifstream in(target, std::ios::binary);
+  std::ostringstream bytes;
+  bytes << in.rdbuf();
+  CHECK(bytes.str() == std::string(10000, 'a'));
+  disk.unfill();
+  write_file_atomic(target, big);
+  CHECK(fs::file_size(target) == big.size());
+  // Errors that are not a full disk say so too.
+  CHECK_THROWS_AS(write_file_atomic(disk.dir() / "no" / "such" / "dir", "x"), std::system_error);
+  try {
+    write_file_atomic(disk.dir() / "no" / "x", "x");
+  } catch (const std::system_error& e) {
+    CHECK_FALSE(is_disk_full(e.code()));
+    CHECK_THAT(e.what(), Catch::Contains("cannot create") && Catch::Contains("no/x.tmp"));
   }
 }

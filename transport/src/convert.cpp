@@ -111,6 +111,8 @@ void to_status_msg(const StatusSample& s, StatusMsg& out) {
   m.gps_state = c_string(s.gps_state);
   m.satellites = s.satellites;
   m.state = c_string(s.state);
+  m.map_state = c_string(s.map_state);
+  m.map_unsaved_tiles = s.map_unsaved_tiles;
 }
 
 StatusSample from_status_msg(const pceslam_Status& m) {
@@ -130,6 +132,8 @@ StatusSample from_status_msg(const pceslam_Status& m) {
   s.gps_state = from_c(m.gps_state);
   s.satellites = m.satellites;
   s.state = from_c(m.state);
+  s.map_state = from_c(m.map_state);
+  s.map_unsaved_tiles = m.map_unsaved_tiles;
   return s;
 }
 

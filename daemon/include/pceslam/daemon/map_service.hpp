@@ -78,6 +78,7 @@ class MapService final : public pipeline::TileBackend {
   /// RAM only. False (logged) when the write failed.
   bool set_origin(const pipeline::GeoFrame& origin);
   [[nodiscard]] bool persistent() const noexcept { return store_ != nullptr; }
+  [[nodiscard]] bool read_only() const noexcept { return config_.read_only; }
   [[nodiscard]] const pipeline::MapInfo& info() const noexcept { return config_.info; }
 
   struct Stats {
@@ -86,6 +87,10 @@ class MapService final : public pipeline::TileBackend {
     std::uint64_t tiles_written = 0;
     std::uint64_t saves = 0;
     std::uint64_t save_errors = 0;
+    /// Empty while the map is being saved; else why the last save failed (the map is not being
+    /// saved: the changed tiles stay in RAM and the save is tried again after retry_in_s).
+    std::string not_saving;
+    double retry_in_s = 0;
     std::uint64_t tiles_damaged = 0; ///< stored tiles that could not be read (skipped)
     std::uint64_t disk_bytes = 0;
   };
@@ -93,7 +98,14 @@ class MapService final : public pipeline::TileBackend {
 
  private:
   void writer(std::stop_token stop);
-  bool save_pending();  ///< one save; false when it failed (logged, retried next period)
+  /// One save of every pending tile; a write that fails stops it and what was written before is
+  /// committed (a disk with room for some tiles keeps those). False when it failed: logged once
+  /// until a save succeeds again (or fails for another reason), tried again after a back-off.
+  bool save_pending();
+  /// How long the writer waits before the next save: the save period, doubled for each save that
+  /// failed in a row up to kMaxBackoff or 16 periods.
+  [[nodiscard]] std::chrono::milliseconds next_wait() const;
+  static constexpr std::chrono::seconds kMaxBackoff{60};
   /// A stored tile that cannot be read: skipped from now on, counted and logged (under mutex_).
   void mark_damaged(pipeline::TileKey key, const std::string& why);
 
@@ -112,6 +124,13 @@ class MapService final : public pipeline::TileBackend {
   std::map<pipeline::TileKey, std::shared_ptr<const pipeline::Tile>> ram_;        ///< in the pipeline's RAM
   std::set<pipeline::TileKey> damaged_;
   Stats stats_;
+  std::uint64_t failed_in_row_ = 0;
+  std::chrono::steady_clock::time_point failing_since_{};
+  std::chrono::steady_clock::time_point next_save_{};
+  std::string logged_failure_;  ///< the last save failure logged, and when
+  std::chrono::steady_clock::time_point logged_at_{};
+  bool told_failing_ = false;  ///< a failure was logged and the recovery not yet
+  static constexpr std::chrono::seconds kLogAgain{60};
   std::mutex save_mutex_;  ///< one save at a time (writer thread or save_now)
   std::jthread writer_;
 };

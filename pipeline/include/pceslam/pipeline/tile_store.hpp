@@ -5,6 +5,7 @@
 /// tile's new version goes to a new file that the index names only once it is complete, so a
 /// crash at any moment leaves the previous consistent map.
 #include <cstdint>
+#include <exception>
 #include <filesystem>
 #include <map>
 #include <memory>
@@ -17,8 +18,10 @@
 
 namespace pceslam::pipeline {
 
-/// Writes a tile as a binary PCD (fields x y z intensity, float32) through a temporary file and
-/// a rename. Throws std::runtime_error naming the path.
+/// A tile as a binary PCD file's bytes (fields x y z intensity, float32).
+[[nodiscard]] std::string tile_pcd_bytes(const Tile& tile);
+/// Writes them atomically (drivers::write_file_atomic). Throws std::system_error naming the path;
+/// a full disk is ENOSPC, never a signal.
 void write_tile_pcd(const std::filesystem::path& path, const Tile& tile);
 /// Reads a PCD with at least x, y, z (intensity optional) into `tile.points`/`intensity`.
 /// Throws std::runtime_error naming the path and what is wrong.
@@ -70,7 +73,14 @@ class TileStore {
   /// save() in two steps, so that loads can go on while the files are written: write_files()
   /// writes (and syncs) the files of the tiles newer than those stored and changes nothing the
   /// store reads; commit() then names them in the index and removes the versions they replace.
-  [[nodiscard]] std::vector<TileEntry> write_files(const std::vector<std::shared_ptr<const Tile>>& tiles) const;
+  /// A write that fails (std::system_error; ENOSPC on a full disk) removes the files this call
+  /// wrote and is thrown; or, when `failure` is given, stops the writing there, is kept in
+  /// `*failure`, and the files written before it are returned for commit() (a disk with room for
+  /// some tiles keeps those, and the versions they replace make room for the next try).
+  [[nodiscard]] std::vector<TileEntry> write_files(const std::vector<std::shared_ptr<const Tile>>& tiles,
+                                                   std::exception_ptr* failure = nullptr) const;
+  /// All or nothing: when the index cannot be written, the store is as before, the new files
+  /// are removed, and the error is thrown.
   void commit(const std::vector<TileEntry>& written);
   /// Bytes of the index and the tile files it names.
   [[nodiscard]] std::uint64_t disk_bytes() const noexcept { return disk_bytes_; }

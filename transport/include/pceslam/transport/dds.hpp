@@ -73,6 +73,8 @@ struct StatusSample {
   std::string gps_state;        ///< e.g. "locked", "none"
   std::uint32_t satellites = 0; ///< from GPGGA
   std::string state;            ///< e.g. "running"
+  std::string map_state;        ///< "ram", "saving", "read_only" or "not_saving" (writes fail: a full disk)
+  std::uint64_t map_unsaved_tiles = 0; ///< changed tiles not yet on disk
 };
 
 /// One map tile as published on pceslam/map_tile: the points of grid cell (x, y), quantised.

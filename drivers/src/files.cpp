@@ -1,0 +1,84 @@
+#include "pceslam/drivers/files.hpp"
+
+#include <fcntl.h>
+#include <pcl/PCLPointCloud2.h>
+#include <pcl/io/pcd_io.h>
+#include <unistd.h>
+
+#include <cerrno>
+
+namespace pceslam::drivers {
+namespace fs = std::filesystem;
+namespace {
+
+[[noreturn]] void fail(int err, const std::string& what) { throw std::system_error(err, std::generic_category(), what); }
+
+}  // namespace
+
+void write_file_atomic(const fs::path& path, std::string_view bytes, bool sync_dir) {
+  const fs::path tmp = path.string() + ".tmp";
+  const int fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
+  if (fd < 0) fail(errno, "cannot create " + tmp.string());
+  std::size_t done = 0;
+  int err = 0;
+  std::string step;
+  while (done < bytes.size()) {
+    const ssize_t n = ::write(fd, bytes.data() + done, bytes.size() - done);
+    if (n < 0 && errno == EINTR) continue;
+    if (n <= 0) {
+      err = n < 0 ? errno : EIO;
+      step = "writing " + tmp.string() + " (" + std::to_string(done) + " of " + std::to_string(bytes.size()) + " bytes written)";
+      break;
+    }
+    done += static_cast<std::size_t>(n);
+  }
+  // fsync and close report what delayed allocation found only then (a full disk on NFS or ext4).
+  if (err == 0 && ::fsync(fd) != 0) {
+    err = errno;
+    step = "fsync of " + tmp.string();
+  }
+  if (::close(fd) != 0 && err == 0) {
+    err = errno;
+    step = "closing " + tmp.string();
+  }
+  if (err == 0 && ::rename(tmp.c_str(), path.c_str()) != 0) {
+    err = errno;
+    step = "renaming " + tmp.string() + " to " + path.filename().string();
+  }
+  if (err != 0) {
+    ::unlink(tmp.c_str());
+    fail(err, step);
+  }
+  if (sync_dir) sync_directory(path.parent_path().empty() ? fs::path(".") : path.parent_path());
+}
+
+void sync_directory(const fs::path& dir) {
+  const int fd = ::open(dir.c_str(), O_DIRECTORY | O_RDONLY | O_CLOEXEC);
+  if (fd < 0) fail(errno, "cannot open the directory " + dir.string() + " to sync it");
+  const int rc = ::fsync(fd);
+  const int err = errno;
+  ::close(fd);
+  if (rc != 0) fail(err, "fsync of the directory " + dir.string());
+}
+
+bool is_disk_full(const std::error_code& ec) noexcept {
+  return ec.category() == std::generic_category() && (ec.value() == ENOSPC || ec.value() == EDQUOT);
+}
+
+std::string pcd_binary_bytes(const pcl::PCLPointCloud2& cloud) {
+  pcl::PCDWriter writer;
+  // The header ends before the DATA line (PCL's own writeBinary adds it too).
+  std::string out = writer.generateHeaderBinary(cloud, Eigen::Vector4f::Zero(), Eigen::Quaternionf::Identity()) + "DATA binary\n";
+  // NOLINTNEXTLINE(cppcoreguidelines-pro-type-reinterpret-cast): bytes as chars
+  out.append(reinterpret_cast<const char*>(cloud.data.data()), cloud.data.size());
+  return out;
+}
+
+const pcl::PCLPointField* find_pcd_field(const pcl::PCLPointCloud2& cloud, const char* name) {
+  for (const auto& f : cloud.fields) {
+    if (f.name == name) return &f;
+  }
+  return nullptr;
+}
+
+}  // namespace pceslam::drivers
