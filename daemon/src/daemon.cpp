@@ -481,7 +481,6 @@ struct Daemon::Impl {
     }
     const drv::DriverStats ds = driver->stats();
     drv::DropCounters drops = ds.drops;
-    drops += driver->source_stats().drops;
     for (std::size_t i = 0; i < drv::kDropReasonCount; ++i) {
       if (drops.by_reason[i] > 0) st.drops.push_back({std::string(drv::to_string(static_cast<drv::DropReason>(i))), drops.by_reason[i]});
     }
@@ -790,6 +789,10 @@ int Daemon::run() {
   log.info("stopped: {}", d.summary());
   d.odometry.reset();
   d.map.reset();
+  if (const std::string why = d.driver->source_stats().error; !why.empty()) {
+    log.error("{}", why);
+    return kExitStartFailed;
+  }
   return kExitOk;
 }
 

@@ -246,9 +246,22 @@ std::size_t PcapSource::read(std::span<Datagram> out) {
     const int rc = pcap_next_ex(handle_, &hdr, &data);
     if (rc == PCAP_ERROR_BREAK || rc == PCAP_ERROR) {
       if (rc == PCAP_ERROR) {
-        // libpcap reports a record cut off at the end of the file as an error: count it, end cleanly.
-        stats_.warning = std::string("capture '") + config_.path + "': " + pcap_geterr(handle_);
-        stats_.drops.add(DropReason::truncated_record);
+        std::FILE* f = pcap_file(handle_);
+        if (f == nullptr || std::feof(f) != 0) {
+          // A record cut off by the end of the file (a capture stopped mid-write): counted, and
+          // the end of the capture.
+          stats_.warning = std::string("capture '") + config_.path + "': " + pcap_geterr(handle_);
+          stats_.drops.add(DropReason::truncated_record);
+        } else {
+          // A record libpcap refuses with file left after it (a length of 2^31, say): the rest
+          // of the capture cannot be read, and the source says so rather than end quietly.
+          const auto at = ftello(f);
+          stats_.error = std::string("capture '") + config_.path + "': a damaged record header ending at byte " + std::to_string(at) +
+                         " of " + std::to_string(static_cast<std::uint64_t>(file_bytes_)) + " (" + pcap_geterr(handle_) + "); the remaining " +
+                         std::to_string(static_cast<std::int64_t>(file_bytes_) - at) + " bytes are not read";
+          at_end_ = true;
+          break;
+        }
       }
       if (config_.loop && !stopped_ && stats_.datagrams > 0) {
         open();

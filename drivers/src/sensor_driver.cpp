@@ -58,7 +58,17 @@ void SensorDriver::assemble(std::stop_token stop) {
   Datagram d;
   std::uint64_t seen_sweeps = 0;
   bool held = false;  // packets may be held in the reorder window
+  // The counters reach stats() with every sweep and at least every 100 ms: drops of a stream
+  // that never completes a sweep (all bad packets, a sensor that stopped) are seen too.
+  auto next_publish = std::chrono::steady_clock::now();
+  const auto publish_due = [&] {
+    const auto now = std::chrono::steady_clock::now();
+    if (now < next_publish) return;
+    publish();
+    next_publish = now + std::chrono::milliseconds(100);
+  };
   while (!stop.stop_requested()) {
+    publish_due();
     if (!datagrams_.pop_wait(d, std::chrono::milliseconds(50), stop)) {
       if (grab_done_ && datagrams_.size() == 0) break;
       // 50 ms without a datagram (the VLP-16 sends one every 1.3 ms): the sensor stopped or the

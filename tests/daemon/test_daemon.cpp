@@ -6,6 +6,8 @@
 #include <arpa/inet.h>
 #include <netinet/in.h>
 
+#include <cstring>
+
 #include "daemon_fixture.hpp"
 
 using namespace pceslam::test::daemon;
@@ -241,4 +243,83 @@ TEST_CASE("pceslamd publishes pceslam/status at 1 Hz with the sensor, the rates 
   const auto sweeps = [](const std::string& l) { return std::stoull(l.substr(l.find("sweeps=") + 7)); };
   CHECK(sweeps(got[0]) > 0);
   CHECK(sweeps(got[2]) > sweeps(got[0]));
+}
+
+TEST_CASE("pceslamd counts every bad datagram once: the status says exactly what was sent", "[daemon][integration][counters]") {
+  const fs::path dir = pceslam::test::scratch_dir("daemon-counters");
+  const std::uint16_t data = free_udp_port(), position = free_udp_port();
+  NotifySocket notify(dir / "notify.sock");
+  Child d(daemon_args({"source.udp.bind=127.0.0.1", "source.udp.data_port=" + std::to_string(data),
+                       "source.udp.position_port=" + std::to_string(position)}),
+          {notify.env()}, dir / "pceslamd.log");
+  std::vector<std::string> seen;
+  REQUIRE(wait_ready(notify, seen, 15s));
+  pceslam::test::send_datagrams(data, 300, 3000);     // oversized: dropped by the UDP source
+  pceslam::test::send_datagrams(data, 500, 100);      // short: dropped by the decoder
+  pceslam::test::send_datagrams(data, 100, 0);        // empty
+  pceslam::test::send_datagrams(position, 200, 100);  // a position packet of the wrong size
+  // No sweep ever completes: the counts must reach the status all the same.
+  const auto r = [&] {
+    pceslam::test::CommandResult out;
+    for (const auto until = std::chrono::steady_clock::now() + 20s; std::chrono::steady_clock::now() < until;) {
+      out = pceslam::test::run_command(kEcho + " --domain " + domain() + " --interface lo --topic status --count 1 --timeout 10 2>/dev/null");
+      if (out.out.find("drops=bad_size:1100") != std::string::npos) break;
+    }
+    return out;
+  }();
+  INFO(r.out);
+  CHECK_THAT(r.out, Catch::Contains("sweeps=0 ") && Catch::EndsWith("drops=bad_size:1100\n"));
+  d.signal(SIGTERM);
+  CHECK(d.wait(5s) == 0);
+  const std::string log = d.output();
+  INFO(log);
+  CHECK_THAT(log, Catch::Contains("stopped: finished: 0 sweeps") || Catch::Contains("stopped: stopping: 0 sweeps"));
+  CHECK_THAT(log, Catch::Contains(", drops bad_size=1100, "));
+}
+
+namespace {
+
+/// The capture with the record header half-way through claiming 2^31 bytes; the header's offset.
+std::uint64_t damaged_capture(const fs::path& out) {
+  std::ifstream in(capture(), std::ios::binary);
+  std::ostringstream all;
+  all << in.rdbuf();
+  std::string bytes = all.str();
+  std::vector<std::size_t> records;
+  for (std::size_t at = 24; at + 16 <= bytes.size();) {
+    records.push_back(at);
+    std::uint32_t incl = 0;
+    std::memcpy(&incl, bytes.data() + at + 8, 4);
+    at += 16 + incl;
+  }
+  const std::size_t mid = records.at(records.size() / 2);
+  const std::uint32_t huge = 0x80000000U;
+  std::memcpy(bytes.data() + mid + 8, &huge, 4);
+  std::ofstream(out, std::ios::binary) << bytes;
+  return mid + 16;
+}
+
+}  // namespace
+
+TEST_CASE("a capture damaged in the middle is an error for pceslamd, pceslam-run and pceslam-decode, not a quiet end",
+          "[daemon][integration][counters]") {
+  const fs::path dir = pceslam::test::scratch_dir("damaged-capture");
+  const fs::path bad = dir / "damaged.pcap";
+  const std::string where = "damaged record header ending at byte " + std::to_string(damaged_capture(bad));
+  {
+    Child d(daemon_args({"source.type=pcap", "source.pcap.path=" + bad.string(), "source.pcap.rate=0"}), {}, dir / "pceslamd.log");
+    CHECK(d.wait(30s) == 1);
+    INFO(d.output());
+    CHECK_THAT(d.output(), Catch::Contains("error") && Catch::Contains(where) && Catch::Contains("bytes are not read"));
+    CHECK_THAT(d.output(), Catch::Contains("stopped: finished: 2"));  // what was before it is processed: 20-odd sweeps
+  }
+  const auto run = pceslam::test::run_command(kRun + " --input pcap:" + bad.string() + " --out " + (dir / "run.tum").string() + " --quiet");
+  INFO(run.out);
+  CHECK(run.status == 1);
+  CHECK_THAT(run.out, Catch::Contains(where));
+  CHECK(read_tum(dir / "run.tum").rows.size() > 15);  // the sweeps before the damage are written
+  const auto decode = pceslam::test::run_command(PCESLAM_BINARY_DIR "/tools/decode/pceslam-decode " + bad.string());
+  INFO(decode.out);
+  CHECK(decode.status == 1);
+  CHECK_THAT(decode.out, Catch::Contains("error") && Catch::Contains(where));
 }

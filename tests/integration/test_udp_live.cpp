@@ -115,3 +115,40 @@ TEST_CASE("UDP source stops promptly from another thread", "[integration][udp]")
   while (!src.at_end()) (void)src.read(batch);
   CHECK(src.at_end());
 }
+
+
+TEST_CASE("Live UDP: every bad datagram is counted once, and the counts are seen while no sweep completes",
+          "[integration][udp][counters]") {
+  UdpConfig uc;
+  uc.bind_address = "127.0.0.1";
+  uc.ports.data_port = 0;
+  uc.ports.position_port = 0;
+  auto src = std::make_unique<UdpSource>(uc);
+  const std::uint16_t dport = src->data_port();
+  const std::uint16_t pport = src->position_port();
+  SensorDriver driver(std::move(src), SensorDriverConfig{});
+  pceslam::test::send_datagrams(dport, 300, 3000);  // oversized: dropped by the source
+  pceslam::test::send_datagrams(dport, 500, 100);   // short: dropped by the decoder
+  pceslam::test::send_datagrams(dport, 100, 0);     // empty
+  pceslam::test::send_datagrams(pport, 200, 100);   // a position packet of the wrong size
+  const std::uint64_t injected = 300 + 500 + 100 + 200;
+  DriverStats st;
+  const auto until = std::chrono::steady_clock::now() + std::chrono::seconds(5);
+  while (std::chrono::steady_clock::now() < until) {
+    st = driver.stats();
+    if (st.drops[DropReason::bad_size] >= injected) break;
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
+  CHECK(st.sweeps == 0);
+  CHECK(st.drops[DropReason::bad_size] == injected);
+  std::this_thread::sleep_for(std::chrono::milliseconds(300));
+  st = driver.stats();
+  CHECK(st.drops[DropReason::bad_size] == injected);  // counted once, not again with each report
+  std::uint64_t others = 0;
+  for (std::size_t i = 0; i < kDropReasonCount; ++i) {
+    if (static_cast<DropReason>(i) != DropReason::bad_size) others += st.drops.by_reason[i];
+  }
+  CHECK(others == 0);
+  driver.stop();
+  CHECK(driver.stats().drops[DropReason::bad_size] == injected);
+}

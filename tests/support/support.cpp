@@ -1,11 +1,16 @@
 #include "support/support.hpp"
 
 #include <catch2/catch.hpp>
+#include <arpa/inet.h>
+#include <netinet/in.h>
+#include <sys/socket.h>
 #include <sys/wait.h>
+#include <unistd.h>
 
 #include <cmath>
 #include <cstdio>
 #include <fstream>
+#include <thread>
 
 #include "pceslam/drivers/packet_writer.hpp"
 #include "pceslam/drivers/pcap_source.hpp"
@@ -108,6 +113,22 @@ CommandResult run_command(const std::string& command) {
   const int rc = pclose(p);
   r.status = WIFEXITED(rc) ? WEXITSTATUS(rc) : -1;
   return r;
+}
+
+void send_datagrams(std::uint16_t port, std::size_t n, std::size_t size) {
+  const int fd = ::socket(AF_INET, SOCK_DGRAM, 0);
+  REQUIRE(fd >= 0);
+  sockaddr_in to{};
+  to.sin_family = AF_INET;
+  to.sin_port = htons(port);
+  to.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  const std::vector<std::uint8_t> bytes(size, 0xAB);
+  for (std::size_t i = 0; i < n; ++i) {
+    // NOLINTNEXTLINE(cppcoreguidelines-pro-type-reinterpret-cast): the sockets API
+    ::sendto(fd, bytes.data(), bytes.size(), 0, reinterpret_cast<const sockaddr*>(&to), sizeof to);
+    if (i % 32 == 31) std::this_thread::sleep_for(std::chrono::microseconds(300));
+  }
+  ::close(fd);
 }
 
 std::filesystem::path scratch_dir(const std::string& name) {

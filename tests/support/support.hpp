@@ -43,6 +43,10 @@ struct CommandResult {
 };
 CommandResult run_command(const std::string& command);
 
+/// Sends `n` datagrams of `size` bytes (0xAB) to 127.0.0.1:`port`, paced so that loopback drops
+/// none of them (a pause every 32).
+void send_datagrams(std::uint16_t port, std::size_t n, std::size_t size);
+
 /// A fresh empty directory under the build tree's test scratch area, named after `name`.
 std::filesystem::path scratch_dir(const std::string& name);
 

@@ -241,3 +241,60 @@ TEST_CASE("pcap: progress runs from the start to 1 by bytes read", "[pcap]") {
   CHECK(middle);
   CHECK(src.progress() == 1.0);
 }
+
+TEST_CASE("pcap: a damaged record header in the middle is an error naming where, not a quiet end", "[pcap]") {
+  const fs::path p = temp_file("bad-length.pcap");
+  const std::vector<std::uint8_t> payload(kDataPacketSize, 0x22);
+  {
+    PcapWriter w(p);
+    for (int i = 0; i < 3; ++i) w.write_udp(i * 1'000'000, 2368, payload);
+  }
+  const auto good = fs::file_size(p);
+  {
+    // A record header claiming 2^31 captured bytes, then three more good records.
+    std::ofstream out(p, std::ios::binary | std::ios::app);
+    const std::uint32_t hdr[4] = {100, 0, 0x80000000U, 0x80000000U};
+    // NOLINTNEXTLINE(cppcoreguidelines-pro-type-reinterpret-cast): bytes of the header
+    out.write(reinterpret_cast<const char*>(hdr), sizeof hdr);
+    PcapWriter w(temp_file("tail.pcap"));
+    for (int i = 3; i < 6; ++i) w.write_udp(i * 1'000'000, 2368, payload);
+    w.flush();
+    std::ifstream tail(temp_file("tail.pcap"), std::ios::binary);
+    tail.seekg(24);  // without its file header
+    out << tail.rdbuf();
+  }
+  SourceStats st;
+  const auto d = read_all(p, &st);
+  CHECK(d.size() == 3);
+  INFO(st.error);
+  CHECK_THAT(st.error, Catch::Contains("bad-length.pcap") && Catch::Contains("damaged record header ending at byte " + std::to_string(good + 16)) &&
+                           Catch::Contains("bytes are not read"));
+  CHECK(st.warning.empty());
+  SECTION("a cut-off last record stays a warning") {
+    fs::resize_file(p, good - 100);
+    SourceStats cut;
+    CHECK(read_all(p, &cut).size() == 2);
+    CHECK(cut.error.empty());
+    CHECK_FALSE(cut.warning.empty());
+  }
+}
+
+TEST_CASE("pcap: zero-length records are each counted once", "[pcap][counters]") {
+  const fs::path p = temp_file("zero-length.pcap");
+  const std::vector<std::uint8_t> payload(kDataPacketSize, 0x22);
+  {
+    PcapWriter w(p);
+    for (int i = 0; i < 1000; ++i) {
+      w.write_udp(i * 1'000'000, 2368, payload);
+      w.write_frame(i * 1'000'000 + 500, Bytes{}, 0);
+      w.write_frame(i * 1'000'000 + 600, Bytes{}, 60);
+    }
+  }
+  SourceStats st;
+  CHECK(read_all(p, &st).size() == 1000);
+  CHECK(st.drops[DropReason::truncated_record] == 2000);
+  std::uint64_t all = 0;
+  for (const auto n : st.drops.by_reason) all += n;
+  CHECK(all == 2000);
+  CHECK(st.error.empty());
+}

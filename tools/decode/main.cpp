@@ -137,9 +137,13 @@ int main(int argc, char** argv) {
                         {"time_jumps", st.time_jumps},
                         {"drops", drops}};
   if (!src.warning.empty()) out["warning"] = src.warning;
+  if (!src.error.empty()) out["error"] = src.error;
+  // A capture not read to its end: what was read is reported, and the exit status is 1.
+  const int status = src.error.empty() ? 0 : 1;
+  if (!src.error.empty()) std::cerr << "pceslam-decode: " << src.error << "\n";
   if (json) {
     std::cout << out.dump(2) << "\n";
-    return 0;
+    return status;
   }
   std::printf("\nfile             %s\n", path.c_str());
   std::printf("model            %s (product byte 0x%02X)\n", model.c_str(), st.product_byte);
@@ -169,5 +173,6 @@ int main(int argc, char** argv) {
   }
   std::printf("%s\n", any ? "" : " none");
   if (!src.warning.empty()) std::printf("warning          %s\n", src.warning.c_str());
-  return 0;
+  if (!src.error.empty()) std::printf("error            %s\n", src.error.c_str());
+  return status;
 }

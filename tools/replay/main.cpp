@@ -166,6 +166,10 @@ int main(int argc, char** argv) {
   const drv::SourceStats src = source->stats();
   const double capture_s = last_ns >= first_ns ? static_cast<double>(last_ns - first_ns) * 1e-9 : 0.0;
   print_summary(o, counts, src, capture_s, elapsed_s, watcher.signal());
+  if (!src.error.empty()) {
+    std::cerr << "pceslam-replay: " << src.error << "\n";
+    return 1;
+  }
   if (!src.warning.empty()) {
     // libpcap reports a capture cut off mid-record only once it reaches the cut.
     std::cerr << "pceslam-replay: " << src.warning << "\n";

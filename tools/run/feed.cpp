@@ -47,6 +47,7 @@ class PcapFeed final : public Feed {
   std::size_t rings(const drv::Sweep& s) const override { return drv::laser_table(s.model).lasers; }
   const drv::DriverStats* stats() const override { return &assembler_->stats(); }
   double progress() const override { return src_->progress(); }
+  std::string error() const override { return src_->stats().error; }
 
  private:
   std::unique_ptr<drv::PcapSource> src_;

@@ -204,5 +204,10 @@ int main(int argc, char** argv) {
     std::printf("data_packets=%llu\npackets_lost=%llu\n", static_cast<unsigned long long>(st.data_packets),
                 static_cast<unsigned long long>(st.missing_packets + st.duplicates + st.late));
   }
+  if (const std::string why = feed->error(); !why.empty()) {
+    // What was read is written and reported above; the input was not read to its end.
+    std::cerr << "pceslam-run: " << why << "\n";
+    return 1;
+  }
   return 0;
 }

@@ -14,7 +14,9 @@ namespace pceslam::daemon {
 
 /// Exit codes of pceslamd.
 inline constexpr int kExitOk = 0;
-inline constexpr int kExitStartFailed = 1;  ///< the source or DDS could not be opened
+/// The source or DDS could not be opened, or a capture could not be read to its end (a damaged
+/// record in the middle: what was before it was processed, the rest is not).
+inline constexpr int kExitStartFailed = 1;
 inline constexpr int kExitBadConfig = 2;    ///< the configuration (file or --set) is wrong
 
 /// Fault injection for tests, from the environment at start-up (logged as a warning when set):

@@ -42,6 +42,10 @@ struct SourceStats {
   std::uint64_t datagrams = 0;   ///< handed out
   DropCounters drops;            ///< dropped inside the source, by reason
   std::string warning;           ///< the last non-fatal problem (a truncated last record, ...)
+  /// Why the source ended before its end (a damaged record in the middle of a capture: the rest
+  /// of the file is not read); empty when it read all there was. A program that reads the source
+  /// through reports it as an error.
+  std::string error;
 };
 
 /// A stream of datagrams. Construction opens the source or throws std::runtime_error

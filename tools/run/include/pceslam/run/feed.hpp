@@ -24,6 +24,8 @@ class Feed {
   [[nodiscard]] virtual double progress() const { return -1.0; }
   /// Packet statistics (pcap input only).
   [[nodiscard]] virtual const drivers::DriverStats* stats() const { return nullptr; }
+  /// Why the input ended before its end (a damaged capture); empty when it was read to the end.
+  [[nodiscard]] virtual std::string error() const { return {}; }
   /// True for inputs whose points are already motion-compensated (KITTI).
   [[nodiscard]] virtual bool compensated() const { return false; }
 };
