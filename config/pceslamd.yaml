@@ -7,7 +7,7 @@ source:
   # udp: live from the sensor; pcap: replay a capture file (udp|pcap)
   type: udp
   udp:
-    # IPv4 address to listen on; 0.0.0.0 also receives the sensor's broadcast (string)
+    # IPv4 address to listen on; 0.0.0.0 also receives the sensor's broadcast (IPv4 address)
     bind: 0.0.0.0
     # UDP port of the data packets (0: any free port, for tests) (integer [0, 65535])
     data_port: 2368

@@ -3,7 +3,8 @@ add_library(pceslam_daemon STATIC
   src/daemon.cpp
   src/logging.cpp
   src/map_service.cpp
-  src/notify.cpp)
+  src/notify.cpp
+  src/status_window.cpp)
 add_library(pceslam::daemon ALIAS pceslam_daemon)
 target_include_directories(pceslam_daemon PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_link_libraries(pceslam_daemon

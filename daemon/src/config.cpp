@@ -1,5 +1,6 @@
 #include "pceslam/daemon/config.hpp"
 
+#include <arpa/inet.h>
 #include <yaml-cpp/yaml.h>
 
 #include <algorithm>
@@ -90,6 +91,18 @@ const std::vector<Entry>& table() {
       text(std::move(key), "string", std::move(what), [=](DaemonConfig& c, const std::string& v) { field(c) = v; },
            [=](const DaemonConfig& c) { return quote(field(const_cast<DaemonConfig&>(c))); });
     };
+    // An IPv4 address as the socket will take it (inet_pton), checked here rather than at bind.
+    auto ipv4 = [&text](std::string key, std::string what, std::function<std::string&(DaemonConfig&)> field) {
+      text(std::move(key), "IPv4 address", std::move(what),
+           [=](DaemonConfig& c, const std::string& v) {
+             in_addr a{};
+             if (::inet_pton(AF_INET, v.c_str(), &a) != 1) {
+               throw std::invalid_argument("'" + v + "' is not an IPv4 address (four numbers 0-255 with dots, e.g. 0.0.0.0)");
+             }
+             field(c) = v;
+           },
+           [=](const DaemonConfig& c) { return quote(field(const_cast<DaemonConfig&>(c))); });
+    };
     auto path = [&text](std::string key, std::string what, std::function<std::filesystem::path&(DaemonConfig&)> field) {
       text(std::move(key), "path", std::move(what), [=](DaemonConfig& c, const std::string& v) { field(c) = v; },
            [=](const DaemonConfig& c) { return quote(field(const_cast<DaemonConfig&>(c)).string()); });
@@ -118,7 +131,7 @@ const std::vector<Entry>& table() {
     // source
     choice("source.type", {"udp", "pcap"}, "udp: live from the sensor; pcap: replay a capture file",
            [](DaemonConfig& c) -> std::string& { return c.source.type; });
-    string("source.udp.bind", "IPv4 address to listen on; 0.0.0.0 also receives the sensor's broadcast",
+    ipv4("source.udp.bind", "IPv4 address to listen on; 0.0.0.0 also receives the sensor's broadcast",
            [](DaemonConfig& c) -> std::string& { return c.source.udp.bind; });
     integer("source.udp.data_port", 0, 65535, "UDP port of the data packets (0: any free port, for tests)",
             [](DaemonConfig& c) -> std::uint16_t& { return c.source.udp.data_port; });

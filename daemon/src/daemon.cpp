@@ -23,6 +23,7 @@
 #include "pceslam/drivers/sensor_driver.hpp"
 #include "pceslam/drivers/udp_source.hpp"
 #include "pceslam/daemon/map_service.hpp"
+#include "pceslam/daemon/status_window.hpp"
 #include "pceslam/pipeline/geo.hpp"
 #include "pceslam/pipeline/memory.hpp"
 #include "pceslam/pipeline/odometry.hpp"
@@ -92,14 +93,6 @@ std::array<double, 36> covariance(const pipeline::SweepResult& r) {
   return out;
 }
 
-/// q-quantile (nearest rank) of a copy.
-double quantile(std::vector<double> v, double q) {
-  if (v.empty()) return 0.0;
-  const auto k = static_cast<std::size_t>(std::clamp(q * static_cast<double>(v.size() - 1) + 0.5, 0.0, static_cast<double>(v.size() - 1)));
-  std::nth_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(k), v.end());
-  return v[k];
-}
-
 }  // namespace
 
 FaultInjection FaultInjection::from_environment() {
@@ -149,8 +142,7 @@ struct Daemon::Impl {
 
   // Shared between the pipeline thread (writes) and the others (read): under `mutex`.
   std::mutex mutex;
-  std::deque<double> latencies_ms;          // the last 1000 sweeps
-  std::deque<Clock::time_point> sweep_at;   // when they were done
+  StatusWindow recent;  // the last seconds' sweeps: latency and rate
   std::optional<drv::GpsFix> last_fix;
   std::int64_t last_fix_wall_ns = 0;
   std::int64_t first_sweep_ns = 0;  // pipeline thread: the first sweep's start (map.gps_wait_s)
@@ -441,12 +433,7 @@ struct Daemon::Impl {
         }
         {
           std::lock_guard lock(mutex);
-          latencies_ms.push_back(latency_ms);
-          sweep_at.push_back(Clock::now());
-          if (latencies_ms.size() > 1000) {
-            latencies_ms.pop_front();
-            sweep_at.pop_front();
-          }
+          recent.add(latency_ms, Clock::now());
         }
         sweeps.fetch_add(1);
       } catch (const std::exception& e) {
@@ -469,15 +456,10 @@ struct Daemon::Impl {
     st.sweeps = sweeps.load();
     {
       std::lock_guard lock(mutex);
-      const std::vector<double> l(latencies_ms.begin(), latencies_ms.end());
-      st.latency_p50_ms = quantile(l, 0.5);
-      st.latency_p99_ms = quantile(l, 0.99);
-      // Rate over the last 5 s (or since the start).
-      const auto now = Clock::now();
-      const double window = std::min(5.0, std::max(1e-3, st.uptime_s));
-      const auto from = now - std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(window));
-      const auto n = std::count_if(sweep_at.begin(), sweep_at.end(), [from](Clock::time_point t) { return t >= from; });
-      st.sweeps_per_s = static_cast<double>(n) / window;
+      const auto w = recent.summary(Clock::now(), std::chrono::duration<double>(st.uptime_s));
+      st.latency_p50_ms = w.latency_p50_ms;
+      st.latency_p99_ms = w.latency_p99_ms;
+      st.sweeps_per_s = w.sweeps_per_s;
     }
     const drv::DriverStats ds = driver->stats();
     drv::DropCounters drops = ds.drops;

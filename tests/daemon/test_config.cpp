@@ -127,6 +127,9 @@ TEST_CASE("config: each bad value names the file, the line and the reason", "[da
       {"root.yaml", "- a\n- b\n", ":1:1: the file must be a map of groups"},
       {"whole.yaml", "source:\n  type: pcap\n", ": source.type is pcap but source.pcap.path is empty"},
       {"ports.yaml", "source:\n  udp:\n    data_port: 5000\n    position_port: 5000\n", ": source.udp.data_port and source.udp.position_port are both 5000"},
+      // A bind address the socket would refuse at start (issue 17): refused by --check-config.
+      {"bind.yaml", "source:\n  udp:\n    bind: 192.168.1.300\n", ":3:11: source.udp.bind: '192.168.1.300' is not an IPv4 address"},
+      {"bind_name.yaml", "source:\n  udp:\n    bind: localhost\n", ":3:11: source.udp.bind: 'localhost' is not an IPv4 address"},
       // YAML that is not what it seems (issue 17): yaml-cpp accepts each of these silently.
       {"twice.yaml", "dds:\n  domain_id: 3\n  domain_id: 4\n", ":3:3: dds.domain_id is given twice (first at line 2)"},
       {"group_twice.yaml", "dds:\n  domain_id: 3\nsensor:\n  model: vlp16\ndds:\n  domain_id: 4\n", ":5:1: dds is given twice (first at line 1)"},

@@ -64,7 +64,7 @@ struct StatusSample {
   double uptime_s = 0;          ///< seconds since start
   std::uint64_t sweeps = 0;     ///< total since start
   double sweeps_per_s = 0;      ///< over the last second
-  double latency_p50_ms = 0;    ///< sweep end to pose published, median
+  double latency_p50_ms = 0;    ///< sweep end to pose published, median of the last 10 s
   double latency_p99_ms = 0;    ///< the same, 99th percentile
   std::vector<DropCount> drops; ///< every drop counter by reason
   std::string sensor_model;     ///< e.g. "vlp16"
