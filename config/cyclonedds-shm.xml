@@ -21,7 +21,8 @@
     <SharedMemory>
       <Enable>true</Enable>
       <!-- off, fatal, error, warn, info (the default: chatty), debug, verbose -->
-      <LogLevel>warn</LogLevel>
+      <!-- error: iceoryx warns every 0.3 s once its RouDi is gone; pceslamd says that once itself -->
+      <LogLevel>error</LogLevel>
       <!-- Cyclone decides that a reader and a writer share memory when their iceoryx locators
            match; by default the locator is derived from one of the host's MAC addresses.
            Processes pinned to different interfaces then get different locators and receive

@@ -126,6 +126,7 @@ struct Daemon::Impl {
   std::atomic<bool> stop{false};
   std::atomic<bool> signalled{false};  // SIGTERM or SIGINT (else the capture ended)
   std::atomic<bool> pipeline_done{false};
+  std::atomic<bool> roudi_gone{false};  // shared memory was in use and its RouDi died
   std::atomic<bool> track_lost{false};              ///< the last sweep's track was lost
   std::atomic<std::uint64_t> lost_sweeps{0};
   std::atomic<bool> publisher_done{false};
@@ -449,6 +450,17 @@ struct Daemon::Impl {
     pipeline_done = true;
   }
 
+  /// Once a second while shared memory is in use: a RouDi that died is said once. The poses go
+  /// on over the network (Cyclone falls back by itself); iceoryx 2.0 cannot register with a new
+  /// RouDi in a running process, so shared memory comes back only with a restart.
+  void watch_roudi() {
+    if (roudi_gone.load() || !publisher || !publisher->shared_memory() || tr::roudi_running()) return;
+    roudi_gone = true;
+    log.logger().warn("dds: the iceoryx RouDi is gone: poses go on over the network only, and shared memory comes back only when "
+                      "pceslamd restarts (iceoryx cannot take up a new RouDi in a running process; until then it prints a "
+                      "keep-alive error every 0.3 s)");
+  }
+
   tr::StatusSample status_sample() {
     tr::StatusSample st;
     st.stamp_ns = realtime_ns();
@@ -476,6 +488,7 @@ struct Daemon::Impl {
     st.state = signalled.load() ? "stopping" : pipeline_done.load() ? "finished" : track_lost.load() ? "lost" : "running";
     // Sweeps the track was lost for: not registered, so their points are not in the map.
     if (lost_sweeps.load() > 0) st.drops.push_back({"sweep_not_registered", lost_sweeps.load()});
+    st.shared_memory = publisher && publisher->shared_memory() && !roudi_gone.load();
     st.map_state = "ram";
     if (map && map->persistent()) {
       const auto ms = map->stats();
@@ -617,6 +630,7 @@ struct Daemon::Impl {
                   drops.empty() ? "none" : drops.c_str(), st.gps_state.c_str(), st.sensor_model.c_str(), st.return_mode.c_str(),
                   st.rpm);
     std::string out = buf;
+    if (roudi_gone.load()) out += ", SHARED MEMORY GONE (RouDi died; network only)";
     if (map) {
       const auto ms = map->stats();
       std::snprintf(buf, sizeof(buf), ", map %zu tiles stored (%zu pending, %llu written, %llu damaged, %.1f MB)", ms.tiles_stored,
@@ -737,6 +751,7 @@ int Daemon::run() {
     }
     const auto now = Clock::now();
     if (now >= next_status) {
+      d.watch_roudi();
       d.notifier.status(d.summary());
       next_status = now + std::chrono::seconds(1);
     }

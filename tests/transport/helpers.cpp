@@ -55,6 +55,7 @@ tr::StatusSample test_status(std::uint64_t n) {
   s.state = "running " + std::to_string(n);
   s.map_state = "not_saving";
   s.map_unsaved_tiles = 3 * n;
+  s.shared_memory = true;
   return s;
 }
 

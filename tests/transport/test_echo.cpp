@@ -152,7 +152,7 @@ TEST_CASE("pceslam-echo reads ROS 2 odometry and status", "[transport][echo]") {
     INFO(r.out);
     REQUIRE(r.status == 0);
     CHECK(std::regex_search(
-        r.out, std::regex(R"(state=running \d+ uptime_s=\S+ sweeps=\d+ .*rpm=600\.5 sensor=vlp16 return_mode=strongest gps=locked satellites=9 map=not_saving map_unsaved=\d+ drops=queue_full:\d+,bad_packet:\d+)")));
+        r.out, std::regex(R"(state=running \d+ uptime_s=\S+ sweeps=\d+ .*rpm=600\.5 sensor=vlp16 return_mode=strongest gps=locked satellites=9 map=not_saving map_unsaved=\d+ shm=1 drops=queue_full:\d+,bad_packet:\d+)")));
   }
 }
 

@@ -139,6 +139,7 @@ TEST_CASE("status round trip and a late joiner gets the last status", "[transpor
   CHECK(got.state == "running 42");
   CHECK(got.map_state == "not_saving");
   CHECK(got.map_unsaved_tiles == 126);
+  CHECK(got.shared_memory);
   // Depth 1: only the last one is kept for late joiners.
   CHECK_FALSE(late.take(got, milliseconds(500)));
 }

@@ -45,10 +45,10 @@ std::string status_line(const transport::StatusSample& s) {
   }
   return printf_string(
              "t=%s state=%s uptime_s=%.1f sweeps=%" PRIu64 " sweeps_per_s=%.2f latency_p50_ms=%.2f latency_p99_ms=%.2f "
-             "rpm=%.1f sensor=%s return_mode=%s gps=%s satellites=%" PRIu32 " map=%s map_unsaved=%" PRIu64 " drops=%s",
+             "rpm=%.1f sensor=%s return_mode=%s gps=%s satellites=%" PRIu32 " map=%s map_unsaved=%" PRIu64 " shm=%d drops=%s",
              seconds(s.stamp_ns).c_str(), s.state.c_str(), s.uptime_s, s.sweeps, s.sweeps_per_s, s.latency_p50_ms,
              s.latency_p99_ms, s.rpm, s.sensor_model.c_str(), s.return_mode.c_str(), s.gps_state.c_str(), s.satellites,
-             s.map_state.empty() ? "-" : s.map_state.c_str(), s.map_unsaved_tiles, drops.empty() ? "-" : drops.c_str());
+             s.map_state.empty() ? "-" : s.map_state.c_str(), s.map_unsaved_tiles, s.shared_memory ? 1 : 0, drops.empty() ? "-" : drops.c_str());
 }
 
 std::string tum_line(const transport::PoseSample& p) {

@@ -13,7 +13,7 @@ std::string seconds(std::int64_t stamp_ns);
 /// "sweep=12 t=1700000000.123456789 x=.. y=.. z=.. qx=.. qy=.. qz=.. qw=.. flags=5" (m, 6 decimals).
 std::string pose_line(const transport::PoseSample& pose);
 /// "t=.. state=running uptime_s=.. sweeps=.. sweeps_per_s=.. latency_p50_ms=.. latency_p99_ms=..
-///  rpm=.. sensor=.. return_mode=.. gps=.. satellites=.. map=.. map_unsaved=.. drops=reason:count,..".
+///  rpm=.. sensor=.. return_mode=.. gps=.. satellites=.. map=.. map_unsaved=.. shm=0|1 drops=reason:count,..".
 std::string status_line(const transport::StatusSample& status);
 /// TUM: "t x y z qx qy qz qw", t in seconds with 9 decimals.
 std::string tum_line(const transport::PoseSample& pose);

@@ -113,6 +113,7 @@ void to_status_msg(const StatusSample& s, StatusMsg& out) {
   m.state = c_string(s.state);
   m.map_state = c_string(s.map_state);
   m.map_unsaved_tiles = s.map_unsaved_tiles;
+  m.shared_memory = s.shared_memory;
 }
 
 StatusSample from_status_msg(const pceslam_Status& m) {
@@ -134,6 +135,7 @@ StatusSample from_status_msg(const pceslam_Status& m) {
   s.state = from_c(m.state);
   s.map_state = from_c(m.map_state);
   s.map_unsaved_tiles = m.map_unsaved_tiles;
+  s.shared_memory = m.shared_memory;
   return s;
 }
 

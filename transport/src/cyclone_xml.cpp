@@ -58,7 +58,7 @@ std::string cyclone_xml(const DdsConfig& cfg) {
   }
   x << "</Discovery>";
   x << "<SharedMemory><Enable>" << (cfg.shared_memory ? "true" : "false")
-    << "</Enable><LogLevel>warn</LogLevel></SharedMemory>";
+    << "</Enable><LogLevel>error</LogLevel></SharedMemory>";
   x << "</Domain></CycloneDDS>";
   return x.str();
 }

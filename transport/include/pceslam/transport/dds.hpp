@@ -75,6 +75,7 @@ struct StatusSample {
   std::string state;            ///< e.g. "running"
   std::string map_state;        ///< "ram", "saving", "read_only" or "not_saving" (writes fail: a full disk)
   std::uint64_t map_unsaved_tiles = 0; ///< changed tiles not yet on disk
+  bool shared_memory = false;   ///< poses also go through iceoryx shared memory (false: network only, or RouDi is gone)
 };
 
 /// One map tile as published on pceslam/map_tile: the points of grid cell (x, y), quantised.
