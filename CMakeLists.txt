@@ -11,10 +11,18 @@ endif()
 
 option(PCESLAM_WERROR "Treat warnings as errors (on in CI)" OFF)
 option(PCESLAM_BUILD_TESTS "Build the Catch2 tests" ON)
+set(PCESLAM_SANITIZE "" CACHE STRING
+    "Sanitizers for the whole build, as -fsanitize= takes them: address,undefined or thread (tools/test.sh's stages)")
 set(PCESLAM_SHARED_DATA "${CMAKE_CURRENT_SOURCE_DIR}/../shared/data" CACHE PATH
     "Folder of real captures used by the regression tests")
 
 include(cmake/warnings.cmake)
+
+if(PCESLAM_SANITIZE)
+  # Any report fails: UBSan does not recover, ASan and TSan stop at the first by default.
+  add_compile_options(-fsanitize=${PCESLAM_SANITIZE} -fno-sanitize-recover=all -fno-omit-frame-pointer -g1)
+  add_link_options(-fsanitize=${PCESLAM_SANITIZE})
+endif()
 
 find_package(Threads REQUIRED)
 find_package(PkgConfig REQUIRED)

@@ -9,6 +9,8 @@
 #include <cmath>
 #include <limits>
 
+#include "pceslam/pipeline/parallel.hpp"
+
 namespace pceslam::pipeline {
 
 Eigen::Matrix3d exp_so3(const Eigen::Vector3d& w) {

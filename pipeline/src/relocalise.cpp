@@ -6,6 +6,8 @@
 #include <cmath>
 #include <numeric>
 
+#include "pceslam/pipeline/parallel.hpp"
+
 namespace pceslam::pipeline {
 namespace {
 

@@ -10,6 +10,7 @@
 #include <cmath>
 
 #include "least_squares.hpp"
+#include "pceslam/pipeline/parallel.hpp"
 
 namespace pceslam::pipeline {
 namespace {

@@ -128,6 +128,12 @@ TileStore::TileStore(fs::path dir, const MapInfo& expected, bool create) : dir_(
         TileEntry e;
         f >> e.key.x >> e.key.y >> e.version >> e.points >> e.file >> e.sha256;
         if (!f || e.sha256.size() != 64) index_error(index, n, "malformed tile line");
+        // The file is the one the key and version name, inside the map: an index that names
+        // another path (../../etc/passwd) would have the store read it, and remove it when the
+        // tile is replaced. The seal does not prevent that: anyone can seal an index.
+        if (e.file != tile_file_name(e.key, e.version)) {
+          index_error(index, n, "tile file \"" + e.file + "\" is not " + tile_file_name(e.key, e.version) + ", the name its key and version give");
+        }
         entries_[e.key] = e;
       } else if (!word.empty()) {
         index_error(index, n, "unknown record \"" + word + "\"");

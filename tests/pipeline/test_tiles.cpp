@@ -6,6 +6,7 @@
 #include <fstream>
 #include <map>
 #include <random>
+#include <sstream>
 
 #include "pceslam/pipeline/local_map.hpp"
 #include "pceslam/pipeline/tile_store.hpp"
@@ -400,4 +401,26 @@ TEST_CASE("a full disk is an error from the tile store, never a signal; what fit
     REQUIRE(back.entries().size() == 1);
     CHECK(same_tile(*back.load(pl::TileKey{0, 0}), *tiles[0]));
   }
+}
+
+TEST_CASE("an index that names a file outside its tile's own name is refused, however well sealed", "[tiles][store]") {
+  const fs::path dir = pceslam::test::scratch_dir("tile-store-path");
+  {
+    pl::TileStore store(dir / "map", {}, true);
+    CHECK(store.save({tile_at(0, 1, 10)}) == 1);
+  }
+  std::ofstream(dir / "precious.txt") << "not the map's";
+  // The same index with the tile's file pointing out of the map, sealed again as the store does.
+  std::ifstream in(dir / "map" / "index.txt");
+  std::ostringstream all;
+  all << in.rdbuf();
+  std::string body = all.str().substr(0, all.str().rfind("end "));
+  const auto at = body.find("tiles/0_0_v1.pcd");
+  REQUIRE(at != std::string::npos);
+  body.replace(at, std::string("tiles/0_0_v1.pcd").size(), "../../precious.txt");
+  std::ofstream(dir / "body.txt", std::ios::binary) << body;
+  std::ofstream(dir / "map" / "index.txt", std::ios::binary) << body << "end " << pceslam::test::sha256_file(dir / "body.txt") << "\n";
+  CHECK_THROWS_WITH(pl::TileStore(dir / "map", {}, true),
+                    Catch::Contains("index.txt:6:") && Catch::Contains("\"../../precious.txt\" is not tiles/0_0_v1.pcd"));
+  CHECK(fs::exists(dir / "precious.txt"));
 }

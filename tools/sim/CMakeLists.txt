@@ -8,6 +8,8 @@ add_library(pceslam_sim STATIC
   src/world.cpp)
 add_library(pceslam::sim ALIAS pceslam_sim)
 target_include_directories(pceslam_sim PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
+# pceslam/pipeline/parallel.hpp only (header-only: oneTBB serial under ThreadSanitizer)
+target_include_directories(pceslam_sim PRIVATE ${PROJECT_SOURCE_DIR}/pipeline/include)
 target_include_directories(pceslam_sim SYSTEM PRIVATE ${GeographicLib_INCLUDE_DIRS})
 target_link_libraries(pceslam_sim
   PUBLIC pceslam::drivers Eigen3::Eigen

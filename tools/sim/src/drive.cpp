@@ -15,6 +15,7 @@
 #include "pceslam/drivers/sweep_assembler.hpp"
 #include "pceslam/drivers/time_resolver.hpp"
 #include "pceslam/sim/random.hpp"
+#include "pceslam/pipeline/parallel.hpp"
 
 namespace pceslam::sim {
 namespace drv = pceslam::drivers;

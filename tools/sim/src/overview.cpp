@@ -7,6 +7,7 @@
 
 #include "pceslam/plot/image.hpp"
 #include "pceslam/sim/drive.hpp"
+#include "pceslam/pipeline/parallel.hpp"
 
 namespace pceslam::sim {
 
