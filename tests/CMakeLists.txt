@@ -14,6 +14,9 @@ target_compile_definitions(pceslam_test_main PUBLIC
   PCESLAM_BINARY_DIR="${CMAKE_BINARY_DIR}")
 pceslam_warnings(pceslam_test_main)
 
+# Seconds a test case may take; the sanitizer builds (tools/sanitize.sh) run 5-10 times slower.
+set(PCESLAM_TEST_TIMEOUT 300 CACHE STRING "ctest timeout of each test case, seconds")
+
 # pceslam_test(name sources... [RESOURCE_LOCK lock]): a Catch2 binary, each test case one ctest
 # test; tests holding the same lock never run at once (e.g. "iceoryx": one RouDi per host).
 function(pceslam_test name)
@@ -21,7 +24,7 @@ function(pceslam_test name)
   add_executable(${name} ${T_UNPARSED_ARGUMENTS})
   target_link_libraries(${name} PRIVATE pceslam_test_main nlohmann_json::nlohmann_json)
   pceslam_warnings(${name})
-  set(props TIMEOUT 300)
+  set(props TIMEOUT ${PCESLAM_TEST_TIMEOUT})
   if(T_RESOURCE_LOCK)
     list(APPEND props RESOURCE_LOCK ${T_RESOURCE_LOCK})
   endif()

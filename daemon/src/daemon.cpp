@@ -98,6 +98,7 @@ std::array<double, 36> covariance(const pipeline::SweepResult& r) {
 FaultInjection FaultInjection::from_environment() {
   FaultInjection f;
   if (const char* v = std::getenv("PCESLAMD_FAULT_STALL_AFTER")) f.stall_after_sweeps = std::strtoull(v, nullptr, 10);
+  if (const char* v = std::getenv("PCESLAMD_FAULT_SLOW_MS")) f.slow_ms = std::strtoull(v, nullptr, 10);
   return f;
 }
 
@@ -129,6 +130,7 @@ struct Daemon::Impl {
   std::atomic<bool> roudi_gone{false};  // shared memory was in use and its RouDi died
   std::atomic<bool> track_lost{false};              ///< the last sweep's track was lost
   std::atomic<std::uint64_t> lost_sweeps{0};
+  std::atomic<std::uint64_t> behind_sweeps{0};  // live: dropped for newer ones while the pipeline was behind
   std::atomic<bool> publisher_done{false};
   std::atomic<bool> map_flushed{false};  // the last tiles are handed over: publish them and end
   std::atomic<std::uint64_t> sweeps{0};
@@ -333,6 +335,12 @@ struct Daemon::Impl {
         }
         continue;
       }
+      // Live, behind: the newest sweep, the older ones dropped (a replay loses nothing: it blocks).
+      if (cfg.source.type == "udp") {
+        while (driver->queued_sweeps() > cfg.source.udp.max_waiting_sweeps && driver->next_sweep(s, std::chrono::milliseconds(0))) {
+          behind_sweeps.fetch_add(1);
+        }
+      }
       idle_since = Clock::now();
       ++unflushed;
       if (faults.stall_after_sweeps > 0 && sweeps.load() >= faults.stall_after_sweeps) {
@@ -341,6 +349,7 @@ struct Daemon::Impl {
         break;
       }
       const auto t0 = Clock::now();
+      if (faults.slow_ms > 0) std::this_thread::sleep_for(std::chrono::milliseconds(faults.slow_ms));
       try {
         std::optional<std::jthread> pinger;
         if (!odometry) {
@@ -488,6 +497,7 @@ struct Daemon::Impl {
     st.state = signalled.load() ? "stopping" : pipeline_done.load() ? "finished" : track_lost.load() ? "lost" : "running";
     // Sweeps the track was lost for: not registered, so their points are not in the map.
     if (lost_sweeps.load() > 0) st.drops.push_back({"sweep_not_registered", lost_sweeps.load()});
+    if (behind_sweeps.load() > 0) st.drops.push_back({"sweep_behind", behind_sweeps.load()});
     st.shared_memory = publisher && publisher->shared_memory() && !roudi_gone.load();
     st.map_state = "ram";
     if (map && map->persistent()) {
@@ -656,6 +666,7 @@ int Daemon::run() {
   auto& log = d.log.logger();
   pipeline::retain_freed_memory();
   if (d.faults.stall_after_sweeps > 0) log.warn("fault injection on: PCESLAMD_FAULT_STALL_AFTER={}", d.faults.stall_after_sweeps);
+  if (d.faults.slow_ms > 0) log.warn("fault injection on: PCESLAMD_FAULT_SLOW_MS={}", d.faults.slow_ms);
 
   // Source first (a port in use or an unreadable capture is the common start failure), then DDS.
   try {

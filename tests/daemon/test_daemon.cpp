@@ -323,3 +323,47 @@ TEST_CASE("a capture damaged in the middle is an error for pceslamd, pceslam-run
   CHECK(decode.status == 1);
   CHECK_THAT(decode.out, Catch::Contains("error") && Catch::Contains(where));
 }
+
+TEST_CASE("pceslamd behind its input goes on with the newest sweep: no burst of stale poses, the dropped ones counted",
+          "[daemon][integration][load]") {
+  const fs::path dir = pceslam::test::scratch_dir("daemon-behind");
+  const std::uint16_t data = free_udp_port(), position = free_udp_port();
+  NotifySocket notify(dir / "notify.sock");
+  // Every sweep takes 250 ms longer: 4 sweeps/s against the capture's 20 (a VLP-16 at 1200 rpm).
+  Child d(daemon_args({"source.udp.bind=127.0.0.1", "source.udp.data_port=" + std::to_string(data),
+                       "source.udp.position_port=" + std::to_string(position)}),
+          {notify.env(), "PCESLAMD_FAULT_SLOW_MS=250"}, dir / "pceslamd.log");
+  std::vector<std::string> seen;
+  REQUIRE(wait_ready(notify, seen, 15s));
+  Child echo({kEcho, "--domain", domain(), "--interface", "lo", "--topic", "pose", "--count", "1000", "--timeout", "25"}, {},
+             dir / "echo.log");
+  std::this_thread::sleep_for(1500ms);
+  const auto replay = pceslam::test::run_command(kReplay + " " + capture().string() + " --to 127.0.0.1 --data-port " + std::to_string(data) +
+                                                 " --position-port " + std::to_string(position) + " 2>&1");
+  REQUIRE(replay.status == 0);
+  std::this_thread::sleep_for(2s);  // what was taken is finished
+  d.signal(SIGTERM);
+  CHECK(d.wait(10s) == 0);
+  echo.signal(SIGTERM);
+  echo.wait(5s);
+  const std::string log = d.output();
+  INFO(log);
+  std::smatch m;
+  REQUIRE(std::regex_search(log, m, std::regex(R"(stopped: \w+: (\d+) sweeps, .* latency p50 ([0-9.]+) ms p99 ([0-9.]+) ms, drops .*sweep_behind=(\d+))")));
+  const auto done = std::stoull(m[1]), behind = std::stoull(m[4]);
+  const double p99 = std::stod(m[3]);
+  // 49 full sweeps in 2.5 s: about 10 taken, the others dropped for newer ones.
+  CHECK(done + behind >= 45);
+  CHECK(behind >= 30);
+  CHECK(done >= 8);
+  // A pose comes within two sweeps' work of its sweep's end (with 16 sweeps queued: 4 s).
+  CHECK(p99 < 900.0);
+  // The subscriber got a pose for every sweep taken, each of a later sweep than the one before.
+  std::ifstream in(dir / "echo.log");
+  std::vector<long long> index;
+  for (std::string line; std::getline(in, line);) {
+    if (line.rfind("sweep=", 0) == 0) index.push_back(std::stoll(line.substr(6)));
+  }
+  CHECK(index.size() == done);
+  for (std::size_t i = 1; i < index.size(); ++i) CHECK(index[i] > index[i - 1]);
+}

@@ -171,7 +171,9 @@ Run run_once(const fs::path& capture, bool shm, double rate, std::uint32_t domai
 
 int bench_latency(const LatencyOptions& o) {
   const auto domain = static_cast<std::uint32_t>(100 + getpid() % 100);
-  if (o.mode != "shm") std::printf("input=%s\nrate=%.2f\nreorder_window=%zu\n", o.capture.c_str(), o.rate, o.reorder_window);
+  if (o.mode != "shm") {
+    std::printf("input=%s\nrate=%.2f\nreorder_window=%zu\nload_threads=%u\n", o.capture.c_str(), o.rate, o.reorder_window, o.load);
+  }
   for (const bool shm : {false, true}) {
     if ((shm && o.mode == "network") || (!shm && o.mode == "shm")) continue;
     const char* name = shm ? "shm" : "network";
@@ -193,7 +195,7 @@ int bench_latency(const LatencyOptions& o) {
         std::printf("shm_skipped=iox-roudi could not be started with %s\n", o.roudi_config.c_str());
       } else {
         std::vector<std::string> ca{fs::read_symlink("/proc/self/exe").string(), "latency", "--mode", "shm", "--input", o.capture,
-                                    "--rate", std::to_string(o.rate), "--reorder-window", std::to_string(o.reorder_window)};
+                                    "--rate", std::to_string(o.rate), "--reorder-window", std::to_string(o.reorder_window), "--load", std::to_string(o.load)};
         for (const auto& kv : o.sets) {
           ca.emplace_back("--set");
           ca.push_back(kv);
@@ -210,7 +212,19 @@ int bench_latency(const LatencyOptions& o) {
       }
       continue;
     }
+    // Another program taking the cores: threads that spin at normal priority while this process
+    // measures (the shared-memory child above spins its own).
+    std::vector<std::jthread> load;
+    for (unsigned i = 0; i < o.load; ++i) {
+      load.emplace_back([](const std::stop_token& st) {
+        volatile double x = 1.0;
+        while (!st.stop_requested()) {
+          for (int k = 0; k < 100000; ++k) x = x * 1.0000001 + 1e-9;
+        }
+      });
+    }
     const Run r = run_once(o.capture, shm, o.rate, domain + (shm ? 1U : 0U), o.reorder_window, o.sets);
+    load.clear();
     std::printf("%s_poses=%zu\n%s_unmatched=%zu\n%s_datagrams_sent=%zu\n%s_subscriber_shared_memory=%d\n", name, r.poses, name,
                 r.unmatched, name, r.sent, name, r.shared_memory ? 1 : 0);
     std::printf("%s_latency_p50_ms=%.2f\n%s_latency_p99_ms=%.2f\n%s_latency_max_ms=%.2f\n", name, pceslam::run::percentile(r.latency_ms, 0.5), name,

@@ -12,6 +12,7 @@ struct LatencyOptions {
   std::vector<std::string> sets;  ///< KEY=VALUE for pceslamd
   std::string mode = "both";      ///< network, shm or both
   std::string roudi_config;       ///< iox-roudi -c this, when no RouDi runs
+  unsigned load = 0;              ///< busy threads of the bench's own while it measures (a loaded PC)
 };
 
 /// End-to-end latency through a pceslamd child process on loopback, over network DDS and over

@@ -317,6 +317,9 @@ int main(int argc, char** argv) {
   std::vector<std::string> latency_sets;
   latency->add_option("--set", latency_sets, "KEY=VALUE passed on to pceslamd (repeatable)");
   std::string latency_mode = "both", roudi_config = PCESLAM_SOURCE_DIR "/config/roudi.toml";
+  unsigned latency_load = 0;
+  latency->add_option("--load", latency_load, "busy threads of the bench's own while it measures (another program loading the cores)")
+      ->check(CLI::Range(0U, 64U));
   latency->add_option("--mode", latency_mode, "network, shm or both")->check(CLI::IsMember({"network", "shm", "both"}));
   latency->add_option("--roudi-config", roudi_config, "iox-roudi configuration, when the bench starts RouDi itself");
   auto* rss = app.add_subcommand("rss", "pceslamd's resident memory over a simulated 1-hour drive, replayed as fast as it runs");
@@ -369,7 +372,8 @@ int main(int argc, char** argv) {
         pceslam::sim::Drive(*pceslam::sim::scenario_defaults("demo")).write(tmp);
         latency_input = (tmp / "drive.pcap").string();
       }
-      const int rc = pceslam::bench::bench_latency({latency_input, latency_rate, reorder_window, latency_sets, latency_mode, roudi_config});
+      const int rc =
+          pceslam::bench::bench_latency({latency_input, latency_rate, reorder_window, latency_sets, latency_mode, roudi_config, latency_load});
       if (!tmp.empty()) std::filesystem::remove_all(tmp);
       return rc;
     }

@@ -39,6 +39,11 @@ struct SourceConfig {
     std::uint16_t data_port = 2368;
     std::uint16_t position_port = 8308;
     int receive_buffer_bytes = 16 << 20;
+    /// Sweeps that may wait for the pipeline. When it falls further behind (a slow sweep, the
+    /// CPU taken by another program, more data than it can do) the older ones are dropped,
+    /// counted as "sweep_behind", and it goes on with the newest: the poses stay fresh instead
+    /// of coming late in a burst, and the odometry bridges the dropped sweeps as a gap.
+    std::size_t max_waiting_sweeps = 1;
   } udp;
   struct Pcap {
     std::filesystem::path path;

@@ -24,6 +24,8 @@ inline constexpr int kExitBadConfig = 2;    ///< the configuration (file or --se
 /// a hung pipeline would (it still ends on SIGTERM).
 struct FaultInjection {
   std::uint64_t stall_after_sweeps = 0;  ///< 0: off
+  /// PCESLAMD_FAULT_SLOW_MS=N: every sweep takes N ms longer, as on a PC another program loads.
+  std::uint64_t slow_ms = 0;
   static FaultInjection from_environment();
 };
 

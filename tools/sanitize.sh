@@ -1,0 +1,41 @@
+#!/usr/bin/env bash
+# The test suite under the sanitizers, each stage failing on any report:
+#   address  AddressSanitizer + UndefinedBehaviorSanitizer + LeakSanitizer, the whole suite
+#            (the fuzz run excepted: it is built with ASan and UBSan already)
+#   thread   ThreadSanitizer on the threaded parts: the queues, the sensor driver, the map service,
+#            DDS publishing and pceslamd's threads (oneTBB runs its loops on the calling thread in
+#            this build: pipeline/include/pceslam/pipeline/parallel.hpp says why)
+# usage: tools/sanitize.sh [address|thread]...   (default: both). Build trees: build-asan, build-tsan.
+# Not part of .ci/run yet: on 2 cores the two stages take about 45 and 25 minutes (BENCHMARK.md).
+set -euo pipefail
+root=$(cd "$(dirname "$0")/.." && pwd)
+stages=("$@")
+[ ${#stages[@]} -eq 0 ] && stages=(address thread)
+jobs=$(nproc)
+
+configure() {  # DIR SANITIZERS
+  cmake -S "$root" -B "$1" -G Ninja -DCMAKE_BUILD_TYPE=Release -DCMAKE_CXX_FLAGS_RELEASE="-O1 -DNDEBUG" \
+    -DPCESLAM_WERROR=OFF -DPCESLAM_SANITIZE="$2" -DPCESLAM_TEST_TIMEOUT=3000 >/dev/null
+}
+
+for stage in "${stages[@]}"; do
+  case "$stage" in
+    address)
+      configure "$root/build-asan" address,undefined
+      cmake --build "$root/build-asan"
+      export ASAN_OPTIONS="detect_leaks=1:halt_on_error=1:strict_string_checks=1"
+      export UBSAN_OPTIONS="print_stacktrace=1:halt_on_error=1"
+      (cd "$root/build-asan" && ctest --output-on-failure -j "$jobs" -E '^fuzz_')
+      ;;
+    thread)
+      configure "$root/build-tsan" thread
+      targets=(test_drivers_unit test_drivers_integration test_map_service test_transport test_daemon test_pipeline
+               pceslamd pceslam-echo pceslam-replay pceslam-run)
+      cmake --build "$root/build-tsan" --target "${targets[@]}"
+      export TSAN_OPTIONS="halt_on_error=1 second_deadlock_stack=1 suppressions=$root/tests/tsan.supp"
+      (cd "$root/build-tsan" && ctest --output-on-failure -j "$jobs" \
+        -R '^(test_drivers_unit:|test_drivers_integration:|test_map_service:|test_transport:|test_daemon:|test_pipeline:.*(map|local|tile))')
+      ;;
+    *) echo "tools/sanitize.sh: unknown stage '$stage' (address or thread)" >&2; exit 2 ;;
+  esac
+done
