@@ -6,7 +6,9 @@
 #            DDS publishing and pceslamd's threads (oneTBB runs its loops on the calling thread in
 #            this build: pipeline/include/pceslam/pipeline/parallel.hpp says why)
 # usage: tools/sanitize.sh [address|thread]...   (default: both). Build trees: build-asan, build-tsan.
-# Not part of .ci/run yet: on 2 cores the two stages take about 45 and 25 minutes (BENCHMARK.md).
+# Not part of .ci/run: on 2 cores the address stage alone took 46 minutes (27 to build at -O3, 19
+# to test; BENCHMARK.md "Sanitizers"), beyond CI's budget. Run it by hand before a change to
+# threads or memory lands. Tests that assert real-time behaviour fail under the slowdown.
 set -euo pipefail
 root=$(cd "$(dirname "$0")/.." && pwd)
 stages=("$@")
@@ -21,20 +23,21 @@ configure() {  # DIR SANITIZERS
 for stage in "${stages[@]}"; do
   case "$stage" in
     address)
-      configure "$root/build-asan" address,undefined
-      cmake --build "$root/build-asan"
+      # Set before the build too: it runs each test binary to list its test cases.
       export ASAN_OPTIONS="detect_leaks=1:halt_on_error=1:strict_string_checks=1"
       export UBSAN_OPTIONS="print_stacktrace=1:halt_on_error=1"
+      configure "$root/build-asan" address,undefined
+      cmake --build "$root/build-asan"
       (cd "$root/build-asan" && ctest --output-on-failure -j "$jobs" -E '^fuzz_')
       ;;
     thread)
+      export TSAN_OPTIONS="halt_on_error=1 second_deadlock_stack=1 suppressions=$root/tests/tsan.supp"
       configure "$root/build-tsan" thread
       targets=(test_drivers_unit test_drivers_integration test_map_service test_transport test_daemon test_pipeline
                pceslamd pceslam-echo pceslam-replay pceslam-run)
       cmake --build "$root/build-tsan" --target "${targets[@]}"
-      export TSAN_OPTIONS="halt_on_error=1 second_deadlock_stack=1 suppressions=$root/tests/tsan.supp"
       (cd "$root/build-tsan" && ctest --output-on-failure -j "$jobs" \
-        -R '^(test_drivers_unit:|test_drivers_integration:|test_map_service:|test_transport:|test_daemon:|test_pipeline:.*(map|local|tile))')
+        -R '^(test_drivers_unit:|test_drivers_integration:|test_map_service:|test_transport:|test_daemon:|test_pipeline:.*(follows a simulated drive|local map|RAM radius|tile))')
       ;;
     *) echo "tools/sanitize.sh: unknown stage '$stage' (address or thread)" >&2; exit 2 ;;
   esac
