@@ -140,7 +140,7 @@ const std::vector<Entry>& table() {
     integer("source.udp.receive_buffer_bytes", 65536, 1 << 30, "socket receive buffer asked of the kernel, bytes",
             [](DaemonConfig& c) -> int& { return c.source.udp.receive_buffer_bytes; });
     integer("source.udp.max_waiting_sweeps", 0, 16,
-            "sweeps that may wait for the pipeline; beyond, the older are dropped (sweep_behind) and it goes on with the newest",
+            "sweeps that may wait for the pipeline; beyond, the older are dropped (sweep_behind) and it goes on with the newest; 16: never",
             [](DaemonConfig& c) -> std::size_t& { return c.source.udp.max_waiting_sweeps; });
     path("source.pcap.path", "capture file replayed when source.type is pcap",
          [](DaemonConfig& c) -> std::filesystem::path& { return c.source.pcap.path; });

@@ -90,6 +90,30 @@ inline bool wait_ready(NotifySocket& n, std::vector<std::string>& seen, std::chr
   return false;
 }
 
+/// pceslamd live (udp source) on two free loopback ports, started and waited for until READY.
+struct LiveDaemon {
+  LiveDaemon(const fs::path& dir, const std::vector<std::string>& sets = {}, const std::vector<std::string>& env = {})
+      : notify(dir / "notify.sock"), child(args(sets), with(env, notify.env()), dir / "pceslamd.log") {
+    std::vector<std::string> seen;
+    ready = wait_ready(notify, seen, std::chrono::seconds(15));
+  }
+  std::uint16_t data = free_udp_port(), position = free_udp_port();
+  NotifySocket notify;
+  Child child;
+  bool ready = false;
+
+ private:
+  std::vector<std::string> args(std::vector<std::string> sets) const {
+    sets.insert(sets.begin(), {"source.udp.bind=127.0.0.1", "source.udp.data_port=" + std::to_string(data),
+                               "source.udp.position_port=" + std::to_string(position)});
+    return daemon_args(sets);
+  }
+  static std::vector<std::string> with(std::vector<std::string> env, std::string more) {
+    env.push_back(std::move(more));
+    return env;
+  }
+};
+
 /// Waits until the child's output matches `pattern`, at most `timeout`; whether it did.
 inline bool wait_output(const Child& c, const std::regex& pattern, std::chrono::milliseconds timeout) {
   const auto until = std::chrono::steady_clock::now() + timeout;

@@ -247,13 +247,10 @@ TEST_CASE("pceslamd publishes pceslam/status at 1 Hz with the sensor, the rates 
 
 TEST_CASE("pceslamd counts every bad datagram once: the status says exactly what was sent", "[daemon][integration][counters]") {
   const fs::path dir = pceslam::test::scratch_dir("daemon-counters");
-  const std::uint16_t data = free_udp_port(), position = free_udp_port();
-  NotifySocket notify(dir / "notify.sock");
-  Child d(daemon_args({"source.udp.bind=127.0.0.1", "source.udp.data_port=" + std::to_string(data),
-                       "source.udp.position_port=" + std::to_string(position)}),
-          {notify.env()}, dir / "pceslamd.log");
-  std::vector<std::string> seen;
-  REQUIRE(wait_ready(notify, seen, 15s));
+  LiveDaemon live(dir);
+  REQUIRE(live.ready);
+  Child& d = live.child;
+  const std::uint16_t data = live.data, position = live.position;
   pceslam::test::send_datagrams(data, 300, 3000);     // oversized: dropped by the UDP source
   pceslam::test::send_datagrams(data, 500, 100);      // short: dropped by the decoder
   pceslam::test::send_datagrams(data, 100, 0);        // empty
@@ -327,14 +324,11 @@ TEST_CASE("a capture damaged in the middle is an error for pceslamd, pceslam-run
 TEST_CASE("pceslamd behind its input goes on with the newest sweep: no burst of stale poses, the dropped ones counted",
           "[daemon][integration][load]") {
   const fs::path dir = pceslam::test::scratch_dir("daemon-behind");
-  const std::uint16_t data = free_udp_port(), position = free_udp_port();
-  NotifySocket notify(dir / "notify.sock");
   // Every sweep takes 250 ms longer: 4 sweeps/s against the capture's 20 (a VLP-16 at 1200 rpm).
-  Child d(daemon_args({"source.udp.bind=127.0.0.1", "source.udp.data_port=" + std::to_string(data),
-                       "source.udp.position_port=" + std::to_string(position)}),
-          {notify.env(), "PCESLAMD_FAULT_SLOW_MS=250"}, dir / "pceslamd.log");
-  std::vector<std::string> seen;
-  REQUIRE(wait_ready(notify, seen, 15s));
+  LiveDaemon live(dir, {"source.udp.max_waiting_sweeps=1"}, {"PCESLAMD_FAULT_SLOW_MS=250"});
+  REQUIRE(live.ready);
+  Child& d = live.child;
+  const std::uint16_t data = live.data, position = live.position;
   Child echo({kEcho, "--domain", domain(), "--interface", "lo", "--topic", "pose", "--count", "1000", "--timeout", "25"}, {},
              dir / "echo.log");
   std::this_thread::sleep_for(1500ms);

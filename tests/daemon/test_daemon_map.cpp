@@ -223,13 +223,10 @@ TEST_CASE("pceslamd across a gap in the data: the track is found again, and its 
   const fs::path lossy = dir / "gap.pcap";
   const auto removed = pceslam::drivers::remove_packets(pcap, lossy, pceslam::drivers::parse_packet_loss("silence:2@6"));
   REQUIRE(removed.data_removed > 0);
-  const std::uint16_t data = free_udp_port(), position = free_udp_port();
-  NotifySocket notify(dir / "notify.sock");
-  Child d(daemon_args({"source.udp.bind=127.0.0.1", "source.udp.data_port=" + std::to_string(data),
-                       "source.udp.position_port=" + std::to_string(position)}),
-          {notify.env()}, dir / "pceslamd.log");
-  std::vector<std::string> seen;
-  REQUIRE(wait_ready(notify, seen, 15s));
+  LiveDaemon live(dir);
+  REQUIRE(live.ready);
+  Child& d = live.child;
+  const std::uint16_t data = live.data, position = live.position;
   Child echo({kEcho, "--domain", domain(), "--interface", "lo", "--topic", "pose"}, {}, dir / "echo.log");
   std::this_thread::sleep_for(1500ms);  // discovery: the reader must match before the first pose
   const auto replay = pceslam::test::run_command(kReplay + " " + lossy.string() + " --to 127.0.0.1 --data-port " + std::to_string(data) +

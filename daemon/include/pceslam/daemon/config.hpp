@@ -43,7 +43,10 @@ struct SourceConfig {
     /// CPU taken by another program, more data than it can do) the older ones are dropped,
     /// counted as "sweep_behind", and it goes on with the newest: the poses stay fresh instead
     /// of coming late in a burst, and the odometry bridges the dropped sweeps as a gap.
-    std::size_t max_waiting_sweeps = 1;
+    /// 16 (the default, the sweep queue's size) never drops. 1 recovered from a 4x overload
+    /// (ATE after it 0.06 m against 3.2 m) but on a loaded PC a slow search after a gap drops
+    /// the next sweeps, whose gap makes the next search slow too (BENCHMARK.md "Hardening").
+    std::size_t max_waiting_sweeps = 16;
   } udp;
   struct Pcap {
     std::filesystem::path path;
