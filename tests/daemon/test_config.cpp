@@ -135,6 +135,8 @@ TEST_CASE("config: each bad value names the file, the line and the reason", "[da
       {"group_twice.yaml", "dds:\n  domain_id: 3\nsensor:\n  model: vlp16\ndds:\n  domain_id: 4\n", ":5:1: dds is given twice (first at line 1)"},
       {"quote.yaml", "map:\n  directory: \"/var/lib/x\nsensor:\n  model: vlp16\n", ":2:14: map.directory: the quote opened here is not closed on its line"},
       {"quote1.yaml", "map:\n  directory: '/var/lib/x\n", ":2:14: map.directory: the quote opened here is not closed on its line"},
+      {"quote_list.yaml", "dds:\n  peers:\n    - \"127.0.0.1\n    - 127.0.0.2\n", ":3:7: dds.peers: the quote opened here is not closed on its line"},
+      {"quote_list1.yaml", "dds:\n  peers:\n    - '127.0.0.1\nsensor:\n  model: vlp16\n", ":3:7: dds.peers: the quote opened here is not closed on its line"},
       {"quotes.yaml", "dds:\n  peers: [\"127.0.0.1\", \"127.0.0.2]\n", ":3:1: not valid YAML"},  // yaml-cpp finds this one
       {"documents.yaml", "dds:\n  domain_id: 3\n---\ndds:\n  domain_id: 4\n", ":4:1: a second YAML document (after ---); the configuration is one"},
       {"utf8.yaml", "map:\n  directory: \"/var/lib/\xff\xfe\"\n", ":2:24: not valid UTF-8"},
