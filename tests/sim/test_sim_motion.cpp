@@ -162,3 +162,64 @@ TEST_CASE("rough's swerves lie on straights, clear of the stops", "[sim][motion]
     CHECK(w.offset == 1.5);
   }
 }
+
+TEST_CASE("a speed hump lifts the front wheels, then the rear, by its height and profile", "[sim][motion][hump]") {
+  sim::Terrain t(5, 0.0, 0.0);  // flat
+  t.add(sim::Hump{{0, 0}, {2, 0}, 3.7, 0.075, 4.0});  // across the road along x (direction normalised)
+  CHECK(t.height(0, 0) == Approx(0.075));
+  CHECK(t.height(0, 3.9) == Approx(0.075));
+  CHECK(t.height(0, 4.1) == 0.0);   // beyond its width
+  CHECK(t.height(1.85, 0) == Approx(0.0).margin(1e-12));
+  CHECK(t.height(-0.925, 1) == Approx(0.0375));  // cos^2 of a quarter of its length
+  for (const double x : {-1.5, -0.4, 0.3, 1.2}) {
+    const double h = 1e-5;
+    CHECK(t.gradient(x, 0.5).x() == Approx((t.height(x + h, 0.5) - t.height(x - h, 0.5)) / (2 * h)).margin(1e-6));
+    CHECK(t.gradient(x, 0.5).y() == Approx(0.0).margin(1e-12));
+  }
+  // A car with its front axle on the crest: the nose up by atan(0.075 / 2.7); with its rear axle
+  // there, down by as much; straddling it symmetrically, level and 37.5 mm up (each axle half way).
+  const double wheelbase = 2.7;
+  const sim::Pose front = sim::pose_on_terrain({{-0.5 * wheelbase, 0}, 0.0, 0}, t, 0.0);
+  const sim::Pose rear = sim::pose_on_terrain({{0.5 * wheelbase, 0}, 0.0, 0}, t, 0.0);
+  CHECK((front.q * Eigen::Vector3d::UnitX()).z() == Approx(std::sin(std::atan(0.075 / wheelbase))).epsilon(1e-6));
+  CHECK((rear.q * Eigen::Vector3d::UnitX()).z() == Approx(-std::sin(std::atan(0.075 / wheelbase))).epsilon(1e-6));
+  const sim::Pose astride = sim::pose_on_terrain({{0, 0}, 0.0, 0}, t, 0.0);
+  CHECK(astride.p.z() == Approx(0.075 * std::pow(std::cos(std::numbers::pi * 1.35 / 3.7), 2)));
+  CHECK((astride.q * Eigen::Vector3d::UnitX()).z() == Approx(0.0).margin(1e-12));
+}
+
+TEST_CASE("rough's speed humps lie on straights clear of the stops, the car slows to cross them, the sensor sees them",
+          "[sim][motion][hump]") {
+  const sim::SimConfig cfg = *sim::scenario_defaults("rough");
+  const sim::Drive drive(cfg);
+  const auto& traj = drive.trajectory();
+  const auto& humps = drive.world().terrain().humps();
+  CHECK(humps.size() >= 2);
+  const sim::Terrain plain(sim::world_seed_of(cfg), cfg.world.terrain_slope_m, cfg.world.terrain_bump_m);
+  for (const auto& h : humps) {
+    const auto [s, lateral] = traj.path().project(h.centre);
+    INFO("hump at s = " << s);
+    CHECK(std::abs(lateral) == Approx(2.5).margin(0.01));  // on the centre line, the lane 2.5 m to its right
+    for (double x = s - 15; x <= s + 15; x += 1.0) CHECK(traj.path().at(x).curvature == 0.0);
+    for (const auto& st : traj.stops()) CHECK(std::abs(st.s - s) >= 25.0);
+    CHECK(drive.world().terrain().height(h.centre.x(), h.centre.y()) - plain.height(h.centre.x(), h.centre.y()) ==
+          Approx(cfg.world.hump_height_m));
+    // Over it at 15 mph at most, and faster before it (it braked for it).
+    double t_on = -1, before = 0;
+    for (double t = 0; t < traj.duration(); t += 0.01) {
+      const auto [at, v] = traj.travel(t);
+      if (at > s - 20 && at < s - 10) before = std::max(before, v);
+      if (std::abs(at - s) <= 1.85) {
+        CHECK(v <= cfg.route.hump_speed_mps + 1e-9);
+        if (t_on < 0) t_on = t;
+      }
+    }
+    CHECK(t_on > 0);
+    CHECK(before > cfg.route.hump_speed_mps + 1.0);
+    // The ground under the hump's crest is where the rays meet it: 7.5 cm higher than beside it.
+    const Eigen::Vector3d top(h.centre.x(), h.centre.y(), plain.height(h.centre.x(), h.centre.y()) + 2.0);
+    const auto hit = drive.world().cast(top, {0, 0, -1}, 10);
+    REQUIRE(hit);
+    CHECK(2.0 - hit->distance == Approx(cfg.world.hump_height_m).margin(0.005));
+  }
+}

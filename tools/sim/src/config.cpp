@@ -66,6 +66,8 @@ const std::vector<Entry>& table() {
      +[](SimConfig& c) -> double& { return c.route.swerve_m; }, 0.1, 1.5},
     {"route.swerve_accel_mps2", "a swerve's peak lateral acceleration at the speed limit, m/s^2",
      +[](SimConfig& c) -> double& { return c.route.swerve_accel_mps2; }, 0.5, 8},
+    {"route.hump_speed_mps", "the speed over a speed hump, m/s (it brakes before at decel_mps2)",
+     +[](SimConfig& c) -> double& { return c.route.hump_speed_mps; }, 1, 15},
     {"world.traffic", "moving vehicles, at least 15 m apart on each road they share",
      +[](SimConfig& c) -> std::int64_t& { return c.world.traffic; }, 0, 200},
     {"world.pedestrians", "people walking round the blocks on the pavements at 1.1-1.6 m/s (street scenarios)",
@@ -78,6 +80,10 @@ const std::vector<Entry>& table() {
      +[](SimConfig& c) -> double& { return c.world.trees; }, 0, 1},
     {"world.glass", "fraction of buildings with glass facades: the beam is mirrored (a ghost behind the pane, or no return), 3 degrees from head-on the pane itself",
      +[](SimConfig& c) -> double& { return c.world.glass; }, 0, 1},
+    {"world.hump_every_m", "a round-top speed hump (3.7 m long) across the street about this often along the route, m, on straights clear of stops (0 = none; not on the highway or in the car park)",
+     +[](SimConfig& c) -> double& { return c.world.hump_every_m; }, 0, 100000},
+    {"world.hump_height_m", "a speed hump's height, m (25-100 mm: the UK's Highways (Road Humps) Regulations 1999)",
+     +[](SimConfig& c) -> double& { return c.world.hump_height_m; }, 0.025, 0.1},
     {"world.terrain_slope_m", "amplitude of the gentle slopes, m",
      +[](SimConfig& c) -> double& { return c.world.terrain_slope_m; }, 0, 20},
     {"world.terrain_bump_m", "amplitude of the road bumps, m",
@@ -281,6 +287,7 @@ std::optional<SimConfig> scenario_defaults(std::string_view name) {
     c.route.stop_every = 2;
     c.route.stop_duration_s = 2.0;
     c.route.swerve_every_m = 120.0;  // round a parked van, a cyclist, a pothole: 1.5 m out at 5 m/s^2
+    c.world.hump_every_m = 250.0;    // traffic calming: brake hard to 15 mph, over, and off again
     c.motion.roll_deg_per_mps2 = 0.4;
     c.motion.pitch_deg_per_mps2 = 0.25;
     c.motion.vibration_m = 0.002;
@@ -357,6 +364,9 @@ std::optional<std::string> apply_profile(SimConfig& c, std::string_view profile)
   c.motion.pitch_deg_per_mps2 = 0.25;
   c.motion.vibration_m = 0.002;
   c.motion.vibration_deg = 0.05;
+  // The streets: a round-top speed hump (75 mm, TRL's standard 3.7 m) every 300 m or so of the
+  // route where a straight leaves room (an assumption of a traffic-calmed town; rough has 250 m).
+  if (c.world.hump_every_m == 0.0) c.world.hump_every_m = 300.0;
   return std::nullopt;
 }
 

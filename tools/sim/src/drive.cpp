@@ -109,7 +109,8 @@ Drive::Drive(SimConfig config)
             if (!errors.empty()) throw std::invalid_argument(errors.front());
           }(),
           build_scenario(config_))),
-      trajectory_(scenario_.route, scenario_.limits, scenario_.stops, place_swerves(config_, scenario_.route, scenario_.stops)),
+      trajectory_(scenario_.route, scenario_.limits, scenario_.stops, place_swerves(config_, scenario_.route, scenario_.stops),
+                  scenario_.slow),
       motion_(config_.motion, config_.seed),
       calib_(config_.sensor, config_.sensor.unit_seed != 0 ? config_.sensor.unit_seed : world_seed_of(config_), 16) {
   const SensorConfig& sc = config_.sensor;

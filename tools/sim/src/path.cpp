@@ -162,7 +162,8 @@ PathState Trajectory::at(double s) const noexcept {
   return st;
 }
 
-Trajectory::Trajectory(Path path, const DriveLimits& lim, std::vector<Stop> stops, std::vector<Swerve> swerves)
+Trajectory::Trajectory(Path path, const DriveLimits& lim, std::vector<Stop> stops, std::vector<Swerve> swerves,
+                       const std::vector<SlowZone>& slow)
     : path_(std::move(path)), stops_(std::move(stops)), swerves_(std::move(swerves)) {
   if (lim.max_speed <= 0.0 || path_.length() <= 0.0) {
     v_ = {0.0};
@@ -178,6 +179,11 @@ Trajectory::Trajectory(Path path, const DriveLimits& lim, std::vector<Stop> stop
     double k = 0.0;
     for (double d : {-0.5, 0.0, 0.5}) k = std::max(k, std::abs(path_.at(static_cast<double>(i) * ds_ + d).curvature));
     limit[i] = k > 0 ? std::min(lim.max_speed, std::sqrt(lim.lateral_accel / k)) : lim.max_speed;
+  }
+  for (const SlowZone& z : slow) {
+    const auto a = static_cast<std::size_t>(std::clamp(std::ceil(z.s0 / ds_), 0.0, static_cast<double>(nodes - 1)));
+    const auto b = static_cast<std::size_t>(std::clamp(std::floor(z.s1 / ds_), 0.0, static_cast<double>(nodes - 1)));
+    for (std::size_t i = a; i <= b; ++i) limit[i] = std::min(limit[i], z.speed);
   }
   limit.front() = limit.back() = 0.0;
   for (const Stop& st : stops_) {

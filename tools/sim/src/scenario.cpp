@@ -603,6 +603,43 @@ std::vector<std::string> scenario_problems(const SimConfig& cfg) {
   return out;
 }
 
+namespace {
+
+/// Speed humps across the street (world.hump_*) on straights clear of the stops and corners,
+/// about every hump_every_m along the route, each a slow zone of the route. In the terrain: the
+/// car rides over them (its body pitches, front wheels first) and the sensor sees them. Drawn
+/// from the world seed, so the same streets have the same humps. Not on the highway, in the car
+/// park or in the tunnel's town. (The body rests on its four wheels without a suspension: right
+/// for a 3.7 m hump at 15 mph, whose 0.55 s is near a car body's 1-1.5 Hz, not for a pothole
+/// crossed in 30 ms, which a suspension passes at a few per cent; potholes wait for a sprung body.)
+void place_humps(const SimConfig& cfg, std::uint64_t world_seed, Scenario& sc, Terrain& terrain) {
+  const WorldConfig& w = cfg.world;
+  const Path& route = sc.route;
+  Rng rng = Rng::child(world_seed, 0x4b0b5);
+  constexpr double kHumpLength = 3.7;  // the standard round-top hump (TRL report 377)
+  const std::string town = layout(cfg.scenario);
+  const bool streets = town == "urban-loop" || town == "demo" || town == "city" || town == "repeated-streets";
+  if (streets && w.hump_every_m > 0 && cfg.route.max_speed_mps > 0) {
+    const auto clear = [&](double s) {
+      for (double x = s - 15.0; x <= s + 15.0; x += 1.0) {
+        if (x < 20.0 || x > route.length() - 20.0 || route.at(x).curvature != 0.0) return false;
+      }
+      return std::none_of(sc.stops.begin(), sc.stops.end(), [&](const Stop& st) { return std::abs(st.s - s) < 25.0; });
+    };
+    for (double s = w.hump_every_m * rng.uniform(0.6, 1.4); s < route.length(); s += w.hump_every_m * rng.uniform(0.6, 1.4)) {
+      while (s < route.length() && !clear(s)) s += 1.0;  // on to the next straight clear of the stops
+      if (s >= route.length()) break;
+      const PathState st = route.at(s);
+      const V2 along(std::cos(st.heading), std::sin(st.heading)), left(-along.y(), along.x());
+      // Kerb to kerb but for a drainage channel at each side; centred on the street's centre line.
+      terrain.add(Hump{st.position + kLane * left, along, kHumpLength, w.hump_height_m, kRoadHalf - 0.3});
+      sc.slow.push_back({s - 0.5 * kHumpLength - 1.5, s + 0.5 * kHumpLength + 1.5, cfg.route.hump_speed_mps});
+    }
+  }
+}
+
+}  // namespace
+
 Scenario build_scenario(const SimConfig& cfg) {
   // validate() has said so already; a configuration built in code may not have asked.
   if (const auto problems = scenario_problems(cfg); !problems.empty()) throw std::invalid_argument(problems.front());
@@ -752,6 +789,8 @@ Scenario build_scenario(const SimConfig& cfg) {
       if (++k % static_cast<std::size_t>(cfg.route.stop_every) == 0 && s > 10) sc.stops.push_back({s, cfg.route.stop_duration_s});
     }
   }
+
+  place_humps(cfg, world_seed, sc, b.terrain);
 
   // Terrain under everything the sensor can see from the route.
   V2 lo(1e9, 1e9), hi(-1e9, -1e9);

@@ -32,6 +32,7 @@ struct RouteConfig {
   double swerve_every_m = 0.0;        ///< a swerve on a straight about this often (0 = never)
   double swerve_m = 1.5;              ///< how far out to the left and back
   double swerve_accel_mps2 = 5.0;     ///< its peak lateral acceleration at the speed limit
+  double hump_speed_mps = 6.7;        ///< over a speed hump (15 mph: 75 mm humps keep speeds below 20 mph, TRL 186)
 };
 
 struct WorldConfig {
@@ -44,6 +45,8 @@ struct WorldConfig {
   double terrain_slope_m = 1.5;       ///< amplitude of the gentle slopes (wavelengths 150-400 m)
   double terrain_bump_m = 0.04;       ///< amplitude of the road bumps (wavelengths 6-15 m)
   double tunnel_length_m = 500.0;     ///< tunnel scenario: length of the featureless tube
+  double hump_every_m = 0.0;          ///< a speed hump across the street about this often along the route (0 = none)
+  double hump_height_m = 0.075;       ///< its height (3.7 m long, round-top)
 };
 
 struct SensorConfig {

@@ -82,11 +82,17 @@ struct Swerve {
   double s0 = 0, length = 0, offset = 0;
 };
 
+/// A stretch of road driven at no more than `speed` (a speed hump): from s0 to s1 of arc.
+struct SlowZone {
+  double s0 = 0, s1 = 0, speed = 0;
+};
+
 /// A vehicle driving a path once: standing at the start, accelerating, obeying the speed limits
-/// and the stops, and standing at the end; swerving where `swerves` say.
+/// and the stops, and standing at the end; swerving where `swerves` say, slowing where `slow` says.
 class Trajectory {
  public:
-  Trajectory(Path path, const DriveLimits& limits, std::vector<Stop> stops, std::vector<Swerve> swerves = {});
+  Trajectory(Path path, const DriveLimits& limits, std::vector<Stop> stops, std::vector<Swerve> swerves = {},
+             const std::vector<SlowZone>& slow = {});
   [[nodiscard]] double duration() const noexcept { return times_.empty() ? 0.0 : times_.back(); }
   [[nodiscard]] const Path& path() const noexcept { return path_; }
   /// Arc length and speed at time t (s from the start); before 0 and after the end it stands.

@@ -24,6 +24,7 @@ struct Scenario {
   std::unique_ptr<World> world;
   Path route;
   std::vector<Stop> stops;
+  std::vector<SlowZone> slow;  ///< over the speed humps
   DriveLimits limits;
   std::vector<CoveredArea> covered;
   std::string description;

@@ -38,7 +38,8 @@ class MeshBuilder {
   void add_cylinder(const Eigen::Vector2d& centre, double radius, double z0, double z1, Material m, int sides = 10);
   /// A sphere from a subdivided icosahedron (a tree crown).
   void add_sphere(const Eigen::Vector3d& centre, double radius, Material m, int subdivisions = 1);
-  /// The terrain as a grid of `cell` metres over [min, max], material chosen per cell.
+  /// The terrain as a grid of `cell` metres over [min, max], material chosen per cell; a cell a
+  /// speed hump reaches into as a finer grid of kHumpCells x kHumpCells (its 3.7 m profile).
   template <class MaterialAt>
   void add_terrain(const Terrain& t, const Eigen::Vector2d& min, const Eigen::Vector2d& max, double cell,
                    MaterialAt&& material_at);
@@ -73,7 +74,18 @@ void MeshBuilder::add_terrain(const Terrain& t, const Eigen::Vector2d& min, cons
   for (int j = 0; j < ny; ++j) {
     for (int i = 0; i < nx; ++i) {
       const std::uint32_t a = base + static_cast<std::uint32_t>(j) * row + static_cast<std::uint32_t>(i);
-      const Material m = material_at(min.x() + (i + 0.5) * cell, min.y() + (j + 0.5) * cell);
+      const double x0 = min.x() + i * cell, y0 = min.y() + j * cell;
+      const Material m = material_at(x0 + 0.5 * cell, y0 + 0.5 * cell);
+      if (t.hump_within(x0, y0, x0 + cell, y0 + cell)) {
+        // The same corners (no crack with the cells beside), finer inside.
+        constexpr int kHumpCells = 5;
+        const double f = cell / kHumpCells;
+        const auto at = [&](int u, int v) { return Eigen::Vector3d(x0 + u * f, y0 + v * f, t.height(x0 + u * f, y0 + v * f)); };
+        for (int v = 0; v < kHumpCells; ++v) {
+          for (int u = 0; u < kHumpCells; ++u) add_quad(at(u, v), at(u + 1, v), at(u + 1, v + 1), at(u, v + 1), m);
+        }
+        continue;
+      }
       indices.insert(indices.end(), {a, a + 1, a + row + 1, a, a + row + 1, a + row});
       materials_.push_back(m);
       materials_.push_back(m);
