@@ -158,6 +158,8 @@ pipeline:
     velocity_window_s: 1
     # over a longer gap the heading turns on no further than over this, s (real [0, 3600])
     turn_hold_s: 1.5
+    # after a gap, a registration with a mean residual over this many times the recent ones' is checked by a search around the prediction (the lower residual is taken) (real [1, 1000])
+    doubt_error_ratio: 3
     # a registration whose mean residual is over this many times the recent ones' is not taken (real [1, 1000])
     max_error_ratio: 10
     # the residual gate is at least this, m (real [0, 100])

@@ -341,10 +341,13 @@ struct Daemon::Impl {
         continue;
       }
       // Live, behind: the newest sweep, the older ones dropped (a replay loses nothing: it blocks).
+      bool behind = false;
       if (cfg.source.type == "udp") {
         while (driver->queued_sweeps() > cfg.source.udp.max_waiting_sweeps && driver->next_sweep(s, std::chrono::milliseconds(0))) {
           behind_sweeps.fetch_add(1);
+          behind = true;
         }
+        behind = behind || driver->queued_sweeps() > 0;
       }
       idle_since = Clock::now();
       ++unflushed;
@@ -399,6 +402,7 @@ struct Daemon::Impl {
           latency_ms = live && s.completed_receive_ns > 0 ? static_cast<double>(realtime_ns() - s.completed_receive_ns) * 1e-6
                                                           : std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
         };
+        odometry->set_behind(behind);
         const pipeline::SweepResult r = odometry->process(s, publish);
         pinger.reset();
         if (geo_fit && r.track == pipeline::Track::restarted) {

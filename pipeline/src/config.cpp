@@ -98,6 +98,7 @@ const std::vector<Entry>& table() {
     real("tracking.yaw_accel_dps2", "deg/s^2", 0, 10000, "the same for the heading", [](PipelineConfig& c) { return &c.tracking.yaw_accel_dps2; });
     real("tracking.velocity_window_s", "s", 0, 60, "a gap of more than two sweeps is bridged with the mean velocity over this much of the last sweeps", [](PipelineConfig& c) { return &c.tracking.velocity_window_s; });
     real("tracking.turn_hold_s", "s", 0, 3600, "over a longer gap the heading turns on no further than over this", [](PipelineConfig& c) { return &c.tracking.turn_hold_s; });
+    real("tracking.doubt_error_ratio", "", 1, 1000, "after a gap, a registration with a mean residual over this many times the recent ones' is checked by a search around the prediction (the lower residual is taken)", [](PipelineConfig& c) { return &c.tracking.doubt_error_ratio; });
     real("tracking.max_error_ratio", "", 1, 1000, "a registration whose mean residual is over this many times the recent ones' is not taken", [](PipelineConfig& c) { return &c.tracking.max_error_ratio; });
     real("tracking.min_error_gate_m", "m", 0, 100, "the residual gate is at least this", [](PipelineConfig& c) { return &c.tracking.min_error_gate_m; });
     real("tracking.max_search_radius_m", "m", 0, 1000, "the pose search covers 3 sigma of the prediction, at most this far", [](PipelineConfig& c) { return &c.tracking.max_search_radius_m; });

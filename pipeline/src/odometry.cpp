@@ -402,6 +402,24 @@ void Odometry::register_sweep(const Source& src, const std::shared_ptr<MapSnapsh
   // While lost, a search at most every search_interval_s of data: each costs seconds, and the
   // sweeps between are dead-reckoned.
   const bool may_search = !lost_ || res.stamp_ns - last_search_ns_ >= static_cast<std::int64_t>(config_.tracking.search_interval_s * 1e9);
+  // Taken after a gap, but with residuals a few times the recent ones: a turn begun within the
+  // gap may have put ICP into the wrong basin (1.4 s gaps on urban-loop: 41 degrees off at a
+  // junction, residual 3.3 times the recent ones, and the track never came back: ATE 132 m).
+  // A search around the prediction may find a better one; the lower residual is taken. (Refusing
+  // such results outright, max_error_ratio 3, lost more than it saved: repeated-streets with
+  // 2 s gaps 2.5 -> 8.0 m.) Not while behind the input: at 30 times the sensor rate such a
+  // search took 420 ms, 12 s of data went by unseen, and the track was lost.
+  if (taken && !behind_ && res.gap_s > 0.0 && segment_registrations_ > 0 && may_search &&
+      res.icp.mean_error > std::max(tc.min_error_gate_m, tc.doubt_error_ratio * error_mean_)) {
+    last_search_ns_ = res.stamp_ns;
+    const PoseSearchResult found = search_around(src, *snap, pred);
+    res.searched += found.candidates;
+    IcpResult other = settled(found.best);
+    if (refusal(other, pred, src.deskewed.size()) == Refusal::none && other.mean_error < res.icp.mean_error) {
+      res.icp = other;
+      res.track = Track::relocalised;
+    }
+  }
   if (!taken && count_ > 0 && may_search) {
     // Found again by searching around the prediction, then ICP from the best candidate.
     last_search_ns_ = res.stamp_ns;

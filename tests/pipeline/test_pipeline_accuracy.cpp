@@ -378,6 +378,24 @@ TEST_CASE("one sweep in six, as a daemon that sheds load sees it: registered fro
   CHECK(m.ate_rmse_m < 3.0 * d.clean_ate);
 }
 
+TEST_CASE("one sweep in fifteen, gaps in the turns: a registration into the wrong basin is checked by a search", "[pipeline][sim][loss]") {
+  // 1.3 s of data removed every 1.5 s: a turn begun within a gap leaves the prediction tens of
+  // degrees off, ICP from it can settle in the wrong basin with residuals a few times the recent
+  // ones, and the track never came back (ATE 35 m). A search around the prediction checks such
+  // results now (TrackingConfig::doubt_error_ratio), and the lower residual is taken.
+  const auto d = loss_drive("pipeline-one-in-fifteen");
+  const auto lossy = d.dir / "one-in-fifteen.pcap";
+  const auto st = pceslam::drivers::remove_packets(d.dir / "drive.pcap", lossy, pceslam::drivers::parse_packet_loss("window:1.3/1.5"));
+  const auto run = run_pipeline("pcap:" + lossy.string());
+  const auto m = ev::evaluate(ev::associate(run.trajectory, d.truth, false));
+  INFO(st.data_removed << " of " << st.data_packets << " data packets removed, " << run.sweeps << " sweeps, ATE " << m.ate_rmse_m
+                       << " m, bridged " << run.bridged << ", relocalised " << run.relocalised << ", lost " << run.lost);
+  REQUIRE(run.sweeps > 30);
+  CHECK(run.lost == 0);
+  CHECK(run.relocalised > 0);  // the check found better registrations
+  CHECK(m.ate_rmse_m < 0.3);
+}
+
 TEST_CASE("lost data does not lose the track: the demo drive with packets removed", "[pipeline][sim][loss]") {
   // Copies of the demo drive with data removed as a network or a sensor would remove it; each
   // run within twice the loss-free ATE, no sweep lost (issue 16).

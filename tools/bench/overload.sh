@@ -14,6 +14,7 @@ drive=${1:?usage: overload.sh DRIVE_DIR [RATE] [WAITING] [SPLIT]}
 rate=${2:-30}; waiting=${3:-1}; split=${4:-60}
 [ -f "$drive/drive.pcap" ] || "$b/tools/sim/pceslam-sim" --scenario urban-loop --profile ideal --seed 1 --out "$drive" --quiet
 work=$(mktemp -d); trap 'rm -rf "$work"' EXIT
+keep=${OVERLOAD_KEEP:-}  # a directory: the estimate and the daemon's log are copied there
 python3 - "$drive/drive.pcap" "$split" "$work/a.pcap" "$work/b.pcap" <<'PY'
 import struct, sys
 src, t_split, a, b = sys.argv[1], float(sys.argv[2]), sys.argv[3], sys.argv[4]
@@ -31,7 +32,7 @@ while at + 16 <= len(d):
 PY
 "$b/daemon/pceslamd" --set source.udp.bind=127.0.0.1 --set source.udp.data_port=23681 --set source.udp.position_port=23682 \
   --set dds.interface=lo --set dds.domain_id=91 --set map.trajectory_tum="$work/est.tum" \
-  --set source.udp.max_waiting_sweeps="$waiting" > "$work/pceslamd.log" 2>&1 &
+  --set source.udp.max_waiting_sweeps="$waiting" ${OVERLOAD_SET:+--set "$OVERLOAD_SET"} > "$work/pceslamd.log" 2>&1 &
 pid=$!
 # VmRSS in MB every 0.5 s, with the phase it was taken in (the phase file is written below).
 echo start > "$work/phase"
@@ -61,3 +62,5 @@ rss() { awk -v p="$1" -v what="$2" '$1 == p {n++; v[n] = $2; if ($2 > m) m = $2}
 echo "rss_before_mb=$(rss start last)"; echo "rss_overload_max_mb=$(rss overload max)"
 echo "rss_overload_end_mb=$(rss overload last)"; echo "rss_end_mb=$(rss normal last)"; echo "rss_after_max_mb=$(rss normal max)"
 echo "drops=$(grep -o 'stopped: .*' "$work/pceslamd.log" | grep -o 'drops [^ ]*' | cut -c7- | sed 's/,$//')"
+[ -n "$keep" ] && mkdir -p "$keep" && cp "$work/est.tum" "$work/pceslamd.log" "$keep/"
+exit 0

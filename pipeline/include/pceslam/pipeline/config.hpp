@@ -139,6 +139,10 @@ struct TrackingConfig {
   /// largest ratios of good sweeps (moving traffic); a registration into the wrong place after
   /// a 1 s gap left 65 times.
   double max_error_ratio = 10.0;
+  /// After a gap, a registration taken with a mean residual over this many times the recent
+  /// ones' (and over min_error_gate_m) is checked by a search around the prediction: the lower
+  /// residual of the two is taken.
+  double doubt_error_ratio = 3.0;
   double min_error_gate_m = 0.1;
   double max_search_radius_m = 12.0;     ///< the search covers 3 sigma of the prediction, at most this far
   double max_search_yaw_deg = 90.0;      ///< ... and headings this far either way at most (a junction turned within a 2-3 s gap)

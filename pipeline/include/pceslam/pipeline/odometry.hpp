@@ -101,6 +101,10 @@ class Odometry {
   /// time, and the total, are not in it yet): what waits for the pose need not wait for that.
   using PoseSink = std::function<void(const SweepResult&)>;
   SweepResult process(const drivers::Sweep& sweep, const PoseSink& on_pose = {});
+  /// The input outruns the pipeline (live: sweeps are waiting or were dropped for the next one):
+  /// no search that only checks a registration already taken (TrackingConfig::doubt_error_ratio),
+  /// whose time would drop more sweeps and so make the next gap longer.
+  void set_behind(bool behind) noexcept { behind_ = behind; }
   /// Hands every changed tile to the backend (for shutdown; waits for the map thread).
   void flush_map() { map_->flush(); }
   /// A copy of the map's points (waits for the map thread).
@@ -146,6 +150,7 @@ class Odometry {
   double error_mean_ = 0.0;              ///< running mean of the taken registrations' mean residual (m)
   double paired_mean_ = 0.0;             ///< ... and of the share of their points paired
   bool lost_ = false;
+  bool behind_ = false;  ///< set_behind()
 };
 
 }  // namespace pceslam::pipeline
