@@ -629,8 +629,8 @@ std::vector<std::string> collisions(const sim::Drive& drive) {
   std::vector<std::string> out;
   const sim::Trajectory& traj = drive.trajectory();
   const sim::World& world = drive.world();
-  for (double s = 0; s <= traj.path().length() && out.size() < 5; s += 0.25) {
-    if (auto what = static_inside(world, traj.path().at(s))) out.push_back("s = " + std::to_string(s) + " m: " + *what);
+  for (double s = 0; s <= traj.length() && out.size() < 5; s += 0.25) {  // the reverse leg too
+    if (auto what = static_inside(world, traj.at(s))) out.push_back("s = " + std::to_string(s) + " m: " + *what);
   }
   std::vector<sim::MoverBox> boxes;
   for (double t = 0; t <= traj.duration() && out.size() < 10; t += 0.05) {
@@ -676,6 +676,56 @@ TEST_CASE("nothing stands in the way of any scenario's route, and the traffic ke
       CHECK(found.empty());
     }
   }
+}
+
+TEST_CASE("the car park with route.reverse_into_bay: past the bay, stopped, then rear first into it", "[sim][drive][reverse]") {
+  auto c = *sim::scenario_defaults("parking");
+  c.route.reverse_into_bay = true;
+  c.duration_s = 0;
+  const sim::Drive drive(c);
+  const auto& traj = drive.trajectory();
+  REQUIRE(traj.reverse_leg() != nullptr);
+  {
+    std::string list;
+    for (const auto& f : collisions(drive)) list += "\n  " + f;
+    INFO(list);
+    CHECK(list.empty());
+  }
+
+  const double forward = traj.path().length();
+  CHECK(traj.length() == Approx(forward + traj.reverse_leg()->path().length()));
+  // Forward to the end of the route, standing; then backwards (negative speed) at 1.5 m/s at most.
+  double t_end = 0, slowest = 0;
+  for (double t = 0; t <= traj.duration(); t += 0.05) {
+    const auto [s, v] = traj.travel(t);
+    if (s <= forward) {
+      CHECK(v >= 0.0);
+      t_end = t;
+    } else {
+      CHECK(v <= 0.0);
+      slowest = std::min(slowest, v);
+      // The body faces away from where it goes: its heading against the direction of its motion.
+      const double h = 0.02;
+      if (t > t_end + 1.0 && t + h < traj.duration()) {
+        const Eigen::Vector2d moved = traj.state(t + h).position - traj.state(t - h).position;
+        if (moved.norm() > 1e-3) {
+          const Eigen::Vector2d facing(std::cos(traj.state(t).heading), std::sin(traj.state(t).heading));
+          CHECK(facing.dot(moved.normalized()) < -0.99);
+        }
+      }
+    }
+  }
+  CHECK(slowest == Approx(-1.5).margin(0.01));
+  // It ends in the bay, 2.7 m from the row's kerb, facing the aisle (+y), and stands there.
+  const sim::PathState last = traj.state(traj.duration() + 5);
+  CHECK(last.position.y() == Approx(52.7).margin(1e-6));
+  CHECK(std::cos(last.heading) == Approx(0.0).margin(1e-6));
+  CHECK(std::sin(last.heading) == Approx(1.0).margin(1e-6));
+  CHECK(traj.travel(traj.duration() + 5).second == 0.0);
+  // From facing down the aisle (-x, 180 degrees) to facing out of the bay (+y, 90 degrees).
+  const auto yaw = [&](double t) { return std::atan2(std::sin(traj.state(t).heading), std::cos(traj.state(t).heading)); };
+  CHECK(yaw(t_end) == Approx(std::numbers::pi).margin(1e-6));
+  CHECK(yaw(traj.duration()) == Approx(std::numbers::pi / 2).margin(1e-6));
 }
 
 TEST_CASE("city: 5 km that come back, crossing their own path from other directions", "[sim][drive][city]") {

@@ -66,6 +66,8 @@ const std::vector<Entry>& table() {
      +[](SimConfig& c) -> double& { return c.route.swerve_m; }, 0.1, 1.5},
     {"route.swerve_accel_mps2", "a swerve's peak lateral acceleration at the speed limit, m/s^2",
      +[](SimConfig& c) -> double& { return c.route.swerve_accel_mps2; }, 0.5, 8},
+    {"route.reverse_into_bay", "parking: at the end of the route, past a free bay, stop and reverse into it (rear first, a 5 m arc, at up to 1.5 m/s)",
+     +[](SimConfig& c) -> bool& { return c.route.reverse_into_bay; }},
     {"route.hump_speed_mps", "the speed over a speed hump, m/s (it brakes before at decel_mps2)",
      +[](SimConfig& c) -> double& { return c.route.hump_speed_mps; }, 1, 15},
     {"world.traffic", "moving vehicles, at least 15 m apart on each road they share",
@@ -367,6 +369,7 @@ std::optional<std::string> apply_profile(SimConfig& c, std::string_view profile)
   // The streets: a round-top speed hump (75 mm, TRL's standard 3.7 m) every 300 m or so of the
   // route where a straight leaves room (an assumption of a traffic-calmed town; rough has 250 m).
   if (c.world.hump_every_m == 0.0) c.world.hump_every_m = 300.0;
+  c.route.reverse_into_bay = true;  // in the car park: parked rear first, as drivers do
   return std::nullopt;
 }
 

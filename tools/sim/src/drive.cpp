@@ -113,6 +113,7 @@ Drive::Drive(SimConfig config)
                   scenario_.slow),
       motion_(config_.motion, config_.seed),
       calib_(config_.sensor, config_.sensor.unit_seed != 0 ? config_.sensor.unit_seed : world_seed_of(config_), 16) {
+  if (scenario_.reverse) trajectory_.then_reverse(*scenario_.reverse, scenario_.reverse_limits);
   const SensorConfig& sc = config_.sensor;
   mount_.p = Eigen::Vector3d(sc.mount_x_m, sc.mount_y_m, sc.mount_height_m);
   if (sc.mount_roll_deg != 0.0 || sc.mount_pitch_deg != 0.0 || sc.mount_yaw_deg != 0.0) {
@@ -155,7 +156,7 @@ Pose Drive::sensor_pose(double t) const {
   s.p = v.p + v.q * mount_.p;
   s.q = v.q * mount_.q;  // exact for the identity (a level mount): drives without a tilt keep their bytes
   if (mount_.q.w() != 1.0) s.q.normalize();
-  return motion_.vibrates() ? motion_.shake(s, t, trajectory_.travel(t).second) : s;  // the speed only when it matters
+  return motion_.vibrates() ? motion_.shake(s, t, std::abs(trajectory_.travel(t).second)) : s;  // the speed only when it matters
 }
 
 Eigen::Vector3d Drive::antenna_position(double t) const {
@@ -378,8 +379,10 @@ std::vector<GpsEpoch> Drive::gps_epochs() const {
     // Velocity over ground from the trajectory.
     const auto [s, v] = trajectory_.travel(ts);
     const PathState st = trajectory_.at(s);
-    const double course = std::fmod(450.0 - st.heading / kDeg, 360.0);
-    const double speed_noise = std::abs(v + sigma_speed * rng.normal() * (v > 0));
+    const double travel_heading = v < 0 ? st.heading + std::numbers::pi : st.heading;  // reversing: course over ground behind
+    double course = std::fmod(450.0 - travel_heading / kDeg, 360.0);
+    if (course < 0) course += 360.0;
+    const double speed_noise = std::abs(v + sigma_speed * rng.normal() * (v != 0));
     GpsEpoch e;
     e.utc_ns = t;
     e.fix = !gps_denied(ts);

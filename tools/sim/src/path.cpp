@@ -146,7 +146,26 @@ Pose pose_on_terrain(const PathState& st, const Terrain& terrain, double height)
   return pose;
 }
 
+void Trajectory::then_reverse(Path leg, const DriveLimits& limits) {
+  reverse_ = std::make_shared<const Trajectory>(std::move(leg), limits, std::vector<Stop>{});
+}
+
+double Trajectory::duration() const noexcept {
+  const double forward = times_.empty() ? 0.0 : times_.back();
+  return reverse_ ? forward + reverse_->duration() : forward;
+}
+
+double Trajectory::length() const noexcept { return path_.length() + (reverse_ ? reverse_->path().length() : 0.0); }
+
 PathState Trajectory::at(double s) const noexcept {
+  if (reverse_ && s > path_.length()) {
+    // Rear first: the body faces away from the way it goes, and turns the other way about its own
+    // left for a given bend of the leg (its lateral acceleration, v^2 times this, is the body's).
+    PathState st = reverse_->at(s - path_.length());
+    st.heading += std::numbers::pi;
+    st.curvature = -st.curvature;
+    return st;
+  }
   PathState st = path_.at(s);
   for (const Swerve& w : swerves_) {
     if (s < w.s0 || s > w.s0 + w.length || w.length <= 0) continue;
@@ -206,6 +225,10 @@ Trajectory::Trajectory(Path path, const DriveLimits& lim, std::vector<Stop> stop
 }
 
 std::pair<double, double> Trajectory::travel(double t) const noexcept {
+  if (reverse_ && !times_.empty() && t > times_.back()) {
+    const auto [s, v] = reverse_->travel(t - times_.back());
+    return {path_.length() + s, -v};
+  }
   if (times_.size() < 2 || t <= times_.front()) return {0.0, 0.0};
   if (t >= times_.back()) return {path_.length(), 0.0};
   // Node i with departure times_[i] <= t < times_[i+1].

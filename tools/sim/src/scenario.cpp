@@ -738,12 +738,23 @@ Scenario build_scenario(const SimConfig& cfg) {
     const double lx = parking_length(cfg);
     ground_default = Material::asphalt;
     centre = {{-8, 0}, {lx, 0}, {lx, 20}, {0, 20}, {0, 40}, {lx, 40}, {lx, 60}, {-8, 60}};
+    // With route.reverse_into_bay the drive ends in the middle bay on the last aisle's left (the
+    // route not closed): past it, stopped 5.5 m on, rear first round a 5 m arc into it (kept free).
+    const double bay_x = 7.3 + 2.6 * std::round((0.5 * lx - 7.3) / 2.6), bay_y = 52.7;
+    if (cfg.route.reverse_into_bay && cfg.route.max_speed_mps > 0) {  // (a sensor standing still stays)
+      closed = false;  // not back to the entrance: the drive ends in the bay
+      centre.back() = {bay_x - 5.5, 60};
+      sc.reverse = Path({{bay_x - 5.5, 60}, {bay_x, 60}, {bay_x, bay_y}}, false, 5.0);
+      // Walking pace, gently: an assumption of a careful driver.
+      sc.reverse_limits = {1.5, 1.0, 0.6, 0.8};
+    }
     // Rows of perpendicular bays between the aisles, nose to nose across a low kerb.
     for (const double yr : {10.0, 30.0, 50.0}) {
       b.mesh.add_raised_strip(b.terrain, {6, yr}, {lx - 6, yr}, 0.6, 0.15, Material::concrete);
       for (double x = 7.3; x < lx - 7; x += 2.6) {
         for (const double side : {-1.0, 1.0}) {
-          if (rng.chance(cfg.world.parked_cars)) b.parked_car({x, yr + side * 2.7}, side * std::numbers::pi / 2, rng);
+          const bool ours = sc.reverse && std::abs(x - bay_x) < 0.1 && std::abs(yr + side * 2.7 - bay_y) < 0.1;
+          if (rng.chance(cfg.world.parked_cars) && !ours) b.parked_car({x, yr + side * 2.7}, side * std::numbers::pi / 2, rng);
         }
       }
       for (double x = 20; x < lx - 10; x += 25) b.pole({x, yr}, 8.0, false, 0, rng);

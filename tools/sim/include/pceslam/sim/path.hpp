@@ -2,6 +2,7 @@
 /// Routes: polylines with circular turns, a speed profile over them, and the sensor pose on
 /// the terrain at any time.
 #include <cstdint>
+#include <memory>
 #include <vector>
 
 #include <Eigen/Core>
@@ -93,14 +94,24 @@ class Trajectory {
  public:
   Trajectory(Path path, const DriveLimits& limits, std::vector<Stop> stops, std::vector<Swerve> swerves = {},
              const std::vector<SlowZone>& slow = {});
-  [[nodiscard]] double duration() const noexcept { return times_.empty() ? 0.0 : times_.back(); }
+  /// At the end of the path, standing, the vehicle reverses along `leg` (its path as driven,
+  /// rear first) within `limits`: into a parking bay.
+  void then_reverse(Path leg, const DriveLimits& limits);
+  [[nodiscard]] double duration() const noexcept;
+  /// The forward path (without the reverse leg).
   [[nodiscard]] const Path& path() const noexcept { return path_; }
-  /// Arc length and speed at time t (s from the start); before 0 and after the end it stands.
+  /// The reverse leg, if any (a trajectory of its own; its states face its way of travel).
+  [[nodiscard]] const Trajectory* reverse_leg() const noexcept { return reverse_.get(); }
+  /// Arc length driven (the reverse leg's after the path's) and speed, negative while
+  /// reversing, at time t (s from the start); before 0 and after the end it stands.
   [[nodiscard]] std::pair<double, double> travel(double t) const noexcept;
   /// Where the vehicle is at time t: on the path, moved by a swerve where one is.
   [[nodiscard]] PathState state(double t) const noexcept { return at(travel(t).first); }
-  /// The same at arc length s.
+  /// The same at arc length s (beyond the path's length: on the reverse leg, the vehicle's
+  /// heading opposite to the leg's and the curvature as the vehicle's frame turns).
   [[nodiscard]] PathState at(double s) const noexcept;
+  /// The forward path's length plus the reverse leg's.
+  [[nodiscard]] double length() const noexcept;
   [[nodiscard]] const std::vector<Stop>& stops() const noexcept { return stops_; }
   [[nodiscard]] const std::vector<Swerve>& swerves() const noexcept { return swerves_; }
 
@@ -112,6 +123,7 @@ class Trajectory {
   std::vector<double> v_;       ///< speed at each node
   std::vector<double> times_;   ///< departure time from each node (dwell included)
   std::vector<double> arrive_;  ///< arrival time at each node
+  std::shared_ptr<const Trajectory> reverse_;  ///< then_reverse()
 };
 
 }  // namespace pceslam::sim

@@ -1,6 +1,7 @@
 #pragma once
 /// The procedural scenarios: a world and the route through it.
 #include <memory>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -25,6 +26,8 @@ struct Scenario {
   Path route;
   std::vector<Stop> stops;
   std::vector<SlowZone> slow;  ///< over the speed humps
+  std::optional<Path> reverse;  ///< driven rear first after the route (route.reverse_into_bay)
+  DriveLimits reverse_limits;
   DriveLimits limits;
   std::vector<CoveredArea> covered;
   std::string description;
