@@ -7,6 +7,7 @@
 #include <cmath>
 #include <filesystem>
 #include <functional>
+#include <sstream>
 #include <string>
 
 #include "pceslam/drivers/capture_edit.hpp"
@@ -99,6 +100,25 @@ LossDrive loss_drive(const std::string& name) {
   INFO("loss-free ATE " << d.clean_ate << " m");
   REQUIRE(d.clean_ate < 0.05);
   return d;
+}
+
+/// A loss drive's copy with `loss` (pceslam-bench lossy's syntax) applied, through the pipeline.
+struct LossyRun {
+  Run run;
+  double ate_m = 0.0;
+  std::string what;  ///< for INFO
+};
+LossyRun run_lossy(const LossDrive& d, const std::string& loss) {
+  const auto lossy = d.dir / "lossy.pcap";
+  const auto st = pceslam::drivers::remove_packets(d.dir / "drive.pcap", lossy, pceslam::drivers::parse_packet_loss(loss));
+  LossyRun out{run_pipeline("pcap:" + lossy.string()), 0.0, {}};
+  out.ate_m = ev::evaluate(ev::associate(out.run.trajectory, d.truth, false)).ate_rmse_m;
+  std::ostringstream what;
+  what << loss << ": " << st.data_removed << " of " << st.data_packets << " data packets removed, " << out.run.sweeps
+       << " sweeps, ATE " << out.ate_m << " m, bridged " << out.run.bridged << ", relocalised " << out.run.relocalised << ", lost "
+       << out.run.lost;
+  out.what = what.str();
+  return out;
 }
 
 }  // namespace
@@ -364,18 +384,14 @@ TEST_CASE("one sweep in six, as a daemon that sheds load sees it: registered fro
   // searched for (100-200 ms, which made the next gap longer); ICP from the prediction takes
   // them now, as accurately.
   const auto d = loss_drive("pipeline-one-in-six");
-  const auto lossy = d.dir / "one-in-six.pcap";
-  const auto st = pceslam::drivers::remove_packets(d.dir / "drive.pcap", lossy, pceslam::drivers::parse_packet_loss("window:0.4/0.6"));
-  const auto run = run_pipeline("pcap:" + lossy.string());
-  const auto m = ev::evaluate(ev::associate(run.trajectory, d.truth, false));
-  INFO(st.data_removed << " of " << st.data_packets << " data packets removed, " << run.sweeps << " sweeps, ATE " << m.ate_rmse_m
-                       << " m, bridged " << run.bridged << ", relocalised " << run.relocalised << ", lost " << run.lost);
+  const auto [run, ate_m, what] = run_lossy(d, "window:0.4/0.6");
+  INFO(what);
   REQUIRE(run.sweeps > 60);
   CHECK(run.sweeps < d.clean.sweeps / 4);
   CHECK(run.lost == 0);
   CHECK(run.bridged >= run.sweeps * 9 / 10);  // registered across their gaps from the prediction
   CHECK(run.relocalised <= run.sweeps / 20);
-  CHECK(m.ate_rmse_m < 3.0 * d.clean_ate);
+  CHECK(ate_m < 3.0 * d.clean_ate);
 }
 
 TEST_CASE("one sweep in fifteen, gaps in the turns: a registration into the wrong basin is checked by a search", "[pipeline][sim][loss]") {
@@ -384,16 +400,12 @@ TEST_CASE("one sweep in fifteen, gaps in the turns: a registration into the wron
   // ones, and the track never came back (ATE 35 m). A search around the prediction checks such
   // results now (TrackingConfig::doubt_error_ratio), and the lower residual is taken.
   const auto d = loss_drive("pipeline-one-in-fifteen");
-  const auto lossy = d.dir / "one-in-fifteen.pcap";
-  const auto st = pceslam::drivers::remove_packets(d.dir / "drive.pcap", lossy, pceslam::drivers::parse_packet_loss("window:1.3/1.5"));
-  const auto run = run_pipeline("pcap:" + lossy.string());
-  const auto m = ev::evaluate(ev::associate(run.trajectory, d.truth, false));
-  INFO(st.data_removed << " of " << st.data_packets << " data packets removed, " << run.sweeps << " sweeps, ATE " << m.ate_rmse_m
-                       << " m, bridged " << run.bridged << ", relocalised " << run.relocalised << ", lost " << run.lost);
+  const auto [run, ate_m, what] = run_lossy(d, "window:1.3/1.5");
+  INFO(what);
   REQUIRE(run.sweeps > 30);
   CHECK(run.lost == 0);
   CHECK(run.relocalised > 0);  // the check found better registrations
-  CHECK(m.ate_rmse_m < 0.3);
+  CHECK(ate_m < 0.3);
 }
 
 TEST_CASE("lost data does not lose the track: the demo drive with packets removed", "[pipeline][sim][loss]") {
