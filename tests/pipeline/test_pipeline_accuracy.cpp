@@ -38,9 +38,10 @@ struct Run {
 };
 
 /// The pipeline over `input` (a feed spec) with its default configuration for that input (or
-/// `variant`'s changes of it); `edit` (if given) changes each sweep before it is processed.
+/// `variant`'s changes of it); `edit` (if given) changes each sweep before it is processed;
+/// `behind`: every sweep processed as a daemon behind its input would (Odometry::set_behind).
 Run run_pipeline(const std::string& input, const std::function<void(pceslam::drivers::Sweep&)>& edit = {},
-                 const std::function<void(pl::PipelineConfig&)>& variant = {}) {
+                 const std::function<void(pl::PipelineConfig&)>& variant = {}, bool behind = false) {
   auto feed = pceslam::run::open_feed(input);
   pl::PipelineConfig cfg;
   if (feed->compensated()) cfg.deskew = pl::Deskew::none;
@@ -52,6 +53,7 @@ Run run_pipeline(const std::string& input, const std::function<void(pceslam::dri
   while (feed->next(s, decode_ms)) {
     if (!odo) odo = std::make_unique<pl::Odometry>(cfg, feed->rings(s));
     if (edit) edit(s);
+    odo->set_behind(behind);
     pl::Pose told = pl::Pose::Identity();  // the motion as the pose sink saw it, before the map update
     const auto r = odo->process(s, [&](const pl::SweepResult& early) { told = early.motion; });
     if (!told.isApprox(r.motion, 1e-12)) ++out.motion_told_wrong;
@@ -108,10 +110,10 @@ struct LossyRun {
   double ate_m = 0.0;
   std::string what;  ///< for INFO
 };
-LossyRun run_lossy(const LossDrive& d, const std::string& loss) {
+LossyRun run_lossy(const LossDrive& d, const std::string& loss, bool behind = false) {
   const auto lossy = d.dir / "lossy.pcap";
   const auto st = pceslam::drivers::remove_packets(d.dir / "drive.pcap", lossy, pceslam::drivers::parse_packet_loss(loss));
-  LossyRun out{run_pipeline("pcap:" + lossy.string()), 0.0, {}};
+  LossyRun out{run_pipeline("pcap:" + lossy.string(), {}, {}, behind), 0.0, {}};
   out.ate_m = ev::evaluate(ev::associate(out.run.trajectory, d.truth, false)).ate_rmse_m;
   std::ostringstream what;
   what << loss << ": " << st.data_removed << " of " << st.data_packets << " data packets removed, " << out.run.sweeps
@@ -406,6 +408,10 @@ TEST_CASE("one sweep in fifteen, gaps in the turns: a registration into the wron
   CHECK(run.lost == 0);
   CHECK(run.relocalised > 0);  // the check found better registrations
   CHECK(ate_m < 0.3);
+  // Behind its input, the daemon does without the check (its time would make the next gap longer).
+  const auto behind = run_lossy(d, "window:1.3/1.5", true);
+  INFO("behind: " << behind.what);
+  CHECK(behind.run.relocalised < run.relocalised);
 }
 
 TEST_CASE("lost data does not lose the track: the demo drive with packets removed", "[pipeline][sim][loss]") {
