@@ -678,6 +678,46 @@ TEST_CASE("nothing stands in the way of any scenario's route, and the traffic ke
   }
 }
 
+TEST_CASE("highway lane changes: into the fast lane, held there, back, at their lateral acceleration, clear of the traffic",
+          "[sim][drive][highway][lane]") {
+  auto c = *sim::scenario_defaults("highway");
+  c.route.lane_change_every_m = 1500;
+  c.duration_s = 0;
+  const sim::Drive drive(c);
+  const auto& traj = drive.trajectory();
+  std::vector<sim::Swerve> changes;
+  for (const auto& w : traj.swerves()) {
+    if (w.hold > 0) changes.push_back(w);
+  }
+  CHECK(changes.size() >= 2);
+  {
+    std::string list;
+    for (const auto& f : collisions(drive)) list += "\n  " + f;
+    INFO(list);
+    CHECK(list.empty());
+  }
+  for (const auto& w : changes) {
+    INFO("lane change at s = " << w.s0 << ", held " << w.hold << " m");
+    CHECK(w.offset == Approx(3.5));
+    CHECK(w.hold >= 150.0);
+    CHECK(w.hold <= 400.0);
+    // Held in the fast lane: 3.5 m left of the route, heading along it.
+    for (double s = w.s0 + 0.5 * w.length + 1.0; s < w.s0 + 0.5 * w.length + w.hold; s += 10.0) {
+      const auto lane = traj.path().at(s), car = traj.at(s);
+      const Eigen::Vector2d left(-std::sin(lane.heading), std::cos(lane.heading));
+      CHECK((car.position - lane.position).dot(left) == Approx(3.5).margin(1e-9));
+      CHECK(car.heading == Approx(lane.heading).margin(1e-12));
+    }
+    // Out and back: the lateral acceleration at the speed limit peaks at the configured one.
+    double peak = 0;
+    for (double s = w.s0; s <= w.s0 + w.length + w.hold; s += 0.25) {
+      peak = std::max(peak, std::abs(traj.at(s).curvature - traj.path().at(s).curvature) * c.route.max_speed_mps * c.route.max_speed_mps);
+    }
+    CHECK(peak == Approx(c.route.lane_change_accel_mps2).epsilon(0.03));
+    CHECK((traj.at(w.s0 + w.length + w.hold + 1.0).position - traj.path().at(w.s0 + w.length + w.hold + 1.0).position).norm() < 1e-9);
+  }
+}
+
 TEST_CASE("the car park with route.reverse_into_bay: past the bay, stopped, then rear first into it", "[sim][drive][reverse]") {
   auto c = *sim::scenario_defaults("parking");
   c.route.reverse_into_bay = true;

@@ -66,6 +66,10 @@ const std::vector<Entry>& table() {
      +[](SimConfig& c) -> double& { return c.route.swerve_m; }, 0.1, 1.5},
     {"route.swerve_accel_mps2", "a swerve's peak lateral acceleration at the speed limit, m/s^2",
      +[](SimConfig& c) -> double& { return c.route.swerve_accel_mps2; }, 0.5, 8},
+    {"route.lane_change_every_m", "highway: into the fast lane, 150-400 m there, and back, about this often, m, when no overtaking vehicle is in the way (0 = never)",
+     +[](SimConfig& c) -> double& { return c.route.lane_change_every_m; }, 0, 100000},
+    {"route.lane_change_accel_mps2", "a lane change's peak lateral acceleration at the speed limit, m/s^2",
+     +[](SimConfig& c) -> double& { return c.route.lane_change_accel_mps2; }, 0.5, 8},
     {"route.reverse_into_bay", "parking: at the end of the route, past a free bay, stop and reverse into it (rear first, a 5 m arc, at up to 1.5 m/s)",
      +[](SimConfig& c) -> bool& { return c.route.reverse_into_bay; }},
     {"route.hump_speed_mps", "the speed over a speed hump, m/s (it brakes before at decel_mps2)",
@@ -370,6 +374,8 @@ std::optional<std::string> apply_profile(SimConfig& c, std::string_view profile)
   // route where a straight leaves room (an assumption of a traffic-calmed town; rough has 250 m).
   if (c.world.hump_every_m == 0.0) c.world.hump_every_m = 300.0;
   c.route.reverse_into_bay = true;  // in the car park: parked rear first, as drivers do
+  // On the highway: overtaking, about every 1.5 km, briskly (3 m/s^2 at 100 km/h: an assumption).
+  if (c.route.lane_change_every_m == 0.0) c.route.lane_change_every_m = 1500.0;
   return std::nullopt;
 }
 

@@ -99,6 +99,56 @@ std::vector<Swerve> place_swerves(const SimConfig& c, const Path& route, const s
   return out;
 }
 
+/// Where the car changes into the passing lane and back (route.lane_change_*): about every
+/// lane_change_every_m, out and back each over half the length that makes its lateral
+/// acceleration lane_change_accel_mps2 at the speed limit, 150-400 m in the other lane; only
+/// where no vehicle in that lane comes within 5 m of the car's body meanwhile (`timing` gives
+/// when the car is where: swerves do not change it). Drawn from the drive's seed.
+std::vector<Swerve> place_lane_changes(const SimConfig& c, const Scenario& sc, const Trajectory& timing) {
+  std::vector<Swerve> out;
+  const RouteConfig& r = c.route;
+  if (r.lane_change_every_m <= 0 || sc.passing_lane_m <= 0 || r.max_speed_mps <= 0) return out;
+  const double offset = sc.passing_lane_m;
+  const double length = std::numbers::pi * r.max_speed_mps * std::sqrt(2.0 * offset / r.lane_change_accel_mps2);
+  Rng rng = Rng::child(c.seed, 0x1a9ec4);
+  std::vector<MoverBox> boxes;
+  const auto clear = [&](const Swerve& w) {
+    const Trajectory with(sc.route, sc.limits, sc.stops, {w}, sc.slow);
+    for (double t = 0; t <= timing.duration(); t += 0.1) {
+      const double s = timing.travel(t).first;
+      if (s < w.s0 - 50.0) continue;
+      if (s > w.s0 + w.length + w.hold + 50.0) break;
+      const PathState st = with.at(s);
+      sc.world->movers_at(t, {st.position.x(), st.position.y(), 0.0}, 30.0, boxes);
+      const Eigen::Vector2d fwd(std::cos(st.heading), std::sin(st.heading)), left(-fwd.y(), fwd.x());
+      for (const MoverBox& b : boxes) {
+        const Eigen::Vector2d d = b.centre.head<2>() - st.position;
+        if (std::abs(d.dot(fwd)) < b.half.x() + 2.3 + 5.0 && std::abs(d.dot(left)) < b.half.y() + 0.95 + 0.5) return false;
+      }
+    }
+    return true;
+  };
+  for (double s = r.lane_change_every_m * rng.uniform(0.6, 1.4); s < sc.route.length(); s += r.lane_change_every_m * rng.uniform(0.6, 1.4)) {
+    const Swerve w{s, length, offset, rng.uniform(150.0, 400.0)};
+    if (w.s0 + w.length + w.hold > sc.route.length() - 100.0) break;
+    if (!clear(w)) continue;
+    out.push_back(w);
+    s += w.length + w.hold;
+  }
+  return out;
+}
+
+/// The swerves and the lane changes, in order along the route.
+std::vector<Swerve> place_moves(const SimConfig& c, const Scenario& sc) {
+  std::vector<Swerve> out = place_swerves(c, sc.route, sc.stops);
+  if (c.route.lane_change_every_m > 0 && sc.passing_lane_m > 0) {
+    const auto lanes = place_lane_changes(c, sc, Trajectory(sc.route, sc.limits, sc.stops, {}, sc.slow));
+    out.insert(out.end(), lanes.begin(), lanes.end());
+    std::sort(out.begin(), out.end(), [](const Swerve& a, const Swerve& b) { return a.s0 < b.s0; });
+  }
+  return out;
+}
+
 }  // namespace
 
 Drive::Drive(SimConfig config)
@@ -109,8 +159,7 @@ Drive::Drive(SimConfig config)
             if (!errors.empty()) throw std::invalid_argument(errors.front());
           }(),
           build_scenario(config_))),
-      trajectory_(scenario_.route, scenario_.limits, scenario_.stops, place_swerves(config_, scenario_.route, scenario_.stops),
-                  scenario_.slow),
+      trajectory_(scenario_.route, scenario_.limits, scenario_.stops, place_moves(config_, scenario_), scenario_.slow),
       motion_(config_.motion, config_.seed),
       calib_(config_.sensor, config_.sensor.unit_seed != 0 ? config_.sensor.unit_seed : world_seed_of(config_), 16) {
   if (scenario_.reverse) trajectory_.then_reverse(*scenario_.reverse, scenario_.reverse_limits);

@@ -168,10 +168,12 @@ PathState Trajectory::at(double s) const noexcept {
   }
   PathState st = path_.at(s);
   for (const Swerve& w : swerves_) {
-    if (s < w.s0 || s > w.s0 + w.length || w.length <= 0) continue;
-    const double k = std::numbers::pi / w.length, u = k * (s - w.s0);
-    const double d = w.offset * std::sin(u) * std::sin(u), d1 = w.offset * k * std::sin(2 * u),
-                 d2 = 2 * w.offset * k * k * std::cos(2 * u);
+    if (s < w.s0 || s > w.s0 + w.length + w.hold || w.length <= 0) continue;
+    const double half = 0.5 * w.length, into = s - w.s0;
+    const bool held = into > half && into <= half + w.hold;
+    const double k = std::numbers::pi / w.length, u = k * (into > half + w.hold ? into - w.hold : into);
+    const double d = held ? w.offset : w.offset * std::sin(u) * std::sin(u), d1 = held ? 0.0 : w.offset * k * std::sin(2 * u),
+                 d2 = held ? 0.0 : 2 * w.offset * k * k * std::cos(2 * u);
     const Eigen::Vector2d left(-std::sin(st.heading), std::cos(st.heading));
     st.position += d * left;
     st.heading += std::atan(d1);

@@ -790,6 +790,7 @@ Scenario build_scenario(const SimConfig& cfg) {
   // in the car park along the aisles' centre.
   sc.route = cfg.scenario == "parking"   ? Path(centre, closed, radius)
              : lane_route(centre, closed, radius, cfg.scenario == "highway" ? kSlowLane : kLane);
+  if (cfg.scenario == "highway") sc.passing_lane_m = kSlowLane - kFastLane;
   sc.limits = {cfg.route.max_speed_mps, cfg.route.lateral_accel_mps2, cfg.route.accel_mps2, cfg.route.decel_mps2};
   sc.stops = cfg.scenario == "parking" ? std::vector<Stop>{} : b.stops_at_junctions(sc.route);
   if (cfg.scenario == "parking" && cfg.route.stop_every > 0 && cfg.route.max_speed_mps > 0) {

@@ -32,6 +32,8 @@ struct RouteConfig {
   double swerve_every_m = 0.0;        ///< a swerve on a straight about this often (0 = never)
   double swerve_m = 1.5;              ///< how far out to the left and back
   double swerve_accel_mps2 = 5.0;     ///< its peak lateral acceleration at the speed limit
+  double lane_change_every_m = 0.0;   ///< highway: into the fast lane and back about this often (0 = never)
+  double lane_change_accel_mps2 = 3.0;  ///< a lane change's peak lateral acceleration at the speed limit
   bool reverse_into_bay = false;      ///< parking: at the end, past a free bay, reverse into it
   double hump_speed_mps = 6.7;        ///< over a speed hump (15 mph: 75 mm humps keep speeds below 20 mph, TRL 186)
 };

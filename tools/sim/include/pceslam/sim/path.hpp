@@ -78,9 +78,10 @@ struct Stop {
 
 /// A swerve on a straight: out to the left by `offset` metres and back within `length` metres
 /// of arc from `s0` (offset sin^2: the lateral acceleration at speed v peaks at
-/// 2 pi^2 offset v^2 / length^2, a yaw-rate step at each end).
+/// 2 pi^2 offset v^2 / length^2, a yaw-rate step at each end). With `hold`, a lane change: out
+/// over the first half of `length`, `hold` metres in the other lane, back over the second half.
 struct Swerve {
-  double s0 = 0, length = 0, offset = 0;
+  double s0 = 0, length = 0, offset = 0, hold = 0;
 };
 
 /// A stretch of road driven at no more than `speed` (a speed hump): from s0 to s1 of arc.

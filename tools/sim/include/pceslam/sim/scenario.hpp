@@ -27,6 +27,7 @@ struct Scenario {
   std::vector<Stop> stops;
   std::vector<SlowZone> slow;  ///< over the speed humps
   std::optional<Path> reverse;  ///< driven rear first after the route (route.reverse_into_bay)
+  double passing_lane_m = 0.0;  ///< how far left of the route a lane of the same direction runs (0: none)
   DriveLimits reverse_limits;
   DriveLimits limits;
   std::vector<CoveredArea> covered;
