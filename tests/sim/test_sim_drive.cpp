@@ -453,6 +453,55 @@ TEST_CASE("each decoded point is where its own laser's ray meets the world", "[s
   CHECK(p90 < 0.005);
 }
 
+TEST_CASE("a tree's crown is porous: its returns come from within it, deeper by world.foliage_depth_m on average",
+          "[sim][drive][foliage]") {
+  auto c = quiet_config("demo", 2.0);
+  noise_off(c);
+  c.world.traffic = 0;
+  c.world.trees = 1.0;
+  c.world.foliage_depth_m = 0.3;
+  const sim::Drive drive(c);
+  const drv::LaserTable& table = drv::laser_table(drv::SensorModel::vlp16);
+  const drv::DataPacketDecoder decoder(drv::SensorModel::vlp16, {});
+  std::vector<drv::Point> points;
+  drv::DropCounters drops;
+  std::vector<double> depth, other;
+  for (std::uint64_t k = 0; k < drive.packet_count(); k += 2) {
+    const auto bytes = drive.data_packet(k);
+    points.clear();
+    decoder.decode(header_of(bytes), bytes, drive.packet_time_ns(k), 0, drv::kBlocksPerPacket, points, drops);
+    for (const drv::Point& p : points) {
+      const auto laser = static_cast<std::size_t>(
+          std::find(table.ring.begin(), table.ring.begin() + 16, p.ring) - table.ring.begin());
+      REQUIRE(laser < 16);
+      const Eigen::Vector3d origin(0, 0, table.vertical_offset_m[laser]);
+      const Eigen::Vector3d q(p.x, p.y, p.z);
+      const double range = (q - origin).norm();
+      const sim::Pose pose = drive.sensor_pose(static_cast<double>(p.stamp_ns - drive.start_ns()) * 1e-9);
+      const auto hit = drive.world().cast(pose.p + pose.q * origin, pose.q * ((q - origin) / range), 130.0);
+      if (!hit) continue;
+      (hit->material == sim::Material::foliage ? depth : other).push_back(range - hit->distance);
+    }
+  }
+  REQUIRE(depth.size() > 2000);
+  // Within 1.5 m behind the crown's surface, but for the beams that graze its edge and return
+  // from what is behind it.
+  double mean = 0;
+  std::size_t within = 0;
+  for (const double d : depth) {
+    if (d < -0.005 || d > 1.505) continue;
+    mean += d;
+    ++within;
+  }
+  mean /= static_cast<double>(within);
+  INFO(depth.size() << " returns from crowns, " << within << " within 1.5 m of the surface, mean depth " << mean);
+  CHECK(within > depth.size() * 95 / 100);
+  CHECK(mean == Approx(0.3 * (1 - std::exp(-1.5 / 0.3))).margin(0.03));  // the exponential's mean, cut at 1.5 m
+  // Everything else where its surface is.
+  std::sort(other.begin(), other.end(), [](double a, double b) { return std::abs(a) < std::abs(b); });
+  CHECK(std::abs(other[other.size() / 2]) < 0.002);
+}
+
 TEST_CASE("dual returns: the even block holds the last return, the odd one the other", "[sim][drive]") {
   auto c = quiet_config("urban-loop", 0.4);
   c.sensor.return_mode = "dual";

@@ -26,12 +26,13 @@ constexpr double kDistanceUnit = 0.002;     // VLP-16: 2 mm per count
 constexpr double kSeparableRange = 1.0;     // two returns closer than this merge into one
 constexpr std::int64_t kSequenceNs = 55'296;
 constexpr std::int64_t kLaserNs = 2'304;
-constexpr std::uint64_t kSaltRange = 1, kSaltDrop = 2, kSaltIntensity = 3, kSaltRange2 = 4;
+constexpr std::uint64_t kSaltRange = 1, kSaltDrop = 2, kSaltIntensity = 3, kSaltRange2 = 4, kSaltFoliage = 5;
 constexpr std::int64_t kNmeaEndNs = 3'471'292'800'000'000'000LL;  // 2080-01-01: RMC's two-digit years end
 
 struct Return {
   double range = 0;
   double reflectivity = 0;  // 0-255 before rounding
+  bool foliage = false;     // from a tree's crown: scattered from within it (world.foliage_depth_m)
 };
 
 /// `dir`: the beam's direction where it meets the surface; `energy`: the share of the beam it
@@ -231,6 +232,7 @@ std::array<std::uint8_t, drv::kDataPacketSize> Drive::data_packet(std::uint64_t 
   const bool dual = mode_ == drv::ReturnMode::dual;
   const std::size_t sequences = dual ? 12 : 24;
   const double sigma = config_.sensor.range_noise_m;
+  const double foliage_depth = config_.world.foliage_depth_m;
   const double half_beam = 0.5 * config_.sensor.beam_divergence_deg;
   const double max_range = config_.sensor.max_range_m;
   std::uint64_t n_returns = 0;
@@ -313,14 +315,14 @@ std::array<std::uint8_t, drv::kDataPacketSize> Drive::data_packet(std::uint64_t 
       std::array<bool, 2> retro{};
       std::size_t n = 0;
       if (h1 && h2 && std::abs(h1->distance - h2->distance) < kSeparableRange) {
-        ret[n] = {h1->distance, reflectivity(*h1, along_c[l], gain_c[l])};
+        ret[n] = {h1->distance, reflectivity(*h1, along_c[l], gain_c[l]), h1->material == Material::foliage};
         retro[n++] = material_info(h1->material).retro;
       } else {
         const bool edge = half_beam > 0;  // else h2 is the centre
         for (const auto& [h, along, gain] : {std::tuple{&h1, &along_c[l], gain_c[l]},
                                              std::tuple{&h2, edge ? &along_e[l] : &along_c[l], edge ? gain_e[l] : gain_c[l]}}) {
           if (*h) {
-            ret[n] = {(*h)->distance, reflectivity(**h, *along, 0.5 * gain)};
+            ret[n] = {(*h)->distance, reflectivity(**h, *along, 0.5 * gain), (*h)->material == Material::foliage};
             retro[n++] = material_info((*h)->material).retro;
           }
         }
@@ -330,7 +332,14 @@ std::array<std::uint8_t, drv::kDataPacketSize> Drive::data_packet(std::uint64_t 
       std::array<std::uint8_t, 2> refl{};
       for (std::size_t i = 0; i < n; ++i) {
         const std::uint64_t salt = i == 0 ? kSaltRange : kSaltRange2;
-        double r = calib_.measured_range(l, ret[i].range, ret[i].reflectivity);
+        double range = ret[i].range;
+        if (ret[i].foliage && foliage_depth > 0) {
+          // A crown is not a surface: the beam goes in among the leaves (an exponential depth,
+          // within 1.5 m), and the leaves move in the wind, so each firing meets others.
+          const double u = unit_double(hash_keys(config_.seed, k, ray, kSaltFoliage + 32 * i));
+          range += std::min(1.5, -foliage_depth * std::log(1.0 - u));
+        }
+        double r = calib_.measured_range(l, range, ret[i].reflectivity);
         if (sigma > 0) r += sigma * normal_from(hash_keys(config_.seed, k, ray, salt), hash_keys(config_.seed, k, ray, salt + 16));
         const bool lost = unit_double(hash_keys(config_.seed, k, ray, kSaltDrop + 32 * i)) < config_.sensor.dropout;
         if (lost || r <= 0.0 || r > max_range) continue;
