@@ -453,6 +453,31 @@ TEST_CASE("each decoded point is where its own laser's ray meets the world", "[s
   CHECK(p90 < 0.005);
 }
 
+TEST_CASE("open squares: blocks without buildings, as many as world.open_squares says", "[sim][drive][square]") {
+  // Horizontal rays all round from the start, 2 m up: facades where the blocks are built, none
+  // where every block is a square (lamp posts and trees stand there).
+  const auto facades = [](double squares) {
+    auto c = *sim::scenario_defaults("urban-loop");
+    c.world.open_squares = squares;
+    c.world.traffic = 0;
+    const sim::Drive drive(c);
+    const auto start = drive.trajectory().state(0).position;
+    const Eigen::Vector3d origin(start.x(), start.y(), drive.world().terrain().height(start.x(), start.y()) + 2.0);
+    int n = 0;
+    for (int a = 0; a < 720; ++a) {
+      const double yaw = a * std::numbers::pi / 360;
+      const auto hit = drive.world().cast(origin, {std::cos(yaw), std::sin(yaw), 0.0}, 200.0);
+      n += hit && hit->material == sim::Material::facade ? 1 : 0;
+    }
+    return n;
+  };
+  const int built = facades(0.0), some = facades(0.5), none = facades(1.0);
+  INFO("facade hits of 720: " << built << " built, " << some << " with half the blocks squares, " << none << " all squares");
+  CHECK(built > 300);
+  CHECK(none == 0);
+  CHECK(some < built);
+}
+
 TEST_CASE("a tree's crown is porous: its returns come from within it, deeper by world.foliage_depth_m on average",
           "[sim][drive][foliage]") {
   auto c = quiet_config("demo", 2.0);

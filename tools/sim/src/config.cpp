@@ -86,6 +86,8 @@ const std::vector<Entry>& table() {
      +[](SimConfig& c) -> double& { return c.world.trees; }, 0, 1},
     {"world.glass", "fraction of buildings with glass facades: the beam is mirrored (a ghost behind the pane, or no return), 3 degrees from head-on the pane itself",
      +[](SimConfig& c) -> double& { return c.world.glass; }, 0, 1},
+    {"world.open_squares", "fraction of the street grid's blocks that are open squares: paved, lamp posts and a few trees, no buildings (few features constrain the motion)",
+     +[](SimConfig& c) -> double& { return c.world.open_squares; }, 0, 1},
     {"world.foliage_depth_m", "mean depth a beam goes into a tree's crown before it returns, m (exponential, at most 1.5 m, drawn anew at each firing: leaves moving in the wind); 0 = a solid crown",
      +[](SimConfig& c) -> double& { return c.world.foliage_depth_m; }, 0, 1},
     {"world.hump_every_m", "a round-top speed hump (3.7 m long) across the street about this often along the route, m, on straights clear of stops (0 = none; not on the highway or in the car park)",
@@ -378,6 +380,8 @@ std::optional<std::string> apply_profile(SimConfig& c, std::string_view profile)
   c.route.reverse_into_bay = true;  // in the car park: parked rear first, as drivers do
   // Tree crowns porous and moving: returns from 0.3 m into them on average (an assumption).
   if (c.world.foliage_depth_m == 0.0) c.world.foliage_depth_m = 0.3;
+  // A town has its squares: one block in ten open (an assumption).
+  if (c.world.open_squares == 0.0) c.world.open_squares = 0.1;
   // On the highway: overtaking, about every 1.5 km, briskly (3 m/s^2 at 100 km/h: an assumption).
   if (c.route.lane_change_every_m == 0.0) c.route.lane_change_every_m = 1500.0;
   return std::nullopt;

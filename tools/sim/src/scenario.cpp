@@ -302,12 +302,37 @@ struct Builder {
     }
   }
 
-  /// Blocks of a street grid of pitch `pitch`, cells [i0, i1) x [j0, j1), moved by `offset`.
+  /// An open square in place of a block (world.open_squares): paved kerb to kerb, lamp posts on a
+  /// 25 m grid and a few trees, nothing else; the facades across the streets stand 50-100 m apart.
+  void square(const V2& lo, const V2& hi, Rng& rng) {
+    // In strips as narrow as the pavements', which follow the ground along their length only.
+    const int strips = static_cast<int>(std::ceil((hi.y() - lo.y()) / kPavement));
+    const double w = (hi.y() - lo.y()) / strips;
+    for (int k = 0; k < strips; ++k) {
+      const double y = lo.y() + (k + 0.5) * w;
+      mesh.add_raised_strip(terrain, {lo.x(), y}, {hi.x(), y}, w, kKerb, Material::concrete);
+    }
+    for (double x = lo.x() + 10; x < hi.x() - 5; x += 25) {
+      for (double y = lo.y() + 10; y < hi.y() - 5; y += 25) {
+        if (rng.chance(0.3)) tree({x + 6, y + 6}, rng);
+        pole({x, y}, 6.0, false, 0, rng);
+      }
+    }
+  }
+
+  /// Blocks of a street grid of pitch `pitch`, cells [i0, i1) x [j0, j1), moved by `offset`;
+  /// world.open_squares of them (by cell, from the world seed) open squares.
   void grid_blocks(double pitch, int i0, int i1, int j0, int j1, const V2& offset, Rng& rng) {
     for (int i = i0; i < i1; ++i) {
       for (int j = j0; j < j1; ++j) {
-        block(offset + V2(i * pitch + kRoadHalf, j * pitch + kRoadHalf),
-              offset + V2((i + 1) * pitch - kRoadHalf, (j + 1) * pitch - kRoadHalf), rng);
+        const V2 lo = offset + V2(i * pitch + kRoadHalf, j * pitch + kRoadHalf);
+        const V2 hi = offset + V2((i + 1) * pitch - kRoadHalf, (j + 1) * pitch - kRoadHalf);
+        const auto cell = static_cast<std::uint64_t>((i + 1000) * 4096 + (j + 1000));
+        if (cfg.world.open_squares > 0 && Rng::child(world_seed_of(cfg), 0x5c0a4e000000ULL + cell).uniform(0.0, 1.0) < cfg.world.open_squares) {
+          square(lo, hi, rng);
+        } else {
+          block(lo, hi, rng);
+        }
       }
     }
     for (int i = i0; i <= i1; ++i) {

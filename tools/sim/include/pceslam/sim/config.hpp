@@ -45,6 +45,7 @@ struct WorldConfig {
   double parked_cars = 0.6;           ///< fraction of kerb places taken by parked cars
   double trees = 0.5;                 ///< fraction of pavement places with a tree
   double glass = 0.0;                 ///< fraction of buildings with glass facades (mirrors: ghosts behind, or nothing)
+  double open_squares = 0.0;          ///< fraction of a street grid's blocks that are open squares (no buildings)
   double foliage_depth_m = 0.0;       ///< mean depth a beam goes into a tree's crown, redrawn each firing (0: a solid crown)
   double terrain_slope_m = 1.5;       ///< amplitude of the gentle slopes (wavelengths 150-400 m)
   double terrain_bump_m = 0.04;       ///< amplitude of the road bumps (wavelengths 6-15 m)
