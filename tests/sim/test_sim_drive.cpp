@@ -409,25 +409,22 @@ std::pair<std::uint16_t, std::uint8_t> channel_of(const std::array<std::uint8_t,
 
 }  // namespace
 
-TEST_CASE("each decoded point is where its own laser's ray meets the world", "[sim][drive]") {
-  // The ray again from the laser's own origin (with its vertical offset) through the decoded point,
-  // cast in the world at the point's time: it must end at the decoded range.
-  auto c = quiet_config("demo", 1.0);
-  noise_off(c);
-  c.world.traffic = 0;
-  c.sensor.start_azimuth_deg = 90;
-  const sim::Drive drive(c);
+namespace {
+
+/// Every `packet_step`-th data packet of `drive` decoded, and of its points every `point_step`-th
+/// (from the packet's index mod point_step): the ray again from the point's laser origin (with its
+/// vertical offset) through the point, cast in the world at the point's time; f(hit, decoded range).
+template <class F>
+void recast_points(const sim::Drive& drive, std::uint64_t packet_step, std::size_t point_step, F&& f) {
   const drv::LaserTable& table = drv::laser_table(drv::SensorModel::vlp16);
   const drv::DataPacketDecoder decoder(drv::SensorModel::vlp16, {});
   std::vector<drv::Point> points;
   drv::DropCounters drops;
-  std::vector<double> err;
-  std::size_t missed = 0;
-  for (std::uint64_t k = 0; k < drive.packet_count(); k += 3) {
+  for (std::uint64_t k = 0; k < drive.packet_count(); k += packet_step) {
     const auto bytes = drive.data_packet(k);
     points.clear();
     decoder.decode(header_of(bytes), bytes, drive.packet_time_ns(k), 0, drv::kBlocksPerPacket, points, drops);
-    for (std::size_t i = k % 13; i < points.size(); i += 13) {
+    for (std::size_t i = k % point_step; i < points.size(); i += point_step) {
       const drv::Point& p = points[i];
       const auto laser = static_cast<std::size_t>(
           std::find(table.ring.begin(), table.ring.begin() + 16, p.ring) - table.ring.begin());
@@ -436,14 +433,30 @@ TEST_CASE("each decoded point is where its own laser's ray meets the world", "[s
       const Eigen::Vector3d q(p.x, p.y, p.z);
       const double range = (q - origin).norm();
       const sim::Pose pose = drive.sensor_pose(static_cast<double>(p.stamp_ns - drive.start_ns()) * 1e-9);
-      const auto hit = drive.world().cast(pose.p + pose.q * origin, pose.q * ((q - origin) / range), 130.0);
-      if (!hit) {
-        ++missed;  // past an edge the decoded azimuth does not reach
-        continue;
-      }
-      err.push_back(std::abs(hit->distance - range));
+      f(drive.world().cast(pose.p + pose.q * origin, pose.q * ((q - origin) / range), 130.0), range);
     }
   }
+}
+
+}  // namespace
+
+TEST_CASE("each decoded point is where its own laser's ray meets the world", "[sim][drive]") {
+  // The ray again from the laser's own origin (with its vertical offset) through the decoded point,
+  // cast in the world at the point's time: it must end at the decoded range.
+  auto c = quiet_config("demo", 1.0);
+  noise_off(c);
+  c.world.traffic = 0;
+  c.sensor.start_azimuth_deg = 90;
+  const sim::Drive drive(c);
+  std::vector<double> err;
+  std::size_t missed = 0;
+  recast_points(drive, 3, 13, [&](const std::optional<sim::Hit>& hit, double range) {
+    if (!hit) {
+      ++missed;  // past an edge the decoded azimuth does not reach
+      return;
+    }
+    err.push_back(std::abs(hit->distance - range));
+  });
   REQUIRE(err.size() > 5000);
   CHECK(missed < err.size() / 100);
   std::sort(err.begin(), err.end());
@@ -486,28 +499,10 @@ TEST_CASE("a tree's crown is porous: its returns come from within it, deeper by 
   c.world.trees = 1.0;
   c.world.foliage_depth_m = 0.3;
   const sim::Drive drive(c);
-  const drv::LaserTable& table = drv::laser_table(drv::SensorModel::vlp16);
-  const drv::DataPacketDecoder decoder(drv::SensorModel::vlp16, {});
-  std::vector<drv::Point> points;
-  drv::DropCounters drops;
   std::vector<double> depth, other;
-  for (std::uint64_t k = 0; k < drive.packet_count(); k += 2) {
-    const auto bytes = drive.data_packet(k);
-    points.clear();
-    decoder.decode(header_of(bytes), bytes, drive.packet_time_ns(k), 0, drv::kBlocksPerPacket, points, drops);
-    for (const drv::Point& p : points) {
-      const auto laser = static_cast<std::size_t>(
-          std::find(table.ring.begin(), table.ring.begin() + 16, p.ring) - table.ring.begin());
-      REQUIRE(laser < 16);
-      const Eigen::Vector3d origin(0, 0, table.vertical_offset_m[laser]);
-      const Eigen::Vector3d q(p.x, p.y, p.z);
-      const double range = (q - origin).norm();
-      const sim::Pose pose = drive.sensor_pose(static_cast<double>(p.stamp_ns - drive.start_ns()) * 1e-9);
-      const auto hit = drive.world().cast(pose.p + pose.q * origin, pose.q * ((q - origin) / range), 130.0);
-      if (!hit) continue;
-      (hit->material == sim::Material::foliage ? depth : other).push_back(range - hit->distance);
-    }
-  }
+  recast_points(drive, 2, 1, [&](const std::optional<sim::Hit>& hit, double range) {
+    if (hit) (hit->material == sim::Material::foliage ? depth : other).push_back(range - hit->distance);
+  });
   REQUIRE(depth.size() > 2000);
   // Within 1.5 m behind the crown's surface, but for the beams that graze its edge and return
   // from what is behind it.
