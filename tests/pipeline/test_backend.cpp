@@ -317,49 +317,80 @@ TEST_CASE("back end: gps.fusion=false uses no fix", "[backend]") {
   CHECK((b.final_pose(d.stamps.back(), d.odometry.back()).translation() - d.odometry.back().translation()).norm() < 1e-9);
 }
 
+/// The largest distance between two estimates of the same poses.
+double worst_gap(const std::vector<pl::Pose>& est, const std::vector<pl::Pose>& ref) {
+  double worst = 0;
+  for (std::size_t i = 0; i < est.size(); ++i) worst = std::max(worst, (est[i].translation() - ref[i].translation()).norm());
+  return worst;
+}
+
 TEST_CASE("back end: a 30 m jump, a frozen receiver, poor fixes and late ones move nothing", "[backend]") {
   DriveSpec spec;
   spec.seconds = 200;
   const Drive d = make_drive(spec);
-  pl::Backend clean(config(), false);
-  feed(clean, d, d.fixes);
-  const auto reference = final_enu(clean, d);
+  pl::Backend clean_b(config(), false);
+  feed(clean_b, d, d.fixes);
+  const auto clean = final_enu(clean_b, d);
 
-  std::vector<drv::GpsFix> bad = d.fixes;
-  // Fixes 2k and 2k+1 are epoch k's RMC and GGA.
-  auto shift = [&](std::size_t epoch, double east_m) {
-    for (std::size_t j : {2 * epoch, 2 * epoch + 1}) {
-      const Vector3d e = pl::to_map(kEnu, {bad[j].latitude_deg, bad[j].longitude_deg, 520.0});
-      const pl::Geodetic g = pl::to_geodetic(kEnu, e + Vector3d(east_m, 0, 0));
-      bad[j].latitude_deg = g.lat_deg;
-      bad[j].longitude_deg = g.lon_deg;
-    }
+  // Each fault alone, injected into epochs [from, to) (fixes 2k and 2k+1 are epoch k's RMC and
+  // GGA): its rejection is counted, and the estimate is the one without those epochs at all, so
+  // the fault moves nothing; what is left against the clean drive is the fixes' absence alone.
+  struct Fault {
+    const char* name;
+    pl::FixRejection reason;
+    std::size_t from, to, rejected;
   };
-  shift(120, 30.0);  // a multipath jump
-  // A receiver stuck at epoch 150's position for 10 s while the car drives on.
-  for (std::size_t k = 151; k < 161; ++k) {
-    for (std::size_t j : {2 * k, 2 * k + 1}) {
-      bad[j].latitude_deg = bad[2 * 150].latitude_deg;
-      bad[j].longitude_deg = bad[2 * 150].longitude_deg;
+  const Fault faults[] = {
+      {"a 30 m multipath jump", pl::FixRejection::gated, 120, 121, 1},
+      {"a receiver stuck at one position for 10 s while the car drives on", pl::FixRejection::frozen, 151, 161, 10},
+      {"a fix from a poor geometry (HDOP 25)", pl::FixRejection::low_quality, 170, 171, 1},
+      {"an old epoch's sentence replayed after a newer one", pl::FixRejection::stale, 0, 0, 1},
+  };
+  for (const Fault& fault : faults) {
+    SECTION(fault.name) {
+      std::vector<drv::GpsFix> bad = d.fixes, absent;
+      for (std::size_t j = 0; j < d.fixes.size(); ++j) {
+        if (j / 2 < fault.from || j / 2 >= fault.to) absent.push_back(d.fixes[j]);
+      }
+      switch (fault.reason) {
+        case pl::FixRejection::gated:
+          for (std::size_t j : {2 * fault.from, 2 * fault.from + 1}) {
+            const Vector3d e = pl::to_map(kEnu, {bad[j].latitude_deg, bad[j].longitude_deg, 520.0});
+            const pl::Geodetic g = pl::to_geodetic(kEnu, e + Vector3d(30.0, 0, 0));
+            bad[j].latitude_deg = g.lat_deg;
+            bad[j].longitude_deg = g.lon_deg;
+          }
+          break;
+        case pl::FixRejection::frozen:
+          for (std::size_t j = 2 * fault.from; j < 2 * fault.to; ++j) {
+            bad[j].latitude_deg = bad[2 * fault.from - 2].latitude_deg;
+            bad[j].longitude_deg = bad[2 * fault.from - 2].longitude_deg;
+          }
+          break;
+        case pl::FixRejection::low_quality: bad[2 * fault.from + 1].hdop = 25.0; break;
+        default: {
+          drv::GpsFix late = bad[2 * 100];
+          late.stamp_ns = bad[2 * 180].stamp_ns + 1;
+          bad.insert(bad.begin() + static_cast<std::ptrdiff_t>(2 * 180 + 1), late);
+        }
+      }
+      pl::Backend b(config(), false);
+      feed(b, d, bad);
+      const auto st = b.stats();
+      for (std::size_t r = 0; r < st.rejected.size(); ++r) {
+        CHECK(st.rejected[r] == (r == static_cast<std::size_t>(fault.reason) ? fault.rejected : 0U));
+      }
+      CHECK(st.used == 200 - (fault.to - fault.from));
+      pl::Backend without(config(), false);
+      feed(without, d, absent);
+      const auto fused = final_enu(b, d);
+      CHECK(worst_gap(fused, final_enu(without, d)) < 1e-6);
+      // Against the clean drive only the fixes' absence is left: worst / RMS 0.007 / 0.005 m for
+      // the jump's one epoch, 0.06 / 0.03 m for the poor one, 0.37 / 0.16 m for the frozen 10 s
+      // (the odometry alone over 100 m, drifting 0.3 deg per 100 m).
+      CHECK(rms(fused, clean) < 0.25);
     }
   }
-  bad[2 * 170 + 1].hdop = 25.0;  // a fix from a poor geometry
-  // A fix that arrives after a newer one (an old epoch's sentence replayed).
-  drv::GpsFix late = bad[2 * 100];
-  late.stamp_ns = bad[2 * 180].stamp_ns + 1;
-  bad.insert(bad.begin() + static_cast<std::ptrdiff_t>(2 * 180 + 1), late);
-  pl::Backend b(config(), false);
-  feed(b, d, bad);
-  const auto st = b.stats();
-  CHECK(st.rejected[static_cast<std::size_t>(pl::FixRejection::gated)] == 1);
-  CHECK(st.rejected[static_cast<std::size_t>(pl::FixRejection::frozen)] == 10);
-  CHECK(st.rejected[static_cast<std::size_t>(pl::FixRejection::low_quality)] == 1);
-  CHECK(st.rejected[static_cast<std::size_t>(pl::FixRejection::stale)] == 1);
-  CHECK(st.used == 200 - 12);
-  const auto fused = final_enu(b, d);
-  // Twelve fixes fewer of 200: the estimate moves by decimetres (0.14 m in Release, 0.17 m under
-  // ASan, whose arithmetic differs), not by the jump's 30 m or the frozen fixes' 100 m.
-  CHECK(rms(fused, reference) < 0.4);
 }
 
 TEST_CASE("back end: through a 60 s outage the odometry carries the pose, and the fixes rejoin", "[backend]") {
