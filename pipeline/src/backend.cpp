@@ -35,7 +35,8 @@ Pose interpolate(const Pose& p, const Pose& q, double a) {
 
 /// A sweep's covariance from ICP (sigma^2 times the inverse normal matrix, every direction
 /// capped at max_sigma), in the sensor's frame: the normal matrix is in world axes.
-Matrix6d icp_covariance(const SweepResult& r, const BackendConfig& c) {
+Matrix6d icp_covariance(const SweepResult& r, const PipelineConfig& pc) {
+  const BackendConfig& c = pc.backend;
   const double s2 = c.icp_sigma_m * c.icp_sigma_m, cap2 = c.max_icp_sigma_m * c.max_icp_sigma_m;
   Matrix6d cov = Matrix6d::Zero();
   if (!r.registered) {
@@ -55,11 +56,14 @@ Matrix6d icp_covariance(const SweepResult& r, const BackendConfig& c) {
   R.topLeftCorner<3, 3>() = r.pose.linear().transpose();
   R.bottomRightCorner<3, 3>() = r.pose.linear().transpose();
   cov = R * world * R.transpose();
-  if (r.track == Track::relocalised) {
-    // Found by a search: the step from the last pose is not the odometry's smooth motion but the
-    // prediction's error made good, and the search may have found the wrong place. (A sweep
-    // bridged over a gap is registered from its prediction as any other: its step is ICP's, and
-    // loosening it let the fixes' error into the shape at every gap, BENCHMARK "GPS fusion".)
+  if (r.track == Track::relocalised && r.error_ratio > pc.tracking.doubt_error_ratio) {
+    // Found by a search, and its residual is still several times the recent ones': the search may
+    // have found the wrong place, so the step from the last pose is as uncertain as the
+    // prediction was. A relocalisation that fits the map as well as tracking does keeps ICP's
+    // covariance: loosening those bent the shape to the fixes after every gap (demo with 1 s
+    // gaps, fused shape 0.31 m against the odometry's 0.02 m); if it was wrong after all, the
+    // fixes that disagree are gated and then rejoined (gps_rejoined). A sweep bridged over a gap
+    // is registered from its prediction as any other: its step is ICP's.
     const double s = std::min(r.prediction_sigma_m, c.max_icp_sigma_m);
     cov.diagonal() += (Vector6d() << Eigen::Vector3d::Constant(s * s / 400.0), Eigen::Vector3d::Constant(s * s)).finished();
   }
@@ -569,7 +573,7 @@ void Backend::add_sweep(const SweepResult& r) {
   SweepEvent e;
   e.stamp_ns = r.stamp_ns;
   e.pose = r.pose;
-  if (!r.still) e.icp_cov = icp_covariance(r, impl_->cfg.backend);
+  if (!r.still) e.icp_cov = icp_covariance(r, impl_->cfg);
   impl_->push(std::move(e));
 }
 
@@ -617,7 +621,8 @@ void Backend::stop() {
 
 Pose Backend::final_pose(std::int64_t stamp_ns, const Pose& odometry) const {
   const Impl& m = *impl_;
-  if (m.keyframes.empty()) return odometry;
+  // No fix in the graph: nothing has moved, and the odometry stays as it is, to the bit.
+  if (m.keyframes.empty() || m.graph.fixes() == 0) return odometry;
   auto correction = [&](std::size_t i) { return m.graph.keyframe(i) * m.keyframes[i].odometry.inverse(); };
   auto it = std::upper_bound(m.keyframes.begin(), m.keyframes.end(), stamp_ns, [](std::int64_t t, const Keyframe& k) { return t < k.stamp_ns; });
   if (it == m.keyframes.begin()) return correction(0) * odometry;

@@ -460,8 +460,12 @@ void Odometry::register_sweep(const Source& src, const std::shared_ptr<MapSnapsh
   const double dev = deviation(pred.pose, res.pose) / pred.sweeps_since_good;
   prediction_dev2_ = registrations_ == 0 ? dev * dev : 0.7 * prediction_dev2_ + 0.3 * dev * dev;
   const bool first = segment_registrations_ == 0;
-  error_mean_ = first ? res.icp.mean_error : 0.9 * error_mean_ + 0.1 * res.icp.mean_error;
   const double share = paired_share(res.icp, src.deskewed.size());
+  if (!first) {
+    res.error_ratio = res.icp.mean_error / std::max(error_mean_, 1e-9);
+    res.paired_ratio = share / std::max(paired_mean_, 1e-9);
+  }
+  error_mean_ = first ? res.icp.mean_error : 0.9 * error_mean_ + 0.1 * res.icp.mean_error;
   paired_mean_ = first ? share : 0.9 * paired_mean_ + 0.1 * share;
   ++registrations_;
   ++segment_registrations_;

@@ -60,6 +60,7 @@ pl::Pose truth(double t) {
 }
 
 struct Drive {
+  double break_error_ratio = 1.0;
   std::vector<std::int64_t> stamps;
   std::vector<pl::Pose> truth;      ///< T_enu_sensor
   std::vector<pl::Pose> odometry;   ///< T_map_sensor, drifting
@@ -77,6 +78,7 @@ struct DriveSpec {
   double break_at = -1;                     ///< the odometry jumps sideways here (s) ...
   double break_m = 0;
   bool break_flagged = true;                ///< ... as a relocalisation (else unflagged, as tracking)
+  double break_error_ratio = 5.0;           ///< its residual against the recent ones' (3 or more: in doubt)
   Vector3d antenna = Vector3d::Zero();  ///< in the sensor frame
 };
 
@@ -84,6 +86,7 @@ struct DriveSpec {
 /// Gauss-Markov bias and white noise, of the antenna.
 Drive make_drive(const DriveSpec& spec) {
   Drive d;
+  d.break_error_ratio = spec.break_error_ratio;
   std::mt19937 rng(spec.seed);
   std::normal_distribution<double> n01;
   const pl::Pose T_enu_map = truth(0.0);
@@ -145,6 +148,7 @@ pl::SweepResult sweep(const Drive& d, std::size_t i) {
     // The pipeline found itself again by a search, the prediction this uncertain.
     r.track = pl::Track::relocalised;
     r.prediction_sigma_m = 30.0;
+    r.error_ratio = d.break_error_ratio;
   }
   return r;
 }
@@ -430,14 +434,16 @@ TEST_CASE("back end: an odometry that relocalised into a wrong place in an outag
   spec.outage_to = 120;
   spec.break_at = 100;  // the odometry relocalises 25 m sideways in the dark (into a wrong place)
   spec.break_m = 25;
-  SECTION("the pipeline flags it (Track::relocalised): the gate knows, the fixes are used at once") {}
+  bool rejoins = true;
+  SECTION("flagged (Track::relocalised) with a residual in doubt: the edge is loosened, the fixes used at once") { rejoins = false; }
+  SECTION("flagged, but fitting the map as tracking does: the fixes are gated, then rejoined") { spec.break_error_ratio = 1.2; }
   SECTION("unflagged: the fixes are gated, then taken as a run that agrees (rejoined)") { spec.break_flagged = false; }
   const Drive d = make_drive(spec);
   pl::Backend b(config(), false);
   feed(b, d, d.fixes);
   const auto st = b.stats();
   INFO("used " << st.used << ", gated " << st.rejected[static_cast<std::size_t>(pl::FixRejection::gated)] << ", rejoined " << st.rejoined);
-  CHECK(st.rejoined == (spec.break_flagged ? 0U : 1U));
+  CHECK(st.rejoined == (rejoins ? 1U : 0U));
   CHECK(st.rejected[static_cast<std::size_t>(pl::FixRejection::gated)] == 0);  // a rejoined run's fixes are used after all
   CHECK(st.used == 160);
   // The last minute back on the fixes, within the GPS's error.

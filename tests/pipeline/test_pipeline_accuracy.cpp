@@ -517,3 +517,51 @@ TEST_CASE("GPS fusion on urban-loop, as the road makes it: pceslam-run --out-enu
   for (std::size_t i = 0; i < o2.size(); ++i) worst = std::max(worst, (o2[i].pose.translation() - f2[i].pose.translation()).norm());
   CHECK(worst < 1e-5);
 }
+
+TEST_CASE("GPS fusion on the real captures with fixes: decoded, paired or counted, and nothing moves", "[pipeline][regression][gps]") {
+  // The captures with valid RMC (SOURCE.md): each under half a second, one or two epochs, too
+  // short to place a map (20 fixes over 50 m): every fix is counted, and the final poses are the
+  // odometry's to the bit, the parked one's (MRPT, 0.034 kn) as the moving ones'.
+  struct Capture {
+    const char* path;
+    const char* sha256;
+    const char* fixes;  ///< epochs (an epoch's sentences repeated in every position packet are one fix)
+  };
+  const Capture captures[] = {
+      {"velodyne-mrpt-testdata/sample_velodyne_vlp16_gps.pcap", "d5fbb7373aba06181e9085698598c3f05a376dbacc53a68f829feb68a0209a6a", "1"},
+      {"velodyne-opendavinci-vlp16-downtown/sampleShort.trimmed.pcap", "bd0c2e148ce35e918d2ef1cc4f5f7572af14197ad3d4fe7a9e7af1212a7aee8d", "1"},
+      {"velodyne-rust-lidar-utils/hdl32_example.pcap", "5a64aff7ed6981b530cc86f5e847f0c2b8a4a680d44784b4a591a964ee07a93e", "2"},
+  };
+  for (const Capture& c : captures) {
+    SECTION(c.path) {
+      const auto path = pceslam::test::shared_data(c.path);
+      pceslam::test::require_pinned(path, c.sha256);
+      const auto dir = pceslam::test::scratch_dir("pipeline-gps-real");
+      const auto r = pceslam::test::run_command(PCESLAM_BINARY_DIR "/tools/run/pceslam-run --quiet --input pcap:" + path.string() + " --out " +
+                                                (dir / "o.tum").string() + " --out-final " + (dir / "f.tum").string() + " 2>&1");
+      INFO(r.out);
+      REQUIRE(r.status == 0);
+      const auto value = [&](const std::string& key) {
+        const auto at = r.out.find('\n' + key + '=');
+        REQUIRE(at != std::string::npos);
+        return std::stoul(r.out.substr(at + key.size() + 2));
+      };
+      CHECK(value("gps_fixes") == std::stoul(c.fixes));
+      const std::size_t counted = value("gps_used") + value("gps_rejected_low_quality") + value("gps_rejected_frozen") + value("gps_rejected_gated") +
+                                  value("gps_rejected_unpaired") + value("gps_rejected_stale");
+      CHECK(counted == value("gps_fixes"));
+      // Their epochs are whole seconds at or before the first sweep's start: no odometry there.
+      CHECK(value("gps_rejected_unpaired") == value("gps_fixes"));
+      CHECK(value("georeferenced") == 0);
+      const auto text = [](const std::filesystem::path& p) {
+        std::ifstream in(p);
+        std::ostringstream s;
+        s << in.rdbuf();
+        return s.str();
+      };
+      const std::string odometry = text(dir / "o.tum");
+      CHECK(!odometry.empty());
+      CHECK(text(dir / "f.tum") == odometry);
+    }
+  }
+}

@@ -124,7 +124,7 @@ int main(int argc, char** argv) {
     stats << "sweep,stamp_ns,points,edges,planes,map_points,decode_ms,features_ms,sweep_to_sweep_ms,batch_max_ms,batch_sum_ms,"
              "deskew_ms,map_wait_ms,map_build_ms,map_base_build_ms,sweep_to_map_ms,map_update_ms,total_ms,icp_iterations,icp_associations,icp_pairs,icp_error_m,"
              "degenerate,min_eigenvalue,pred_tx,pred_ty,pred_tz,pred_rx,pred_ry,pred_rz,icp_searched_points,source_points,track,gap_s,"
-             "prediction_sigma_m,searched,refused,still_d2,still\n";
+             "prediction_sigma_m,searched,refused,still_d2,still,error_ratio,paired_ratio\n";
   }
   pceslam::run::StageLog log;
   std::uint64_t points = 0, missed = 0;
@@ -174,7 +174,7 @@ int main(int argc, char** argv) {
         const Eigen::Vector3d pt = r.prediction_motion.translation(), pr = aa.axis() * aa.angle();
         stats << ',' << pt.x() << ',' << pt.y() << ',' << pt.z() << ',' << pr.x() << ',' << pr.y() << ',' << pr.z() << ',' << r.icp.searched_points << ','
               << r.source_points << ',' << pl::to_string(r.track) << ',' << r.gap_s << ',' << r.prediction_sigma_m << ',' << r.searched
-              << ',' << pl::to_string(r.refused) << ',' << r.still_d2 << ',' << (r.still ? 1 : 0) << '\n';
+              << ',' << pl::to_string(r.refused) << ',' << r.still_d2 << ',' << (r.still ? 1 : 0) << ',' << r.error_ratio << ',' << r.paired_ratio << '\n';
       }
       if (!quiet && (tty || traj.size() % 100 == 0)) {
         const double wall = std::chrono::duration<double>(Clock::now() - wall0).count();

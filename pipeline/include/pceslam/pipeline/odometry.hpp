@@ -72,6 +72,9 @@ struct SweepResult {
   Track track = Track::starting;
   Refusal refused = Refusal::none;  ///< why the registration from the prediction was not taken
   bool registered = false;        ///< ICP's result was taken (tracking, bridged, relocalised)
+  /// A registration taken, against the recent ones (1: as usual, and for the first of a map):
+  /// its mean residual over theirs, and its share of points paired over theirs.
+  double error_ratio = 1.0, paired_ratio = 1.0;
   std::size_t searched = 0;       ///< candidates tried by a pose search (at the start, or to find the track again)
   /// How far ICP's pose is from where the sensor came to rest (or from the last pose), in the
   /// points' own units (standstill_d2()); `still`: not far enough to show a motion, so the pose
