@@ -88,12 +88,19 @@ void write_png(const std::string& path, const eval::Trajectory& fused, const eva
 
 }  // namespace
 
+std::optional<LivePose> live_pose(double t, const pl::Correction& c, const pl::Pose& T_map_sensor) {
+  if (!c.placement) return std::nullopt;
+  return LivePose{t, c.placement->origin, c.placement->T_enu_map * c.T_fused_odometry * T_map_sensor};
+}
+
 void write_geo_outputs(const GeoOutputs& out, const std::optional<pl::Placement>& placement, const eval::Trajectory& odometry,
-                       const eval::Trajectory& fused, const std::vector<drv::GpsFix>& fixes, const std::vector<Eigen::Vector3f>& map) {
+                       const eval::Trajectory& fused, const std::vector<drv::GpsFix>& fixes, const std::vector<Eigen::Vector3f>& map,
+                       const std::vector<LivePose>& live) {
   if (!out.any()) return;
   const std::string first = !out.enu_tum.empty() ? "--out-enu " + out.enu_tum : !out.geojson.empty() ? "--geo " + out.geojson
-                          : !out.png.empty()     ? "--plot-enu " + out.png   : "--out-gps " + out.gps_tum;
-  if (!placement && !(out.origin && out.enu_tum.empty() && out.geojson.empty() && out.png.empty())) {
+                          : !out.png.empty()     ? "--plot-enu " + out.png   : !out.live_tum.empty() ? "--out-live-enu " + out.live_tum
+                                                                             : "--out-gps " + out.gps_tum;
+  if (!placement && !(out.origin && out.enu_tum.empty() && out.geojson.empty() && out.png.empty() && out.live_tum.empty())) {
     throw std::runtime_error(first + ": not written, the fixes did not place the map on the Earth (none usable, or a baseline under gps.min_span_m)" +
                              (out.origin ? "" : "; --out-gps alone needs --enu-origin"));
   }
@@ -113,6 +120,13 @@ void write_geo_outputs(const GeoOutputs& out, const std::optional<pl::Placement>
   };
   const eval::Trajectory fused_enu = placed(fused);
   if (!out.enu_tum.empty()) eval::write_tum(out.enu_tum, fused_enu);
+  if (!out.live_tum.empty()) {
+    // From the sweep the map was first placed at on: the poses before it were published without.
+    eval::Trajectory t;
+    t.reserve(live.size());
+    for (const LivePose& p : live) t.push_back({p.t, pl::enu_to_enu(p.origin, to) * p.T_enu_sensor});
+    eval::write_tum(out.live_tum, t);
+  }
   if (!out.geojson.empty()) write_geojson(out.geojson, fused_enu, gps, to);
   if (!out.png.empty()) {
     std::vector<Eigen::Vector3d> m;

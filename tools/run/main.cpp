@@ -42,6 +42,8 @@ int main(int argc, char** argv) {
   app.add_option("--out-final", out_final, "the back end's final estimate (GPS fused) at every sweep, TUM, the map frame");
   app.add_option("--out-enu", geo.enu_tum, "the same in the east-north-up frame at --enu-origin, TUM");
   app.add_option("--enu-origin", enu_origin, "LAT,LON,HEIGHT (degrees, degrees, m above the ellipsoid) of --out-enu's frame (default: the map's origin)");
+  app.add_option("--out-live-enu", geo.live_tum,
+                 "the fused pose as the back end's live correction gave it at each sweep (what pceslamd publishes), TUM, --out-enu's frame");
   app.add_option("--out-gps", geo.gps_tum, "the GPS fixes (those with a height) in --out-enu's frame, TUM without rotation");
   app.add_option("--geo", geo.geojson, "the final trajectory and the GPS fixes as GeoJSON (WGS-84), for a GIS");
   app.add_option("--plot-enu", geo.png, "PNG from above in --out-enu's frame: final trajectory red, odometry black, GPS fixes blue, the map grey");
@@ -116,6 +118,7 @@ int main(int argc, char** argv) {
   // result on any machine (--realtime: on its own thread, as in pceslamd).
   pl::Backend backend(cfg, realtime);
   std::vector<std::int64_t> stamps;
+  std::vector<pceslam::run::LivePose> live;  // --out-live-enu
   std::vector<drv::GpsFix> gps_fixes;
   pceslam::eval::Trajectory traj;
   std::ofstream stats;
@@ -152,6 +155,9 @@ int main(int argc, char** argv) {
       const pl::SweepResult r = odo->process(s);
       backend.add_sweep(r);
       stamps.push_back(r.stamp_ns);
+      if (!geo.live_tum.empty()) {
+        if (auto p = pceslam::run::live_pose(static_cast<double>(r.stamp_ns) * 1e-9, backend.correction(), r.pose)) live.push_back(*p);
+      }
       const double took = std::chrono::duration<double, std::milli>(Clock::now() - t0).count() + decode_ms;
       if (realtime && took > static_cast<double>(s.end_ns - s.start_ns) * 1e-6) {
         ++missed;
@@ -216,7 +222,8 @@ int main(int argc, char** argv) {
       if (!m) throw std::runtime_error(out_map + ": write failed");
     }
     geo.origin = origin;
-    pceslam::run::write_geo_outputs(geo, placement, traj, fused, gps_fixes, geo.png.empty() || !odo ? std::vector<Eigen::Vector3f>{} : odo->map_points());
+    pceslam::run::write_geo_outputs(geo, placement, traj, fused, gps_fixes, geo.png.empty() || !odo ? std::vector<Eigen::Vector3f>{} : odo->map_points(),
+                                    live);
   } catch (const std::exception& e) {
     std::cerr << "pceslam-run: " << e.what() << "\n";
     return 1;
