@@ -295,7 +295,16 @@ struct Daemon::Impl {
     if (!geo_fit) return;
     if (last ? geo_fit->pairs() == geo_fitted_pairs : geo_fit->pairs() < geo_next_at) return;
     geo_next_at = geo_fit->pairs() + 30;
-    const auto g = geo_fit->solve(20, 50.0);
+    auto g = geo_fit->solve(20, 50.0);
+    // With the back end the map is placed by the graph's estimate of its keyframes, not by the
+    // raw fixes: the lever arm, the fixes' slow bias and their heights are accounted for there.
+    // The sensor's yaw against the GPS course (for a start from a fix) is the raw fixes' alone.
+    const std::optional<pipeline::GeoFrame> graph = backend ? backend->map_georeference() : std::nullopt;
+    if (graph) {
+      const auto course = g ? g->course_to_sensor_yaw_deg : std::nullopt;
+      g = graph;
+      g->course_to_sensor_yaw_deg = course;
+    }
     if (!g) {
       if (!geo_disagrees && geo_fit->pairs() >= 20 && geo_fit->span_m() >= 50.0) {
         geo_disagrees = true;  // said once; the next fits may agree
@@ -306,11 +315,11 @@ struct Daemon::Impl {
     }
     const bool first = geo_fitted_pairs == 0;
     geo_fitted_pairs = geo_fit->pairs();
-    if (!map->set_origin(*g)) return;
+    if (!map->set_origin(*g, graph ? "pose_graph" : "fixes")) return;
     log.logger().log(first ? spdlog::level::info : spdlog::level::debug,
-                     "map: placed on the Earth from {} GPS fixes over {:.0f} m: origin {:.7f}, {:.7f}, {:.2f} m, x axis {:.2f} deg from east, "
+                     "map: placed on the Earth from {} GPS fixes over {:.0f} m{}: origin {:.7f}, {:.7f}, {:.2f} m, x axis {:.2f} deg from east, "
                      "residual {:.2f} m{}",
-                     geo_fit->pairs(), geo_fit->span_m(), g->lat_deg, g->lon_deg, g->alt_m, g->heading_deg, g->sigma_m,
+                     geo_fit->pairs(), geo_fit->span_m(), graph ? " (through the pose graph)" : "", g->lat_deg, g->lon_deg, g->alt_m, g->heading_deg, g->sigma_m,
                      g->course_to_sensor_yaw_deg ? fmt::format(", sensor {:.1f} deg from the course", *g->course_to_sensor_yaw_deg) : "");
     if (geo_fit->span_m() >= 2000.0) geo_fit.reset();
   }
@@ -517,6 +526,7 @@ struct Daemon::Impl {
       // the pings, and systemd restarts the service.
       if (driver->queued_sweeps() <= 2) notifier.watchdog();
     }
+    if (backend) backend->stop();  // the graph as it stands places the map a last time
     place_map(true);
     pipeline_done = true;
   }

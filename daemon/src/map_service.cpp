@@ -277,12 +277,12 @@ std::optional<pl::GeoFrame> MapService::origin() const {
   return store_ ? store_->info().origin : std::nullopt;
 }
 
-bool MapService::set_origin(const pl::GeoFrame& origin) {
+bool MapService::set_origin(const pl::GeoFrame& origin, std::string_view source) {
   if (!store_ || config_.read_only) return false;
   const std::lock_guard one(save_mutex_);
   const std::lock_guard lock(mutex_);
   try {
-    store_->set_origin(origin, true);
+    store_->set_origin(origin, true, source);
     return true;
   } catch (const std::exception& e) {
     ++stats_.save_errors;

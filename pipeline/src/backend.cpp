@@ -505,7 +505,28 @@ struct Backend::Impl {
     Placement pl = *placement;
     pl.T_enu_map = graph.placement();
     placement = pl;
+    if (stats.used >= map_geo_fixes + 30 || !map_geo) fit_map_georeference();
     publish();
+  }
+
+  /// The odometry's frame, the map's, on the Earth: GeoFit's rigid fit of each keyframe's
+  /// odometry pose to the graph's estimate of it (the lever arm, the fixes' bias and their
+  /// heights already accounted for there), instead of to the raw fixes.
+  void fit_map_georeference() {
+    if (!placement || keyframes.empty()) return;
+    GeoFit fit;
+    const GeoFrame origin{placement->origin.lat_deg, placement->origin.lon_deg, placement->origin.alt_m, 0.0, 0.0, std::nullopt};
+    const Pose T_enu_map = graph.placement();
+    for (std::size_t i = 0; i < keyframes.size(); ++i) {
+      // Held over a millisecond, so that the fit pairs it whatever the time to the next keyframe.
+      fit.add_pose(keyframes[i].stamp_ns - 1'000'000, keyframes[i].odometry);
+      fit.add_pose(keyframes[i].stamp_ns, keyframes[i].odometry);
+      fit.add_fix(keyframes[i].stamp_ns, to_geodetic(origin, T_enu_map * graph.keyframe(i).translation()), true);
+    }
+    if (auto g = fit.solve(20, cfg.gps.min_span_m)) {
+      map_geo = *g;
+      map_geo_fixes = stats.used;
+    }
   }
 
   void publish() {
@@ -513,6 +534,8 @@ struct Backend::Impl {
     const std::size_t last = keyframes.size() - 1;
     c.T_fused_odometry = graph.keyframe(last) * keyframes[last].odometry.inverse();
     c.placement = placement;
+    c.map_georeference = map_geo;
+    c.map_georeference_fixes = map_geo_fixes;
     if (placement) {
       const double since = last_used_ns ? seconds(keyframes[last].stamp_ns - *last_used_ns) : 1e9;
       c.basis = since <= cfg.gps.outage_s ? Basis::gps : Basis::outage;
@@ -549,6 +572,8 @@ struct Backend::Impl {
   std::vector<std::pair<Paired, Eigen::Vector3d>> gated_run;
   std::vector<std::int64_t> fix_times;  ///< of the fixes in the graph, in order
   std::optional<Placement> placement;
+  std::optional<GeoFrame> map_geo;  ///< Correction::map_georeference
+  std::size_t map_geo_fixes = 0;
   GeographicLib::LocalCartesian enu;
   BackendStats stats;
   std::vector<double> solve_ms;  ///< each window solve's time (BackendStats::solve_ms after finish())
@@ -603,6 +628,7 @@ void Backend::finish() {
     Placement pl = *m.placement;
     pl.T_enu_map = m.graph.placement();
     m.placement = pl;
+    m.fit_map_georeference();
   }
   if (!m.keyframes.empty()) m.publish();
   m.finished = true;
@@ -616,6 +642,7 @@ void Backend::stop() {
     m.discard = true;
   }
   m.stop_worker();
+  m.fit_map_georeference();  // the graph as the last solve left it
   m.finished = true;
 }
 
@@ -635,6 +662,11 @@ Pose Backend::final_pose(std::int64_t stamp_ns, const Pose& odometry) const {
 std::optional<Placement> Backend::placement() const {
   if (!impl_->finished && impl_->worker.joinable()) return correction().placement;
   return impl_->placement;
+}
+
+std::optional<GeoFrame> Backend::map_georeference() const {
+  if (!impl_->finished && impl_->worker.joinable()) return correction().map_georeference;
+  return impl_->map_geo;
 }
 
 BackendStats Backend::stats() const {

@@ -113,7 +113,7 @@ TileStore::TileStore(fs::path dir, const MapInfo& expected, bool create) : dir_(
       } else if (word == "frame") {
         f >> found.frame;
       } else if (word == "origin") {
-        // origin LAT LON ALT HEADING SIGMA COURSE|none, or origin none
+        // origin LAT LON ALT HEADING SIGMA COURSE|none [revision N SOURCE], or origin none
         std::string lat;
         f >> lat;
         if (lat != "none") {
@@ -123,6 +123,12 @@ TileStore::TileStore(fs::path dir, const MapInfo& expected, bool create) : dir_(
           f >> g.lon_deg >> g.alt_m >> g.heading_deg >> g.sigma_m >> course;
           if (!f.fail() && course != "none") g.course_to_sensor_yaw_deg = parse_number(index, n, course);
           found.origin = g;
+          found.origin_revision = 1;
+          found.origin_source = "fixes";
+          std::string word2;
+          if (f >> word2) {
+            if (word2 != "revision" || !(f >> found.origin_revision >> found.origin_source)) index_error(index, n, "malformed origin line");
+          }
         }
       } else if (word == "tile") {
         TileEntry e;
@@ -270,8 +276,10 @@ std::size_t TileStore::save(const std::vector<std::shared_ptr<const Tile>>& tile
   return written.size();
 }
 
-void TileStore::set_origin(const GeoFrame& origin, bool write_now) {
+void TileStore::set_origin(const GeoFrame& origin, bool write_now, std::string_view source) {
   info_.origin = origin;
+  ++info_.origin_revision;
+  info_.origin_source = source;
   if (write_now && writable_) write_index();
 }
 
@@ -285,10 +293,12 @@ void TileStore::write_index() {
   if (const auto& g = info_.origin) {
     o << "origin " << g->lat_deg << " " << g->lon_deg << " " << g->alt_m << " " << g->heading_deg << " " << g->sigma_m << " ";
     if (g->course_to_sensor_yaw_deg) {
-      o << *g->course_to_sensor_yaw_deg << "\n";
+      o << *g->course_to_sensor_yaw_deg;
     } else {
-      o << "none\n";
+      o << "none";
     }
+    // Since 2026-12-22; an index without it reads as revision 1 from the fixes.
+    o << " revision " << info_.origin_revision << " " << (info_.origin_source.empty() ? "fixes" : info_.origin_source) << "\n";
   } else {
     o << "origin none\n";
   }

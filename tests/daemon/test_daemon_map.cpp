@@ -383,8 +383,12 @@ TEST_CASE("pceslamd localises in the map of an earlier pass without changing it"
 
   // GPS placed the map on the Earth while the first pass mapped it: the origin is where the
   // simulator's truth puts the first pass's first pose (its world is ENU at gps.origin_*).
-  const auto placed = open_map(map_dir).info().origin;
+  const pl::MapInfo placed_info = open_map(map_dir).info();
+  const auto& placed = placed_info.origin;
   REQUIRE(placed);
+  // Placed by the back end's pose graph (the fixes fused with the odometry), refitted as it went.
+  CHECK(placed_info.origin_source == "pose_graph");
+  CHECK(placed_info.origin_revision >= 1);
   const GeographicLib::LocalCartesian world(48.137154, 11.576124, 520.0);  // pceslam-sim's default gps.origin_*
   pl::GeoFrame truth;
   world.Reverse(origin->translation().x(), origin->translation().y(), origin->translation().z(), truth.lat_deg, truth.lon_deg, truth.alt_m);

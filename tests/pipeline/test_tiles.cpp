@@ -302,15 +302,20 @@ TEST_CASE("the index keeps where GPS placed the map, to the last digit", "[tiles
   CHECK(r.heading_deg == g.heading_deg);
   CHECK(r.sigma_m == g.sigma_m);
   CHECK_FALSE(r.course_to_sensor_yaw_deg);
+  CHECK(again.info().origin_revision == 1);
+  CHECK(again.info().origin_source == "fixes");
   {
+    // Refined (by the pose graph): the next revision of the origin.
     pl::TileStore store(dir, pl::MapInfo{}, true);
     g.course_to_sensor_yaw_deg = 91.5;
-    store.set_origin(g, true);
+    store.set_origin(g, true, "pose_graph");
   }
   pl::TileStore third(dir, pl::MapInfo{}, false);
   REQUIRE(third.info().origin);
   REQUIRE(third.info().origin->course_to_sensor_yaw_deg);
   CHECK(*third.info().origin->course_to_sensor_yaw_deg == 91.5);
+  CHECK(third.info().origin_revision == 2);
+  CHECK(third.info().origin_source == "pose_graph");
 }
 
 namespace {

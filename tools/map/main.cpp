@@ -73,6 +73,7 @@ void print_info(const pl::TileStore& store, const Loaded& l) {
     std::printf("origin_lat_deg=%.9f\norigin_lon_deg=%.9f\norigin_alt_m=%.3f\norigin_heading_deg=%.4f\norigin_sigma_m=%.3f\n", g->lat_deg,
                 g->lon_deg, g->alt_m, g->heading_deg, g->sigma_m);
     if (g->course_to_sensor_yaw_deg) std::printf("course_to_sensor_yaw_deg=%.2f\n", *g->course_to_sensor_yaw_deg);
+    std::printf("origin_revision=%llu\norigin_source=%s\n", static_cast<unsigned long long>(info.origin_revision), info.origin_source.c_str());
   } else {
     std::printf("origin=none\n");
   }

@@ -258,6 +258,11 @@ int main(int argc, char** argv) {
       const pl::GeoFrame g = placement->geo_frame();
       std::printf("map_origin=%.9f,%.9f,%.3f\nmap_heading_deg=%.4f\n", g.lat_deg, g.lon_deg, g.alt_m, g.heading_deg);
     }
+    // The odometry's frame (the map's tiles) on the Earth as a whole, as pceslamd stores it.
+    if (const auto g = backend.map_georeference()) {
+      std::printf("map_georeference=%.9f,%.9f,%.3f\nmap_georeference_heading_deg=%.4f\nmap_georeference_sigma_m=%.3f\n", g->lat_deg, g->lon_deg,
+                  g->alt_m, g->heading_deg, g->sigma_m);
+    }
   }
   if (const auto* stp = feed->stats()) {
     const auto& st = *stp;

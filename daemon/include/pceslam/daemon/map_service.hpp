@@ -12,6 +12,7 @@
 #include <optional>
 #include <set>
 #include <string>
+#include <string_view>
 #include <thread>
 #include <vector>
 
@@ -76,7 +77,7 @@ class MapService final : public pipeline::TileBackend {
   [[nodiscard]] std::optional<pipeline::GeoFrame> origin() const;
   /// Places the map on the Earth; written to the index at once. Ignored when read-only or in
   /// RAM only. False (logged) when the write failed.
-  bool set_origin(const pipeline::GeoFrame& origin);
+  bool set_origin(const pipeline::GeoFrame& origin, std::string_view source = "fixes");
   [[nodiscard]] bool persistent() const noexcept { return store_ != nullptr; }
   [[nodiscard]] bool read_only() const noexcept { return config_.read_only; }
   [[nodiscard]] const pipeline::MapInfo& info() const noexcept { return config_.info; }

@@ -53,6 +53,11 @@ struct Correction {
   std::optional<Placement> placement;
   Basis basis = Basis::odometry;
   double sigma_m = 0.0;  ///< horizontal position sigma per axis of the fused pose (approximate), when placed
+  /// The map frame (the odometry's, which the map's tiles are in) placed on the Earth as a
+  /// whole: the rigid 2-D fit of the keyframes' odometry poses to where the graph puts them.
+  /// Refitted every 30 fixes used; `map_georeference_fixes` says after how many.
+  std::optional<GeoFrame> map_georeference;
+  std::size_t map_georeference_fixes = 0;
 };
 
 struct BackendStats {
@@ -93,6 +98,9 @@ class Backend {
   [[nodiscard]] Pose final_pose(std::int64_t stamp_ns, const Pose& odometry) const;
   /// After finish(): the map's final placement on the Earth (none without usable fixes).
   [[nodiscard]] std::optional<Placement> placement() const;
+  /// The map frame on the Earth as the graph has it (Correction::map_georeference); after
+  /// finish() or stop(), fitted to the graph as it then is.
+  [[nodiscard]] std::optional<GeoFrame> map_georeference() const;
   [[nodiscard]] BackendStats stats() const;
 
  private:

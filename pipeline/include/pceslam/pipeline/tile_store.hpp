@@ -11,6 +11,7 @@
 #include <memory>
 #include <optional>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include "pceslam/pipeline/geo.hpp"
@@ -33,6 +34,10 @@ struct MapInfo {
   double voxel_m = 0.5;
   std::string frame = "map";
   std::optional<GeoFrame> origin;  ///< the map frame on the Earth, when GPS placed it
+  /// How often the origin was stored (each refit while mapping is one more), and from what:
+  /// "fixes" (the raw GPS fixes fitted to the odometry) or "pose_graph" (the back end's graph).
+  std::uint64_t origin_revision = 0;
+  std::string origin_source;
 };
 
 /// The index's record of one tile.
@@ -84,8 +89,9 @@ class TileStore {
   void commit(const std::vector<TileEntry>& written);
   /// Bytes of the index and the tile files it names.
   [[nodiscard]] std::uint64_t disk_bytes() const noexcept { return disk_bytes_; }
-  /// Sets where the map is on the Earth (written with the next save, or now when `write_now`).
-  void set_origin(const GeoFrame& origin, bool write_now = false);
+  /// Sets where the map is on the Earth (written with the next save, or now when `write_now`):
+  /// the origin's revision counts up, `source` says what placed it (MapInfo::origin_source).
+  void set_origin(const GeoFrame& origin, bool write_now = false, std::string_view source = "fixes");
 
   /// Files in the tile directory that the index does not name (left by a crash between a
   /// tile's write and the index's); removed at open unless the map is opened read-only.
