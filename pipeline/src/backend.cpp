@@ -505,7 +505,10 @@ struct Backend::Impl {
     Placement pl = *placement;
     pl.T_enu_map = graph.placement();
     placement = pl;
-    if (stats.used >= map_geo_fixes + 30 || !map_geo) fit_map_georeference();
+    // Every 30 fixes while the baseline is under 2 km (as pceslamd's own fit: beyond it the
+    // odometry's drift, not the fixes, limits a rigid placement, and each refit costs a pass
+    // over all keyframes); finish() and stop() fit once more.
+    if ((stats.used >= map_geo_fixes + 30 || !map_geo) && map_geo_span_m < 2000.0) fit_map_georeference();
     publish();
   }
 
@@ -526,6 +529,7 @@ struct Backend::Impl {
     if (auto g = fit.solve(20, cfg.gps.min_span_m)) {
       map_geo = *g;
       map_geo_fixes = stats.used;
+      map_geo_span_m = fit.span_m();
     }
   }
 
@@ -574,6 +578,7 @@ struct Backend::Impl {
   std::optional<Placement> placement;
   std::optional<GeoFrame> map_geo;  ///< Correction::map_georeference
   std::size_t map_geo_fixes = 0;
+  double map_geo_span_m = 0.0;  ///< the baseline map_geo was fitted over
   GeographicLib::LocalCartesian enu;
   BackendStats stats;
   std::vector<double> solve_ms;  ///< each window solve's time (BackendStats::solve_ms after finish())

@@ -292,6 +292,37 @@ TEST_CASE("back end: GPS holds the drift of a drifting odometry down, and keeps 
   CHECK(live.placement);
 }
 
+TEST_CASE("back end: the map frame's georeference, fitted to the graph's keyframes", "[backend]") {
+  // An odometry without drift and the antenna 1.5 m ahead of the sensor: the map frame is the
+  // first sensor pose (truth(0)), so its origin and heading are known; what is left is the fixes'
+  // slow bias over the drive (1.34 m per axis, averaged over 240 s to about half of it): 0.61 m
+  // and 0.14 degrees off measured.
+  DriveSpec spec;
+  spec.seconds = 240;
+  spec.yaw_drift_deg_per_100m = 0.0;
+  spec.antenna = Vector3d(1.5, 0, 0);
+  const Drive d = make_drive(spec);
+  pl::PipelineConfig c = config();
+  c.gps.antenna_x_m = 1.5;
+  pl::Backend b(c, false);
+  feed(b, d, d.fixes);
+  const auto g = b.map_georeference();
+  REQUIRE(g);
+  const Vector3d origin = pl::to_map(kEnu, {g->lat_deg, g->lon_deg, g->alt_m});
+  const Vector3d truth_origin = truth(0.0).translation();
+  const double heading_err = std::remainder(g->heading_deg, 360.0);  // truth(0) heads east
+  INFO("origin " << (origin - truth_origin).head<2>().norm() << " m off horizontally, " << origin.z() - truth_origin.z() << " m in height; heading "
+                 << heading_err << " deg off; residual " << g->sigma_m << " m");
+  CHECK((origin - truth_origin).head<2>().norm() < 2.0);
+  CHECK(std::abs(origin.z() - truth_origin.z()) < 4.0);
+  CHECK(std::abs(heading_err) < 0.3);
+  // The graph's keyframes are the odometry bent toward the fixes' slow bias by what the drift
+  // model allows (0.1 deg per 100 m over 2.4 km): a rigid fit leaves half a metre (0.51 m
+  // measured), not the fixes' 1.5 m.
+  CHECK(g->sigma_m < 1.0);
+  CHECK(b.correction().map_georeference_fixes > 0);
+}
+
 TEST_CASE("back end: without fixes the final poses are the odometry's", "[backend]") {
   DriveSpec spec;
   spec.seconds = 60;
