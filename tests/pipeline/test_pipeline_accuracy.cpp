@@ -471,7 +471,7 @@ TEST_CASE("GPS fusion on urban-loop, as the road makes it: pceslam-run --out-enu
   const auto out = [&](const char* name) { return (dir / name).string(); };
   const auto fused = pceslam::test::run_command(run + keys.str() + " --out " + out("o.tum") + " --out-final " + out("f.tum") + " --out-enu " +
                                                 out("e.tum") + " --out-gps " + out("g.tum") + " --geo " + out("t.geojson") + " --plot-enu " +
-                                                out("t.png"));
+                                                out("t.png") + " --out-live-enu " + out("l.tum"));
   INFO(fused.out);
   REQUIRE(fused.status == 0);
   CHECK(fused.out.find("georeferenced=1") != std::string::npos);
@@ -485,6 +485,14 @@ TEST_CASE("GPS fusion on urban-loop, as the road makes it: pceslam-run --out-enu
   CHECK(gps.poses > 120);
   CHECK(enu.ate_rmse_m < 0.7 * gps.ate_rmse_m);
   CHECK(enu.ate_horizontal_rmse_m < 0.85 * gps.ate_horizontal_rmse_m);
+  // The poses as published live (each with the correction known at its sweep, from the map's
+  // placement after about 20 s on): 2.00 m against the fixes' 2.84 m; the final estimate, which
+  // also has the fixes after each pose, is better still.
+  const auto live = ev::evaluate(ev::associate(ev::read_trajectory(dir / "l.tum"), truth, false), false);
+  INFO("live ATE " << live.ate_rmse_m << " m over " << live.poses << " poses");
+  CHECK(live.poses > 1000);
+  CHECK(live.ate_rmse_m < 0.85 * gps.ate_rmse_m);
+  CHECK(enu.ate_rmse_m < live.ate_rmse_m);
   // GeoJSON a GIS opens: the trajectory (a pose per sweep) and the fixes, in WGS-84 near the origin.
   {
     std::ifstream in(dir / "t.geojson");
