@@ -124,7 +124,7 @@ pipeline:
     # until ICP first settles, only every n-th point is searched and used (1: all) (integer [1, 64])
     coarse_stride: 4
     # continuous deskew: how far the sweep's start may be from the last pose, m (real [1e-06, 100])
-    continuity_sigma_m: 0.01
+    continuity_sigma_m: 0.005
     # ... and how far turned from it, deg (real [1e-06, 180])
     continuity_sigma_deg: 0.01
     # map neighbourhoods less planar than this give no plane, m (real [0, 10])

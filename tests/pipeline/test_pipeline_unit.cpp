@@ -155,13 +155,13 @@ TEST_CASE("ICP with deskew estimates the sweep's motion: 3 degrees of turn the p
                    << " deg");
     CHECK(r.converged);
     CHECK(angle_deg(r.pose, truth) < 0.05);
-    // The start is held within mapping.continuity_sigma_m of the last pose (1 cm since
-    // 2026-12-22; 2 mm before, with bounds of 5 mm and 1 cm here): in this room the start
-    // slides a few centimetres along with the motion (measured: the end 7 mm off, the motion 33 mm).
-    CHECK((r.pose.translation() - truth.translation()).norm() < 0.01);
+    // The start is held within mapping.continuity_sigma_m of the last pose (5 mm since
+    // 2026-12-22, 2 mm before): in this room the start slides a little along with the motion
+    // (measured: the end 3.4 mm off, the motion 17 mm; the motion's bound was 1 cm at 2 mm).
+    CHECK((r.pose.translation() - truth.translation()).norm() < 0.005);
     // The motion the points were deskewed with: the turn, found from the points.
     CHECK(angle_deg(r.motion, motion) < 0.1);
-    CHECK((r.motion.translation() - motion.translation()).norm() < 0.05);
+    CHECK((r.motion.translation() - motion.translation()).norm() < 0.025);
 
     // Given the points already deskewed at the prediction (as Odometry does), ICP starts from
     // them and ends where it ends without: the same pose, bit for bit. Points deskewed with
@@ -191,7 +191,7 @@ TEST_CASE("ICP with deskew estimates the sweep's motion: 3 degrees of turn the p
     CHECK(c.associations == 2);
     CHECK(c.searched_points == n);  // a quarter, then the other three quarters
     CHECK(angle_deg(c.pose, truth) < 0.01);
-    CHECK((c.pose.translation() - truth.translation()).norm() < 0.006);  // 4.2 mm measured
+    CHECK((c.pose.translation() - truth.translation()).norm() < 0.004);  // 2.8 mm measured
   }
 
   SECTION("a static sensor whose last pose is 0.2 degrees and 5 mm off") {
@@ -207,7 +207,7 @@ TEST_CASE("ICP with deskew estimates the sweep's motion: 3 degrees of turn the p
     INFO("error " << angle_deg(r.pose, truth) << " deg, " << (r.pose.translation() - truth.translation()).norm() << " m; motion "
                   << Eigen::AngleAxisd(r.motion.linear()).angle() * 180 / M_PI << " deg, " << r.motion.translation().norm() << " m");
     CHECK(r.converged);
-    CHECK(angle_deg(r.pose, truth) < 0.03);  // 0.0215 deg measured (0.2 deg was the last pose's error)
+    CHECK(angle_deg(r.pose, truth) < 0.03);  // 0.022 deg measured (0.2 deg was the last pose's error)
     CHECK((r.pose.translation() - truth.translation()).norm() < 0.002);
   }
 }

@@ -96,11 +96,12 @@ struct MappingConfig {
   double reassociate_deg = 0.75;         ///< ... or turned this much since the last search
   /// Continuous deskew: how far the sweep's start may be from the last pose (that pose's error);
   /// the sweep's motion is estimated with its pose, held by this and the constant velocity.
-  /// 1 cm: at 2 mm the start took the last pose's error and the end the opposite one where
+  /// 5 mm: at 2 mm the start took the last pose's error and the end the opposite one where
   /// little but the ground holds the height (open squares, a car park): the height alternated
   /// from sweep to sweep and grew (+-0.4 m on urban-loop `real`; the car park 17 m ATE, the
-  /// highway 1,109 m), BENCHMARK "The sweep's start held within 1 cm".
-  double continuity_sigma_m = 0.01;
+  /// highway 1,109 m). At 1 cm the tunnel's axis slid (0.41 -> 1.10 m), and the height alone
+  /// loosened left the car park failing: BENCHMARK "The sweep's start held within 5 mm".
+  double continuity_sigma_m = 0.005;
   double continuity_sigma_deg = 0.01;
   /// Until ICP first settles, only every n-th point is searched and used (1: all). 4 since
   /// 2026-12-14: map searches per sweep on the demo drive -37 % at the median, -30 % at p99,
