@@ -70,6 +70,14 @@ Matrix6d icp_covariance(const SweepResult& r, const PipelineConfig& pc) {
   return cov;
 }
 
+/// A position of the map frame and where it is on the Earth at one time, as a pair for GeoFit:
+/// the pose held over a millisecond, so that the fit pairs it whatever the time to the next.
+void add_pair(GeoFit& fit, std::int64_t t_ns, const Pose& T_map, const Geodetic& at, bool has_height) {
+  fit.add_pose(t_ns - 1'000'000, T_map);
+  fit.add_pose(t_ns, T_map);
+  fit.add_fix(t_ns, at, has_height);
+}
+
 struct SweepEvent {
   std::int64_t stamp_ns = 0;
   Pose pose = Pose::Identity();
@@ -357,13 +365,10 @@ struct Backend::Impl {
   void place() {
     GeoFit fit;
     for (const Paired& q : unplaced) {
-      // The antenna's odometry position at the fix's time, held over a millisecond so that the
-      // fit pairs it whatever the time to the next fix.
+      // The antenna's odometry position at the fix's time.
       Pose T = Pose::Identity();
       T.translation() = q.antenna_odometry;
-      fit.add_pose(q.time_ns - 1'000'000, T);
-      fit.add_pose(q.time_ns, T);
-      fit.add_fix(q.time_ns, q.geo, q.has_height);
+      add_pair(fit, q.time_ns, T, q.geo, q.has_height);
     }
     const std::optional<GeoFrame> f = fit.solve(20, cfg.gps.min_span_m);
     if (!f) return;
@@ -521,10 +526,7 @@ struct Backend::Impl {
     const GeoFrame origin{placement->origin.lat_deg, placement->origin.lon_deg, placement->origin.alt_m, 0.0, 0.0, std::nullopt};
     const Pose T_enu_map = graph.placement();
     for (std::size_t i = 0; i < keyframes.size(); ++i) {
-      // Held over a millisecond, so that the fit pairs it whatever the time to the next keyframe.
-      fit.add_pose(keyframes[i].stamp_ns - 1'000'000, keyframes[i].odometry);
-      fit.add_pose(keyframes[i].stamp_ns, keyframes[i].odometry);
-      fit.add_fix(keyframes[i].stamp_ns, to_geodetic(origin, T_enu_map * graph.keyframe(i).translation()), true);
+      add_pair(fit, keyframes[i].stamp_ns, keyframes[i].odometry, to_geodetic(origin, T_enu_map * graph.keyframe(i).translation()), true);
     }
     if (auto g = fit.solve(20, cfg.gps.min_span_m)) {
       map_geo = *g;
