@@ -549,10 +549,10 @@ TEST_CASE("GPS fusion on the real captures with fixes: decoded, paired or counte
                                                 (dir / "o.tum").string() + " --out-final " + (dir / "f.tum").string() + " 2>&1");
       INFO(r.out);
       REQUIRE(r.status == 0);
+      const auto summary = pceslam::test::parse_summary(r.out);
       const auto value = [&](const std::string& key) {
-        const auto at = r.out.find('\n' + key + '=');
-        REQUIRE(at != std::string::npos);
-        return std::stoul(r.out.substr(at + key.size() + 2));
+        REQUIRE(summary.count(key) == 1);
+        return std::stoul(summary.at(key));
       };
       CHECK(value("gps_fixes") == std::stoul(c.fixes));
       const std::size_t counted = value("gps_used") + value("gps_rejected_low_quality") + value("gps_rejected_frozen") + value("gps_rejected_gated") +

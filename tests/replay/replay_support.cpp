@@ -12,20 +12,6 @@ namespace pceslam::test::replay {
 
 std::string replay_binary() { return std::string(PCESLAM_BINARY_DIR) + "/tools/replay/pceslam-replay"; }
 
-std::map<std::string, std::string> parse_summary(const std::string& out) {
-  std::map<std::string, std::string> kv;
-  std::istringstream in(out);
-  std::string line;
-  while (std::getline(in, line)) {
-    const auto eq = line.find('=');
-    if (eq == std::string::npos || eq == 0) continue;
-    const std::string key = line.substr(0, eq);
-    if (!std::all_of(key.begin(), key.end(), [](char c) { return (c >= 'a' && c <= 'z') || c == '_'; })) continue;
-    kv[key] = line.substr(eq + 1);
-  }
-  return kv;
-}
-
 Delivery deliver(const std::filesystem::path& pcap, const std::string& args, const std::string& prefix) {
   drivers::UdpConfig uc;
   uc.bind_address = "127.0.0.1";  // loopback only: a test never sends anywhere else

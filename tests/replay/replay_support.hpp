@@ -13,8 +13,7 @@ namespace pceslam::test::replay {
 /// PCESLAM_BINARY_DIR/tools/replay/pceslam-replay.
 std::string replay_binary();
 
-/// The key=value lines of an output (other lines are ignored).
-std::map<std::string, std::string> parse_summary(const std::string& out);
+using pceslam::test::parse_summary;
 
 /// What one run delivered.
 struct Delivery {

@@ -2,6 +2,7 @@
 // Helpers shared by the tests: the shared data folder, pinned SHA-256, synthetic packet streams.
 #include <cstdint>
 #include <filesystem>
+#include <map>
 #include <string>
 #include <vector>
 
@@ -52,5 +53,9 @@ std::filesystem::path scratch_dir(const std::string& name);
 
 /// Root mean square of `v` (0 for none).
 double rms(const std::vector<double>& v);
+
+/// The key=value lines of a program's output, keys of lowercase letters and '_' (other lines
+/// are ignored).
+std::map<std::string, std::string> parse_summary(const std::string& out);
 
 }  // namespace pceslam::test
