@@ -318,12 +318,14 @@ dds:
   shared_memory: false
   # extra Cyclone DDS XML applied after the settings above; empty: none (string)
   config_file: ""
-  # frame of the published poses (odometry header.frame_id) (string)
+  # the fused frame, the GPS-corrected map (rt/tf: its child is dds.odom_frame_id, the back end's correction) (string)
   frame_id: map
-  # frame of the sensor (odometry child_frame_id) (string)
-  child_frame_id: velodyne
-  # frame of the vehicle whose fused position rt/pceslam/fix carries (NavSatFix header.frame_id) (string)
-  fix_frame_id: base_link
+  # the odometry's frame (header.frame_id of pceslam/pose, rt/pceslam/odometry and rt/pceslam/map) (string)
+  odom_frame_id: odom
+  # the vehicle's frame (the poses' child_frame_id, rt/pceslam/fix's header.frame_id) (string)
+  child_frame_id: base_link
+  # the sensor's frame (rt/tf_static: the vehicle's child, by pipeline.sensor.mount_*) (string)
+  sensor_frame_id: velodyne
 
 logging:
   # least severe message logged (trace|debug|info|warn|error)

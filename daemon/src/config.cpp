@@ -269,12 +269,14 @@ const std::vector<Entry>& table() {
             [](DaemonConfig& c) -> bool& { return c.dds.shared_memory; });
     string("dds.config_file", "extra Cyclone DDS XML applied after the settings above; empty: none",
            [](DaemonConfig& c) -> std::string& { return c.dds.config_file; });
-    string("dds.frame_id", "frame of the published poses (odometry header.frame_id)",
+    string("dds.frame_id", "the fused frame, the GPS-corrected map (rt/tf: its child is dds.odom_frame_id, the back end's correction)",
            [](DaemonConfig& c) -> std::string& { return c.dds.frame_id; });
-    string("dds.child_frame_id", "frame of the sensor (odometry child_frame_id)",
+    string("dds.odom_frame_id", "the odometry's frame (header.frame_id of pceslam/pose, rt/pceslam/odometry and rt/pceslam/map)",
+           [](DaemonConfig& c) -> std::string& { return c.dds.odom_frame_id; });
+    string("dds.child_frame_id", "the vehicle's frame (the poses' child_frame_id, rt/pceslam/fix's header.frame_id)",
            [](DaemonConfig& c) -> std::string& { return c.dds.child_frame_id; });
-    string("dds.fix_frame_id", "frame of the vehicle whose fused position rt/pceslam/fix carries (NavSatFix header.frame_id)",
-           [](DaemonConfig& c) -> std::string& { return c.dds.fix_frame_id; });
+    string("dds.sensor_frame_id", "the sensor's frame (rt/tf_static: the vehicle's child, by pipeline.sensor.mount_*)",
+           [](DaemonConfig& c) -> std::string& { return c.dds.sensor_frame_id; });
 
     // logging
     choice("logging.level", {"trace", "debug", "info", "warn", "error"}, "least severe message logged",

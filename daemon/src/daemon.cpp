@@ -69,7 +69,10 @@ void setup_thread(const char* name, const ThreadConfig& t, spdlog::logger& log) 
 /// deviation (1.25 x the mean absolute residual for a normal distribution, at least 1 cm).
 /// H is in (rotation, translation) order; ROS wants x y z roll pitch yaw. The first sweep
 /// defines the map frame (zero); a pose not registered is the prediction, as uncertain as it.
-std::array<double, 36> covariance(const pipeline::SweepResult& r) {
+/// The pose covariance of the vehicle at `lever` (the vehicle's position less the sensor's, in
+/// the odometry's axes), ROS order (x y z, then rotation about the fixed axes): the sensor's
+/// covariance, whose rotation is about the sensor, moved to the vehicle's origin.
+std::array<double, 36> covariance(const pipeline::SweepResult& r, const Eigen::Vector3d& lever) {
   std::array<double, 36> out{};
   Eigen::Matrix<double, 6, 6> cov = Eigen::Matrix<double, 6, 6>::Zero();
   if (r.registered && r.icp.correspondences > 0) {
@@ -89,9 +92,25 @@ std::array<double, 36> covariance(const pipeline::SweepResult& r) {
     const double a = s / 20.0;
     cov.diagonal() << s * s, s * s, s * s, a * a, a * a, a * a;
   }
+  // A rotation d_theta about the sensor moves the vehicle by d_theta x lever.
+  Eigen::Matrix<double, 6, 6> J = Eigen::Matrix<double, 6, 6>::Identity();
+  J.block<3, 3>(0, 3) << 0, lever.z(), -lever.y(), -lever.z(), 0, lever.x(), lever.y(), -lever.x(), 0;
+  cov = J * cov * J.transpose();
   for (int i = 0; i < 6; ++i) {
     for (int j = 0; j < 6; ++j) out[static_cast<std::size_t>(i * 6 + j)] = cov(i, j);
   }
+  return out;
+}
+
+/// `T_parent_child` as one rt/tf transform.
+tr::TransformSample transform_sample(std::int64_t stamp_ns, const std::string& parent, const std::string& child, const pipeline::Pose& T_parent_child) {
+  tr::TransformSample out;
+  out.stamp_ns = stamp_ns;
+  out.frame_id = parent;
+  out.child_frame_id = child;
+  const Eigen::Quaterniond q(T_parent_child.linear());
+  out.translation = {T_parent_child.translation().x(), T_parent_child.translation().y(), T_parent_child.translation().z()};
+  out.rotation = {q.x(), q.y(), q.z(), q.w()};
   return out;
 }
 
@@ -124,7 +143,7 @@ struct Daemon::Impl {
   std::unique_ptr<tr::MapPublisher> map_publisher;  // null when neither tiles nor the cloud are published
   drv::SpscQueue<tr::PoseSample> poses{256, drv::OverflowPolicy::drop_newest};
   drv::SpscQueue<tr::FixSample> fixes_out{256, drv::OverflowPolicy::drop_newest};  ///< rt/pceslam/fix, beside the poses
-  drv::SpscQueue<tr::TransformSample> tf_out{256, drv::OverflowPolicy::drop_newest};  ///< rt/tf: map -> the vehicle, per pose
+  drv::SpscQueue<tr::TransformSample> tf_out{256, drv::OverflowPolicy::drop_newest};  ///< rt/tf: map -> odom -> the vehicle, per pose
   /// The GPS fusion (pipeline.gps.fusion), on a thread of its own: the poses published are the
   /// odometry's, the fused position goes out on rt/pceslam/fix once the fixes place the map.
   std::unique_ptr<pipeline::Backend> backend;
@@ -324,20 +343,15 @@ struct Daemon::Impl {
     if (geo_fit->span_m() >= 2000.0) geo_fit.reset();
   }
 
-  /// The vehicle's pose for sweep `r`: map -> vehicle on rt/tf (the back end's latest correction
-  /// applied to the odometry's pose; without the back end, the odometry's), and its fused
-  /// position on rt/pceslam/fix once the back end has placed the map on the Earth.
-  void publish_frames(const pipeline::SweepResult& r) {
-    const pipeline::Correction c = backend ? backend->correction() : pipeline::Correction{};
-    const pipeline::Pose T_map_vehicle = c.T_fused_odometry * r.pose * T_sensor_vehicle;
-    tr::TransformSample tf;
-    tf.stamp_ns = r.stamp_ns;
-    tf.frame_id = cfg.dds.frame_id;
-    tf.child_frame_id = cfg.dds.fix_frame_id;
-    const Eigen::Quaterniond q(T_map_vehicle.linear());
-    tf.translation = {T_map_vehicle.translation().x(), T_map_vehicle.translation().y(), T_map_vehicle.translation().z()};
-    tf.rotation = {q.x(), q.y(), q.z(), q.w()};
-    tf_out.push(std::move(tf));
+  /// The frames for sweep `r` on rt/tf, as ROS REP 105: map -> odom (the back end's latest
+  /// correction; without the back end, none) and odom -> vehicle (the odometry's), so that
+  /// map -> vehicle is the fused pose; and the vehicle's fused position on rt/pceslam/fix once
+  /// the back end has placed the map on the Earth.
+  void publish_frames(const pipeline::SweepResult& r, const pipeline::Correction& c) {
+    const pipeline::Pose T_odom_vehicle = r.pose * T_sensor_vehicle;
+    const pipeline::Pose T_map_vehicle = c.T_fused_odometry * T_odom_vehicle;
+    tf_out.push(transform_sample(r.stamp_ns, cfg.dds.frame_id, cfg.dds.odom_frame_id, c.T_fused_odometry));
+    tf_out.push(transform_sample(r.stamp_ns, cfg.dds.odom_frame_id, cfg.dds.child_frame_id, T_odom_vehicle));
     if (!c.placement) return;
     if (!placed_said) {
       placed_said = true;
@@ -438,16 +452,19 @@ struct Daemon::Impl {
           tr::PoseSample p;
           p.stamp_ns = r.stamp_ns;
           p.sweep = r.index;
-          const Eigen::Vector3d t = r.pose.translation();
-          const Eigen::Quaterniond q(r.pose.linear());
+          // The vehicle, T_odom_vehicle: the sensor's pose through the mount.
+          const pipeline::Pose T_odom_vehicle = r.pose * T_sensor_vehicle;
+          const Eigen::Vector3d t = T_odom_vehicle.translation();
+          const Eigen::Quaterniond q(T_odom_vehicle.linear());
           p.position = {t.x(), t.y(), t.z()};
           p.orientation = {q.x(), q.y(), q.z(), q.w()};
-          p.covariance = covariance(r);
+          p.covariance = covariance(r, t - r.pose.translation());
           // Over the interval the motion spans: since the last sweep's end, a gap included.
           const double dt = std::max(1e-3, static_cast<double>(s.end_ns - s.start_ns) * 1e-9 + r.gap_s);
-          // Velocity in the sensor frame (ROS twist convention: child frame).
-          const Eigen::Vector3d v = r.motion.translation() / dt;
-          const Eigen::AngleAxisd aa(r.motion.linear());
+          // Velocity in the vehicle frame (ROS twist convention: child frame).
+          const pipeline::Pose motion = T_sensor_vehicle.inverse() * r.motion * T_sensor_vehicle;
+          const Eigen::Vector3d v = motion.translation() / dt;
+          const Eigen::AngleAxisd aa(motion.linear());
           const Eigen::Vector3d w = aa.axis() * aa.angle() / dt;
           p.linear_velocity = {v.x(), v.y(), v.z()};
           p.angular_velocity = {w.x(), w.y(), w.z()};
@@ -456,8 +473,10 @@ struct Daemon::Impl {
                     (r.track == pipeline::Track::relocalised ? tr::pose_flags::relocalised : 0U) |
                     (r.track == pipeline::Track::restarted ? tr::pose_flags::restarted : 0U) |
                     (r.still ? tr::pose_flags::still : 0U);
+          const pipeline::Correction c = backend ? backend->correction() : pipeline::Correction{};
+          if (c.basis == pipeline::Basis::gps) p.flags |= tr::pose_flags::gps;  // map -> odom rests on fixes used lately
           poses.push(p);
-          publish_frames(r);
+          publish_frames(r, c);
           latency_ms = live && s.completed_receive_ns > 0 ? static_cast<double>(realtime_ns() - s.completed_receive_ns) * 1e-6
                                                           : std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
         };
@@ -629,14 +648,8 @@ struct Daemon::Impl {
     }
     // The sensor on the vehicle, once (rt/tf_static is TRANSIENT_LOCAL: late subscribers get it).
     {
-      const pipeline::Pose T_vehicle_sensor = T_sensor_vehicle.inverse();
-      const Eigen::Quaterniond q(T_vehicle_sensor.linear());
-      tr::TransformSample mount;
-      mount.stamp_ns = realtime_ns();
-      mount.frame_id = cfg.dds.fix_frame_id;
-      mount.child_frame_id = cfg.dds.child_frame_id;
-      mount.translation = {T_vehicle_sensor.translation().x(), T_vehicle_sensor.translation().y(), T_vehicle_sensor.translation().z()};
-      mount.rotation = {q.x(), q.y(), q.z(), q.w()};
+      const tr::TransformSample mount =
+          transform_sample(realtime_ns(), cfg.dds.child_frame_id, cfg.dds.sensor_frame_id, T_sensor_vehicle.inverse());
       auto once = Clock::now() - std::chrono::seconds(2);
       dds_guarded(once, [&] { publisher->publish(mount, true); });
     }
@@ -724,7 +737,7 @@ struct Daemon::Impl {
       if (cfg.map.cloud_period_s > 0 && Clock::now() >= next_cloud) {
         tr::MapCloudSample c;
         c.stamp_ns = realtime_ns();
-        c.frame_id = cfg.dds.frame_id;
+        c.frame_id = cfg.dds.odom_frame_id;  // the tiles are built from the odometry's poses
         for (const auto& t : map->in_ram()) {
           for (std::size_t i = 0; i < t->size(); ++i) {
             c.points.push_back({t->points[i].x(), t->points[i].y(), t->points[i].z()});
@@ -802,9 +815,8 @@ int Daemon::run() {
     dds.peers = d.cfg.dds.peers;
     dds.shared_memory = d.cfg.dds.shared_memory;
     dds.config_file = d.cfg.dds.config_file;
-    dds.frame_id = d.cfg.dds.frame_id;
+    dds.frame_id = d.cfg.dds.odom_frame_id;
     dds.child_frame_id = d.cfg.dds.child_frame_id;
-    dds.fix_frame_id = d.cfg.dds.fix_frame_id;
     d.publisher = std::make_unique<tr::Publisher>(dds);
     if (!d.publisher->warning().empty()) log.warn("dds: {}", d.publisher->warning());
     log.info("dds: domain {}{}, shared memory {}", dds.domain_id, dds.partition.empty() ? "" : ", partition " + dds.partition,

@@ -201,14 +201,15 @@ TEST_CASE("a subscriber that joins after pceslamd has mapped receives every tile
   const std::string log = d.output();
   REQUIRE(std::regex_search(log, again, std::regex(R"(subscriber joined pceslam/map_tile; (\d+) tiles not in RAM)")));
   CHECK(std::stoul(again[1]) * 3 > n);
-  // And the tiles in RAM as one ROS 2 PointCloud2 on rt/pceslam/map, twice a second.
+  // And the tiles in RAM as one ROS 2 PointCloud2 on rt/pceslam/map, twice a second, in the
+  // odometry's frame the tiles are built in.
   const auto cloud = pceslam::test::run_command(kEcho + " --domain " + domain() + " --interface lo --topic map --count 2 --timeout 10 2>&1");
   INFO(cloud.out);
   CHECK(cloud.status == 0);
   std::size_t stored_points = 0;
   for (const auto& [key, entry] : stored.entries()) stored_points += entry.points;
   std::smatch m;
-  REQUIRE(std::regex_search(cloud.out, m, std::regex(R"(frame=map points=(\d+))")));
+  REQUIRE(std::regex_search(cloud.out, m, std::regex(R"(frame=odom points=(\d+))")));
   const auto in_cloud = std::stoull(m[1]);
   CHECK(in_cloud > 1000);
   CHECK(in_cloud <= stored_points);  // the tiles near the vehicle, not more than the whole map
@@ -505,22 +506,73 @@ TEST_CASE("pceslamd with GPS: rt/pceslam/fix carries the vehicle's fused positio
   REQUIRE(truth.size() > 1000);
   // The sensor 0.6 m ahead of the vehicle's origin and 1.9 m up, turned 2 degrees: rt/tf_static says so.
   const auto args = daemon_args({"source.type=pcap", "source.pcap.path=" + pcap.string(), "source.pcap.rate=2", "pipeline.sensor.mount_x_m=0.6",
-                                 "pipeline.sensor.mount_z_m=1.9", "pipeline.sensor.mount_yaw_deg=2"});
+                                 "pipeline.sensor.mount_z_m=1.9", "pipeline.sensor.mount_yaw_deg=2",
+                                 "map.trajectory_tum=" + (dir / "daemon.tum").string()});
   NotifySocket notify(dir / "notify.sock");
   Child d(args, {notify.env()}, dir / "pceslamd.log");
   std::vector<std::string> seen;
   REQUIRE(wait_ready(notify, seen, 15s));
   const auto echo = pceslam::test::run_command(kEcho + " --domain " + domain() + " --interface lo --topic fix --count 40 --timeout 30 2>/dev/null");
-  // Joined late: rt/tf_static still hands over the mount; rt/tf carries map -> base_link per pose.
+  // Joined late: rt/tf_static still hands over the mount; rt/tf carries map -> odom (the back
+  // end's correction) and odom -> base_link (the odometry's vehicle) per pose.
   const auto tf_static = pceslam::test::run_command(kEcho + " --domain " + domain() + " --interface lo --topic tf_static --count 1 --timeout 10 2>/dev/null");
   const auto tf = pceslam::test::run_command(kEcho + " --domain " + domain() + " --interface lo --topic tf --count 5 --timeout 10 2>/dev/null");
+  // Once fixes are used, the poses say that map -> odom rests on them (flag bit 2).
+  const auto flagged = pceslam::test::run_command(kEcho + " --domain " + domain() + " --interface lo --topic pose --count 5 --timeout 10 2>/dev/null");
   CHECK(d.wait(30s) == 0);  // the capture's end
   INFO(tf_static.out);
   INFO(tf.out);
   CHECK(tf_static.status == 0);
   CHECK_THAT(tf_static.out, Catch::Contains("frame=base_link child=velodyne x=0.600000 y=0.000000 z=1.900000 qx=0.000000000 qy=0.000000000 qz=0.017452"));
   CHECK(tf.status == 0);
-  CHECK_THAT(tf.out, Catch::Contains("frame=map child=base_link"));
+  CHECK_THAT(tf.out, Catch::Contains("frame=map child=odom"));
+  CHECK_THAT(tf.out, Catch::Contains("frame=odom child=base_link"));
+  CHECK(tf.out.find("frame=map child=base_link") == std::string::npos);
+  {
+    INFO(flagged.out);
+    CHECK(flagged.status == 0);
+    std::size_t gps = 0, lines = 0;
+    std::istringstream in(flagged.out);
+    for (std::string l; std::getline(in, l);) {
+      const auto at = l.find("flags=");
+      if (at == std::string::npos) continue;
+      ++lines;
+      if ((std::stoul(l.substr(at + 6)) & 4U) != 0) ++gps;
+    }
+    CHECK(lines == 5);
+    CHECK(gps == lines);
+  }
+  {
+    // The published poses are the vehicle's: pceslam-run's sensor poses through the mount.
+    const auto run = pceslam::test::run_command(kRun + " --input pcap:" + pcap.string() + " --out " + (dir / "run.tum").string() +
+                                                " --set sensor.mount_x_m=0.6 --set sensor.mount_z_m=1.9 --set sensor.mount_yaw_deg=2 --quiet 2>&1");
+    REQUIRE(run.status == 0);
+    const Tum sensor = read_tum(dir / "run.tum");
+    const Tum vehicle = read_tum(dir / "daemon.tum");
+    REQUIRE(sensor.rows.size() > 300);
+    REQUIRE(vehicle.rows.size() == sensor.rows.size());
+    const auto pose = [](const std::array<double, 8>& r) {
+      Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
+      T.linear() = Eigen::Quaterniond(r[7], r[4], r[5], r[6]).normalized().toRotationMatrix();
+      T.translation() = Eigen::Vector3d(r[1], r[2], r[3]);
+      return T;
+    };
+    Eigen::Isometry3d T_vehicle_sensor = Eigen::Isometry3d::Identity();
+    T_vehicle_sensor.linear() = Eigen::AngleAxisd(2.0 * M_PI / 180.0, Eigen::Vector3d::UnitZ()).toRotationMatrix();
+    T_vehicle_sensor.translation() = Eigen::Vector3d(0.6, 0.0, 1.9);
+    double worst_m = 0, worst_rad = 0;
+    for (std::size_t i = 0; i < sensor.rows.size(); ++i) {
+      const Eigen::Isometry3d want = pose(sensor.rows[i]) * T_vehicle_sensor.inverse();
+      const Eigen::Isometry3d got = pose(vehicle.rows[i]);
+      worst_m = std::max(worst_m, (want.translation() - got.translation()).norm());
+      worst_rad = std::max(worst_rad, Eigen::AngleAxisd(want.linear().transpose() * got.linear()).angle());
+    }
+    INFO("worst " << worst_m << " m, " << worst_rad << " rad from pceslam-run's sensor poses through the mount");
+    CHECK(worst_m < 1e-5);
+    CHECK(worst_rad < 1e-6);
+    // Not the sensor's: 1.9 m below it.
+    CHECK(std::abs(pose(vehicle.rows.back()).translation().z() - pose(sensor.rows.back()).translation().z()) > 1.5);
+  }
   const std::string log = d.output();
   INFO(log);
   INFO(echo.out);

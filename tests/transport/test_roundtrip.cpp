@@ -173,7 +173,7 @@ TEST_CASE("odometry goes out as nav_msgs::msg::dds_::Odometry_ on rt/pceslam/odo
 
 TEST_CASE("the fused position goes out as sensor_msgs/NavSatFix on rt/pceslam/fix and reads back", "[transport]") {
   auto cfg = loopback_config("fix");
-  cfg.fix_frame_id = "base_link";
+  cfg.child_frame_id = "base_link";
   tr::Subscriber sub(cfg, tr::Topic::fix);
   tr::Publisher pub(cfg);
   tr::FixSample sent;

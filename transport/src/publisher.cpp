@@ -47,7 +47,7 @@ void Publisher::publish(const StatusSample& status) {
 }
 
 void Publisher::publish(const FixSample& fix) {
-  const sensor_msgs_msg_dds__NavSatFix_ msg = detail::to_fix_msg(fix, impl_->frames.fix_frame_id);
+  const sensor_msgs_msg_dds__NavSatFix_ msg = detail::to_fix_msg(fix, impl_->frames.child_frame_id);
   detail::check(dds_write(impl_->fix, &msg), "cannot write rt/pceslam/fix");
 }
 

@@ -106,9 +106,12 @@ struct DdsSettings {
   std::vector<std::string> peers;
   bool shared_memory = false;
   std::string config_file;
-  std::string frame_id = "map";
-  std::string child_frame_id = "velodyne";
-  std::string fix_frame_id = "base_link";  ///< rt/pceslam/fix header.frame_id: the vehicle
+  // The frames as in ROS REP 105: map -> odom (the back end's correction) -> base_link (the
+  // odometry's vehicle pose) -> velodyne (the sensor's mount).
+  std::string frame_id = "map";             ///< the fused, GPS-corrected frame: rt/tf's root
+  std::string odom_frame_id = "odom";       ///< the odometry's frame: the poses' header.frame_id, the map cloud's
+  std::string child_frame_id = "base_link"; ///< the vehicle: the poses' child_frame_id, rt/pceslam/fix's header.frame_id
+  std::string sensor_frame_id = "velodyne"; ///< the sensor, on the vehicle by pipeline.sensor.mount_* (rt/tf_static)
 };
 
 struct LoggingConfig {

@@ -22,27 +22,27 @@ struct DdsConfig {
   /// a partition is set (Cyclone 0.10.2's shared memory ignores partitions)
   bool shared_memory = false;
   std::string config_file;          ///< optional extra Cyclone XML file, applied after ours
-  std::string frame_id = "map";     ///< odometry header.frame_id
-  std::string child_frame_id = "velodyne";  ///< odometry child_frame_id
-  std::string fix_frame_id = "base_link";   ///< rt/pceslam/fix header.frame_id: the vehicle's frame
+  std::string frame_id = "odom";             ///< odometry header.frame_id
+  std::string child_frame_id = "base_link";  ///< odometry child_frame_id; rt/pceslam/fix header.frame_id (the vehicle)
 };
 
-/// One pose, T_world_sensor, as published on pceslam/pose and rt/pceslam/odometry.
+/// One pose, T_odom_vehicle (the odometry's pose of the vehicle), as published on pceslam/pose
+/// and rt/pceslam/odometry.
 struct PoseSample {
   std::int64_t stamp_ns = 0;                  ///< ns since the Unix epoch (UTC)
   std::uint64_t sweep = 0;                    ///< sweep index since start
-  std::array<double, 3> position{};           ///< x y z, metres, world frame
+  std::array<double, 3> position{};           ///< x y z, metres, the odometry's frame
   std::array<double, 4> orientation{0, 0, 0, 1};  ///< quaternion x y z w
-  std::array<double, 36> covariance{};        ///< row-major 6x6, order x y z roll pitch yaw (as ROS)
-  std::array<double, 3> linear_velocity{};    ///< m/s, sensor frame
-  std::array<double, 3> angular_velocity{};   ///< rad/s, sensor frame
+  std::array<double, 36> covariance{};        ///< row-major 6x6, order x y z roll pitch yaw (as ROS), the odometry's axes
+  std::array<double, 3> linear_velocity{};    ///< m/s, vehicle frame (the child frame, as ROS)
+  std::array<double, 3> angular_velocity{};   ///< rad/s, vehicle frame
   std::uint32_t flags = 0;                    ///< pose_flags bits (not carried by odometry)
 };
 
 namespace pose_flags {
 constexpr std::uint32_t converged = 1;   ///< registration converged
 constexpr std::uint32_t degenerate = 2;  ///< the geometry constrains some direction poorly
-constexpr std::uint32_t gps = 4;         ///< geo-referenced through GPS
+constexpr std::uint32_t gps = 4;         ///< map -> odom (rt/tf) rests on GPS fixes the back end used lately
 constexpr std::uint32_t lost = 8;        ///< track lost: the pose is the prediction (dead reckoning), not registered
 constexpr std::uint32_t relocalised = 16;  ///< found again by a pose search: the pose may jump from the last one
 /// Lost beyond the search's reach: the map continues from this dead-reckoned pose, so poses (and
