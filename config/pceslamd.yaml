@@ -243,7 +243,9 @@ pipeline:
     # ... and its roll's and pitch's, deg (real [0.0001, 180])
     tilt_drift_deg_per_100m: 0.1
     # a systematic tilt of the odometry per distance travelled (a common elevation error of the lasers), estimated with the poses: its prior's standard deviation (0: not estimated), deg (real [0, 180])
-    tilt_rate_deg_per_100m: 0
+    tilt_rate_deg_per_100m: 1
+    # the tilt rate is kept only when the graph tells it from zero: rate' C^-1 rate of its marginal covariance at least this (2 degrees of freedom; 11.8: 3 sigma; 0: always kept) (real [0, 1000])
+    tilt_rate_gate_chi2: 11.8
     # an edge's translation sigma as a share of its length (independent between edges), % (real [0.001, 100])
     step_sigma_pct: 0.1
     # an edge's translation sigma at least, even standing, m (real [1e-06, 100])

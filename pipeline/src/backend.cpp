@@ -165,7 +165,7 @@ Pose enu_to_enu(const Geodetic& from, const Geodetic& to) {
 
 struct Backend::Impl {
   Impl(const PipelineConfig& c, bool threaded) : cfg(c) {
-    graph.set_tilt_rate_prior(cfg.backend.tilt_rate_deg_per_100m * kDeg / 100.0);
+    graph.set_tilt_rate_prior(cfg.backend.tilt_rate_deg_per_100m * kDeg / 100.0, cfg.backend.tilt_rate_gate_chi2);
     const Pose T_vehicle_sensor = mount_pose(c.mount);
     lever_sensor = T_vehicle_sensor.inverse() * Eigen::Vector3d(c.gps.antenna_x_m, c.gps.antenna_y_m, c.gps.antenna_z_m);
     // The map frame is the first sweep's sensor frame: up in it is the vehicle's up, if the
@@ -505,6 +505,7 @@ struct Backend::Impl {
     const auto first_fix = static_cast<std::size_t>(std::distance(fix_times.begin(), fx));
     const PoseGraph::Report rep = graph.solve(first_kf, first_fix, cfg.backend.max_iterations);
     ++stats.solves;
+    if (graph.tilt_rate_kept() && cfg.backend.tilt_rate_deg_per_100m > 0.0) ++stats.tilt_rate_kept_solves;
     solve_ms.push_back(rep.ms);
     // Keyframes added since the window's start keep their place relative to its end? They are
     // all in the window: nothing else to move.
@@ -634,6 +635,7 @@ void Backend::finish() {
     const PoseGraph::Report rep = m.graph.solve(1, 0, std::max<std::size_t>(100, m.cfg.backend.max_iterations));
     m.stats.final_solve_ms = rep.ms;
     m.stats.tilt_rate_deg_per_100m = m.graph.tilt_rate() * 100.0 / kDeg;
+    m.stats.tilt_rate_chi2 = m.graph.tilt_rate_chi2();
     Placement pl = *m.placement;
     pl.T_enu_map = m.graph.placement();
     m.placement = pl;

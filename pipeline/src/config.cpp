@@ -139,6 +139,7 @@ const std::vector<Entry>& table() {
     real("backend.drift_deg_per_100m", "deg", 0.0001, 180, "the odometry's heading drift, one sigma after 100 m travelled (a random walk)", [](PipelineConfig& c) { return &c.backend.drift_deg_per_100m; });
     real("backend.tilt_drift_deg_per_100m", "deg", 0.0001, 180, "... and its roll's and pitch's", [](PipelineConfig& c) { return &c.backend.tilt_drift_deg_per_100m; });
     real("backend.tilt_rate_deg_per_100m", "deg", 0, 180, "a systematic tilt of the odometry per distance travelled (a common elevation error of the lasers), estimated with the poses: its prior's standard deviation (0: not estimated)", [](PipelineConfig& c) { return &c.backend.tilt_rate_deg_per_100m; });
+    real("backend.tilt_rate_gate_chi2", "", 0, 1000, "the tilt rate is kept only when the graph tells it from zero: rate' C^-1 rate of its marginal covariance at least this (2 degrees of freedom; 11.8: 3 sigma; 0: always kept)", [](PipelineConfig& c) { return &c.backend.tilt_rate_gate_chi2; });
     real("backend.step_sigma_pct", "%", 0.001, 100, "an edge's translation sigma as a share of its length (independent between edges)", [](PipelineConfig& c) { return &c.backend.step_sigma_pct; });
     real("backend.drift_floor_m", "m", 1e-6, 100, "an edge's translation sigma at least, even standing", [](PipelineConfig& c) { return &c.backend.drift_floor_m; });
     real("backend.drift_floor_deg", "deg", 1e-6, 180, "... and its rotation's", [](PipelineConfig& c) { return &c.backend.drift_floor_deg; });

@@ -214,12 +214,12 @@ PoseGraph::Report PoseGraph::solve(std::size_t first_keyframe, std::size_t first
   const std::size_t from = first_keyframe - 1;  // the held keyframe the window hangs from
   for (std::size_t i = from; i < poses_.size(); ++i) add_pose_block(i);
   problem.AddParameterBlock(tilt_rate_, 2);
+  const bool gated = tilt_rate_sigma_ > 0.0 && tilt_rate_gate_ > 0.0;
   if (tilt_rate_sigma_ > 0.0) {
     problem.AddResidualBlock(new ceres::AutoDiffCostFunction<TiltRatePriorCost, 2, 2>(new TiltRatePriorCost(1.0 / tilt_rate_sigma_)), nullptr,
                              tilt_rate_);
-  } else {
-    problem.SetParameterBlockConstant(tilt_rate_);
   }
+  if (tilt_rate_sigma_ <= 0.0 || (gated && !tilt_rate_kept_)) problem.SetParameterBlockConstant(tilt_rate_);
   for (std::size_t i = from + 1; i < poses_.size(); ++i) {
     const Matrix6d L = edges_[i].information.llt().matrixU();
     problem.AddResidualBlock(new ceres::AutoDiffCostFunction<EdgeCost, 6, 4, 3, 4, 3, 2>(new EdgeCost(edges_[i].measured, L)), nullptr,
@@ -260,10 +260,61 @@ PoseGraph::Report PoseGraph::solve(std::size_t first_keyframe, std::size_t first
   ceres::Solve(opt, &problem, &summary);
   rep.iterations = static_cast<std::size_t>(summary.iterations.size());
   rep.initial_cost = summary.initial_cost;
+  // The gate: every kTestEvery-th window solve and every solve of the whole graph, the rate's
+  // test decides whether the next solves (and this one, solved again) carry it.
+  constexpr std::size_t kTestEvery = 10;
+  const bool whole = first_keyframe <= 1 && first_fix == 0;
+  if (gated && summary.IsSolutionUsable() && (whole || ++solves_since_test_ >= kTestEvery)) {
+    solves_since_test_ = 0;
+    Eigen::Vector2d estimate;
+    tilt_rate_chi2_ = tilt_rate_test(problem, estimate);
+    const bool keep = tilt_rate_chi2_ >= tilt_rate_gate_;
+    if (keep != tilt_rate_kept_) {  // solved again with the rate freed from 0, or held at 0
+      tilt_rate_kept_ = keep;
+      tilt_rate_[0] = keep ? estimate.x() : 0.0;
+      tilt_rate_[1] = keep ? estimate.y() : 0.0;
+      if (keep) {
+        problem.SetParameterBlockVariable(tilt_rate_);
+      } else {
+        problem.SetParameterBlockConstant(tilt_rate_);
+      }
+      ceres::Solve(opt, &problem, &summary);
+      rep.iterations += static_cast<std::size_t>(summary.iterations.size());
+    }
+  } else if (!gated) {
+    tilt_rate_kept_ = tilt_rate_sigma_ > 0.0;
+  }
   rep.final_cost = summary.final_cost;
   rep.usable = summary.IsSolutionUsable();
   rep.ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
   return rep;
+}
+
+double PoseGraph::tilt_rate_test(ceres::Problem& problem, Eigen::Vector2d& estimate) {
+  // With the rate free in the problem (held at 0 when the gate had left it out): its marginal
+  // covariance C and the cost's gradient g there. The others are at their optimum, so one Newton
+  // step gives the free estimate, rate - C g (the rate itself when it was free: g = 0), and the
+  // test is that estimate against C.
+  const bool held = problem.IsParameterBlockConstant(tilt_rate_);
+  if (held) problem.SetParameterBlockVariable(tilt_rate_);
+  ceres::Covariance::Options co;
+  co.algorithm_type = ceres::SPARSE_QR;
+  if (!ceres::IsSparseLinearAlgebraLibraryTypeAvailable(ceres::SUITE_SPARSE)) co.sparse_linear_algebra_library_type = ceres::EIGEN_SPARSE;
+  ceres::Covariance covariance(co);
+  const std::vector<std::pair<const double*, const double*>> blocks{{tilt_rate_, tilt_rate_}};
+  Eigen::Matrix2d C;
+  const bool have = covariance.Compute(blocks, &problem) && covariance.GetCovarianceBlock(tilt_rate_, tilt_rate_, C.data());
+  Eigen::Vector2d g = Eigen::Vector2d::Zero();
+  if (have && held) {
+    ceres::Problem::EvaluateOptions eo;
+    eo.parameter_blocks = {tilt_rate_};
+    std::vector<double> gradient;
+    if (problem.Evaluate(eo, nullptr, nullptr, &gradient, nullptr) && gradient.size() == 2) g = Eigen::Vector2d(gradient[0], gradient[1]);
+  }
+  if (held) problem.SetParameterBlockConstant(tilt_rate_);
+  if (!have || !(C.determinant() > 0.0)) return -1.0;  // C symmetric: its storage order does not matter
+  estimate = Eigen::Vector2d(tilt_rate_[0], tilt_rate_[1]) - C * g;
+  return estimate.dot(C.ldlt().solve(estimate));
 }
 
 }  // namespace pceslam::pipeline

@@ -299,22 +299,25 @@ TEST_CASE("back end: GPS holds the drift of a drifting odometry down, and keeps 
   CHECK(live.placement);
 }
 
-TEST_CASE("back end: a systematic tilt per metre of the odometry is estimated when asked", "[backend]") {
+TEST_CASE("back end: a systematic tilt per metre of the odometry is estimated", "[backend]") {
   // A common elevation error of the lasers tilts each registration about the axis across the
   // travel (the simulator's `real` unit: 0.4 deg per 100 m). The same drive and fixes with and
   // without that tilt in the odometry: the rate found differs by the tilt undone. (What the rate
   // is on its own also carries the fixes' slow vertical error: -0.06 to -0.86 over five seeds
-  // of this drive, whose block is too small for the height it builds, BENCHMARK.md; so it is
-  // off by default.)
+  // of this drive, whose block is too small for the height it builds, BENCHMARK.md; the gate,
+  // the next test, leaves such a rate out.)
   pl::PipelineConfig c = config();
-  CHECK(c.backend.tilt_rate_deg_per_100m == 0.0);  // off by default
+  CHECK(c.backend.tilt_rate_deg_per_100m == 1.0);  // on by default, behind the gate
   DriveSpec spec;
   spec.yaw_drift_deg_per_100m = 0.1;
   const Drive level = make_drive(spec);
+  c.backend.tilt_rate_deg_per_100m = 0.0;
   pl::Backend off(c, false);
   feed(off, level, level.fixes);
   CHECK(off.stats().tilt_rate_deg_per_100m.isZero());
+  CHECK(off.stats().tilt_rate_chi2 == -1.0);  // not tested
   c.backend.tilt_rate_deg_per_100m = 1.0;
+  c.backend.tilt_rate_gate_chi2 = 0.0;  // the estimate itself, always kept
   spec.tilt_drift_deg_per_100m = 0.4;
   const Drive tilted = make_drive(spec);
   pl::Backend a(c, false), b(c, false);
@@ -327,6 +330,49 @@ TEST_CASE("back end: a systematic tilt per metre of the odometry is estimated wh
   CHECK(ra.x() - rb.x() == Approx(-0.4).margin(0.08));
   CHECK(std::abs(ra.y() - rb.y()) < 0.05);
   CHECK(rms(final_enu(a, tilted), tilted.truth) < 0.6 * gps_rms(tilted));
+}
+
+TEST_CASE("back end: the tilt rate is kept only where the graph tells it from zero", "[backend]") {
+  // Round this small block a tilt of 0.4 deg per 100 m builds less height than the fixes' slow
+  // vertical error: free, the rate follows that error (-0.06 to -0.86 over five seeds, BENCHMARK.md)
+  // and bends the shape. The gate (rate' C^-1 rate of its marginal covariance against 11.8)
+  // leaves it out: the result is that without the rate. A tilt five times larger is told from
+  // zero, kept and undone.
+  pl::PipelineConfig c = config();
+  REQUIRE(c.backend.tilt_rate_deg_per_100m == 1.0);  // the defaults
+  REQUIRE(c.backend.tilt_rate_gate_chi2 == Approx(11.8));
+  pl::PipelineConfig off = c;
+  off.backend.tilt_rate_deg_per_100m = 0.0;
+  DriveSpec spec;
+  spec.yaw_drift_deg_per_100m = 0.1;
+  spec.tilt_drift_deg_per_100m = 0.4;
+  const Drive small = make_drive(spec);
+  pl::Backend a(c, false), a0(off, false);
+  feed(a, small, small.fixes);
+  feed(a0, small, small.fixes);
+  const double fa = rms(final_enu(a, small), small.truth), fa0 = rms(final_enu(a0, small), small.truth);
+  INFO("0.4 deg per 100 m: chi2 " << a.stats().tilt_rate_chi2 << ", rate " << a.stats().tilt_rate_deg_per_100m.transpose() << ", kept in "
+                                  << a.stats().tilt_rate_kept_solves << " of " << a.stats().solves << " solves; fused " << fa << " m, without the rate "
+                                  << fa0 << " m");
+  CHECK(a.stats().tilt_rate_chi2 >= 0.0);  // tested
+  CHECK(a.stats().tilt_rate_chi2 < 11.8);
+  CHECK(a.stats().tilt_rate_deg_per_100m.isZero());
+  CHECK(a.stats().tilt_rate_kept_solves == 0);
+  CHECK(fa == Approx(fa0).margin(0.02));
+
+  spec.tilt_drift_deg_per_100m = 2.0;
+  const Drive steep = make_drive(spec);
+  pl::Backend b(c, false), b0(off, false);
+  feed(b, steep, steep.fixes);
+  feed(b0, steep, steep.fixes);
+  const double fb = rms(final_enu(b, steep), steep.truth), fb0 = rms(final_enu(b0, steep), steep.truth);
+  INFO("2 deg per 100 m: chi2 " << b.stats().tilt_rate_chi2 << ", rate " << b.stats().tilt_rate_deg_per_100m.transpose() << ", kept in "
+                                << b.stats().tilt_rate_kept_solves << " of " << b.stats().solves << " solves; fused " << fb << " m, without the rate "
+                                << fb0 << " m, fixes " << gps_rms(steep) << " m");
+  CHECK(b.stats().tilt_rate_chi2 > 11.8);
+  CHECK(b.stats().tilt_rate_kept_solves > 0);
+  CHECK(b.stats().tilt_rate_deg_per_100m.x() == Approx(-2.0).margin(0.5));
+  CHECK(fb < fb0);
 }
 
 TEST_CASE("back end: the map frame's georeference, fitted to the graph's keyframes", "[backend]") {
@@ -560,4 +606,35 @@ TEST_CASE("back end: ENU frames at two points", "[backend]") {
   const Vector3d in_b = pl::to_map({b.lat_deg, b.lon_deg, b.alt_m, 0.0, 0.0, std::nullopt}, g);
   CHECK((T * east_of_a - in_b).norm() < 1e-6);
   CHECK((pl::enu_to_enu(b, a) * T).translation().norm() < 1e-6);
+}
+
+// Hidden (four minutes): `test_pipeline "[seeds]"` prints the figures BENCHMARK.md's "The
+// odometry's systematic tilt" quotes for five GPS seeds of the block drive, with and without a
+// 0.4 deg per 100 m tilt, the rate free and gated.
+TEST_CASE("back end: over five seeds of the small block the gated tilt rate changes nothing", "[.][seeds]") {
+  for (unsigned seed = 1; seed <= 5; ++seed) {
+    for (double tilt : {0.4, 0.0}) {
+      DriveSpec spec;
+      spec.yaw_drift_deg_per_100m = 0.1;
+      spec.tilt_drift_deg_per_100m = tilt;
+      spec.seed = seed;
+      const Drive d = make_drive(spec);
+      pl::PipelineConfig c = config();
+      c.backend.tilt_rate_deg_per_100m = 0.0;
+      pl::Backend off(c, false);
+      feed(off, d, d.fixes);
+      c.backend.tilt_rate_deg_per_100m = 1.0;
+      pl::Backend gated(c, false);
+      feed(gated, d, d.fixes);
+      c.backend.tilt_rate_gate_chi2 = 0.0;
+      pl::Backend loose(c, false);
+      feed(loose, d, d.fixes);
+      const double f_off = rms(final_enu(off, d), d.truth), f_gated = rms(final_enu(gated, d), d.truth), f_free = rms(final_enu(loose, d), d.truth);
+      std::printf("seed=%u tilt_deg_per_100m=%.1f free_rate=%.3f,%.3f free_fused_m=%.3f gated_chi2=%.2f gated_kept_solves=%zu/%zu gated_fused_m=%.3f "
+                  "off_fused_m=%.3f fixes_m=%.3f\n",
+                  seed, tilt, loose.stats().tilt_rate_deg_per_100m.x(), loose.stats().tilt_rate_deg_per_100m.y(), f_free,
+                  gated.stats().tilt_rate_chi2, gated.stats().tilt_rate_kept_solves, gated.stats().solves, f_gated, f_off, gps_rms(d));
+      CHECK(f_gated == Approx(f_off).margin(0.02));
+    }
+  }
 }

@@ -256,6 +256,7 @@ int main(int argc, char** argv) {
                 b.rejoined, b.solves, pct(0.5), pct(0.99), ms.empty() ? 0.0 : ms.back(), b.final_solve_ms, placement ? 1 : 0);
     std::printf("backend_tilt_rate_across_deg_per_100m=%.4f\nbackend_tilt_rate_along_deg_per_100m=%.4f\n", b.tilt_rate_deg_per_100m.x(),
                 b.tilt_rate_deg_per_100m.y());
+    std::printf("backend_tilt_rate_chi2=%.3f\nbackend_tilt_rate_kept_solves=%zu\n", b.tilt_rate_chi2, b.tilt_rate_kept_solves);
     if (placement) {
       const pl::GeoFrame g = placement->geo_frame();
       std::printf("map_origin=%.9f,%.9f,%.3f\nmap_heading_deg=%.4f\n", g.lat_deg, g.lon_deg, g.alt_m, g.heading_deg);

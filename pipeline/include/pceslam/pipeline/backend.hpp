@@ -74,6 +74,10 @@ struct BackendStats {
   /// The odometry's systematic tilt per distance as the graph estimated it (PoseGraph::
   /// tilt_rate(): across and along the travel, deg per 100 m).
   Eigen::Vector2d tilt_rate_deg_per_100m = Eigen::Vector2d::Zero();
+  /// The final solve's test of the rate (PoseGraph::tilt_rate_chi2; -1: not tested), and the
+  /// window solves that kept it.
+  double tilt_rate_chi2 = -1.0;
+  std::size_t tilt_rate_kept_solves = 0;
 };
 
 class Backend {

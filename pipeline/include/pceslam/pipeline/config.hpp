@@ -230,10 +230,13 @@ struct BackendConfig {
   double drift_deg_per_100m = 0.1;       ///< heading (about the sensor's z)
   double tilt_drift_deg_per_100m = 0.1;  ///< roll and pitch
   /// A systematic tilt per distance travelled, estimated with the poses (PoseGraph::
-  /// set_tilt_rate_prior): its prior's standard deviation (0, the default: not estimated). For a
-  /// unit known to carry a common elevation error; elsewhere the fixes' slow vertical error bends
-  /// the estimate (BENCHMARK.md, "The odometry's systematic tilt").
-  double tilt_rate_deg_per_100m = 0.0;
+  /// set_tilt_rate_prior): its prior's standard deviation (0: not estimated). A common elevation
+  /// error of the lasers makes one (BENCHMARK.md, "The odometry's systematic tilt").
+  double tilt_rate_deg_per_100m = 1.0;
+  /// The rate is kept only when rate' C^-1 rate of its marginal covariance reaches this
+  /// (chi-square, 2 degrees of freedom; 11.8: 3 sigma); 0: always kept. Ungated, over a small
+  /// extent the fixes' slow vertical error decides the rate and bends the trajectory.
+  double tilt_rate_gate_chi2 = 11.8;
   /// The translation of each edge, one sigma as a share of its length, independent between
   /// edges (a scale error, which does not accumulate as the heading's does).
   double step_sigma_pct = 0.1;

@@ -11,6 +11,10 @@
 
 #include "pceslam/pipeline/geometry.hpp"
 
+namespace ceres {
+class Problem;
+}
+
 namespace pceslam::pipeline {
 
 class PoseGraph {
@@ -60,9 +64,23 @@ class PoseGraph {
   /// the travel. Each edge's measured motion is followed by the rotation across (z x t) + along
   /// t, t its translation; the two rates (rad/m) have a zero-mean prior of `sigma_rad_per_m`.
   /// Fixes over a long drive see the height this tilt builds up.
-  void set_tilt_rate_prior(double sigma_rad_per_m) { tilt_rate_sigma_ = sigma_rad_per_m; }
+  ///
+  /// With `gate_chi2` > 0 the rate is kept only where the graph can tell it from zero: every
+  /// tenth window solve and every solve of the whole graph test it, rate' C^-1 rate of its free
+  /// estimate against its marginal covariance C (Ceres' Covariance; a score test from the
+  /// gradient while it is held at 0). Under the gate it is held at 0, above it free, and a
+  /// change solves the window again. Over a small extent the fixes' slow error alone decides a
+  /// free rate; the gate leaves such a rate out.
+  void set_tilt_rate_prior(double sigma_rad_per_m, double gate_chi2 = 0.0) {
+    tilt_rate_sigma_ = sigma_rad_per_m;
+    tilt_rate_gate_ = gate_chi2;
+  }
   /// The rates: across, along the travel (rad/m).
   [[nodiscard]] Eigen::Vector2d tilt_rate() const { return {tilt_rate_[0], tilt_rate_[1]}; }
+  /// The last test of the rate: rate' C^-1 rate of its free estimate (-1: not tested, or its
+  /// covariance could not be computed), and whether the rate is kept.
+  [[nodiscard]] double tilt_rate_chi2() const noexcept { return tilt_rate_chi2_; }
+  [[nodiscard]] bool tilt_rate_kept() const noexcept { return tilt_rate_kept_; }
 
   /// Solves for keyframes from `first_keyframe` on and the fixes from `first_fix` on (with the
   /// placement); the others are held. `threads` for Ceres' linear solver.
@@ -94,6 +112,15 @@ class PoseGraph {
   double tilt_sigma_rad_ = 0.05;
   double tilt_rate_[2] = {0.0, 0.0};  ///< across, along the travel (rad/m)
   double tilt_rate_sigma_ = 0.0;
+  double tilt_rate_gate_ = 0.0;
+  double tilt_rate_chi2_ = -1.0;
+  bool tilt_rate_kept_ = false;
+
+  std::size_t solves_since_test_ = 0;
+
+  /// The rate's test in `problem` (solved): its free estimate (out) and that estimate's
+  /// rate' C^-1 rate, or -1 when its covariance is not available.
+  double tilt_rate_test(ceres::Problem& problem, Eigen::Vector2d& estimate);
 };
 
 }  // namespace pceslam::pipeline
