@@ -343,36 +343,35 @@ TEST_CASE("back end: the tilt rate is kept only where the graph tells it from ze
   REQUIRE(c.backend.tilt_rate_gate_chi2 == Approx(11.8));
   pl::PipelineConfig off = c;
   off.backend.tilt_rate_deg_per_100m = 0.0;
-  DriveSpec spec;
-  spec.yaw_drift_deg_per_100m = 0.1;
-  spec.tilt_drift_deg_per_100m = 0.4;
-  const Drive small = make_drive(spec);
-  pl::Backend a(c, false), a0(off, false);
-  feed(a, small, small.fixes);
-  feed(a0, small, small.fixes);
-  const double fa = rms(final_enu(a, small), small.truth), fa0 = rms(final_enu(a0, small), small.truth);
-  INFO("0.4 deg per 100 m: chi2 " << a.stats().tilt_rate_chi2 << ", rate " << a.stats().tilt_rate_deg_per_100m.transpose() << ", kept in "
-                                  << a.stats().tilt_rate_kept_solves << " of " << a.stats().solves << " solves; fused " << fa << " m, without the rate "
-                                  << fa0 << " m");
-  CHECK(a.stats().tilt_rate_chi2 >= 0.0);  // tested
-  CHECK(a.stats().tilt_rate_chi2 < 11.8);
-  CHECK(a.stats().tilt_rate_deg_per_100m.isZero());
-  CHECK(a.stats().tilt_rate_kept_solves == 0);
-  CHECK(fa == Approx(fa0).margin(0.02));
-
-  spec.tilt_drift_deg_per_100m = 2.0;
-  const Drive steep = make_drive(spec);
-  pl::Backend b(c, false), b0(off, false);
-  feed(b, steep, steep.fixes);
-  feed(b0, steep, steep.fixes);
-  const double fb = rms(final_enu(b, steep), steep.truth), fb0 = rms(final_enu(b0, steep), steep.truth);
-  INFO("2 deg per 100 m: chi2 " << b.stats().tilt_rate_chi2 << ", rate " << b.stats().tilt_rate_deg_per_100m.transpose() << ", kept in "
-                                << b.stats().tilt_rate_kept_solves << " of " << b.stats().solves << " solves; fused " << fb << " m, without the rate "
-                                << fb0 << " m, fixes " << gps_rms(steep) << " m");
-  CHECK(b.stats().tilt_rate_chi2 > 11.8);
-  CHECK(b.stats().tilt_rate_kept_solves > 0);
-  CHECK(b.stats().tilt_rate_deg_per_100m.x() == Approx(-2.0).margin(0.5));
-  CHECK(fb < fb0);
+  struct Outcome {
+    pl::BackendStats stats;
+    double fused = 0, fused_without = 0;  ///< absolute, m
+  };
+  const auto drive = [&](double tilt_deg_per_100m) {
+    DriveSpec spec;
+    spec.yaw_drift_deg_per_100m = 0.1;
+    spec.tilt_drift_deg_per_100m = tilt_deg_per_100m;
+    const Drive d = make_drive(spec);
+    pl::Backend gated(c, false), without(off, false);
+    feed(gated, d, d.fixes);
+    feed(without, d, d.fixes);
+    const Outcome o{gated.stats(), rms(final_enu(gated, d), d.truth), rms(final_enu(without, d), d.truth)};
+    UNSCOPED_INFO(tilt_deg_per_100m << " deg per 100 m: chi2 " << o.stats.tilt_rate_chi2 << ", rate " << o.stats.tilt_rate_deg_per_100m.transpose()
+                                    << ", kept in " << o.stats.tilt_rate_kept_solves << " of " << o.stats.solves << " solves; fused " << o.fused
+                                    << " m, without the rate " << o.fused_without << " m, fixes " << gps_rms(d) << " m");
+    return o;
+  };
+  const Outcome small = drive(0.4);
+  CHECK(small.stats.tilt_rate_chi2 >= 0.0);  // tested
+  CHECK(small.stats.tilt_rate_chi2 < 11.8);
+  CHECK(small.stats.tilt_rate_deg_per_100m.isZero());
+  CHECK(small.stats.tilt_rate_kept_solves == 0);
+  CHECK(small.fused == Approx(small.fused_without).margin(0.02));
+  const Outcome steep = drive(2.0);
+  CHECK(steep.stats.tilt_rate_chi2 > 11.8);
+  CHECK(steep.stats.tilt_rate_kept_solves > 0);
+  CHECK(steep.stats.tilt_rate_deg_per_100m.x() == Approx(-2.0).margin(0.5));
+  CHECK(steep.fused < steep.fused_without);
 }
 
 TEST_CASE("back end: the map frame's georeference, fitted to the graph's keyframes", "[backend]") {
