@@ -4,13 +4,14 @@ add_library(pceslam_daemon STATIC
   src/logging.cpp
   src/map_service.cpp
   src/notify.cpp
+  src/pose_message.cpp
   src/silence_watch.cpp
   src/status_window.cpp)
 add_library(pceslam::daemon ALIAS pceslam_daemon)
 target_include_directories(pceslam_daemon PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_link_libraries(pceslam_daemon
-  PUBLIC pceslam::drivers pceslam::pipeline spdlog::spdlog
-  PRIVATE pceslam::transport yaml-cpp PkgConfig::SYSTEMD)
+  PUBLIC pceslam::drivers pceslam::pipeline pceslam::transport spdlog::spdlog
+  PRIVATE yaml-cpp PkgConfig::SYSTEMD)
 pceslam_warnings(pceslam_daemon)
 
 add_executable(pceslamd src/main.cpp)

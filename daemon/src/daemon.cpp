@@ -23,6 +23,7 @@
 #include "pceslam/drivers/sensor_driver.hpp"
 #include "pceslam/drivers/udp_source.hpp"
 #include "pceslam/daemon/map_service.hpp"
+#include "pceslam/daemon/pose_message.hpp"
 #include "pceslam/daemon/silence_watch.hpp"
 #include "pceslam/daemon/status_window.hpp"
 #include "pceslam/pipeline/backend.hpp"
@@ -63,55 +64,6 @@ void setup_thread(const char* name, const ThreadConfig& t, spdlog::logger& log) 
                name, t.priority, std::strerror(e));
     }
   }
-}
-
-/// Pose covariance from ICP's normal matrix: sigma^2 H^-1, with sigma the residual's standard
-/// deviation (1.25 x the mean absolute residual for a normal distribution, at least 1 cm).
-/// H is in (rotation, translation) order; ROS wants x y z roll pitch yaw. The first sweep
-/// defines the map frame (zero); a pose not registered is the prediction, as uncertain as it.
-/// The pose covariance of the vehicle at `lever` (the vehicle's position less the sensor's, in
-/// the odometry's axes), ROS order (x y z, then rotation about the fixed axes): the sensor's
-/// covariance, whose rotation is about the sensor, moved to the vehicle's origin.
-std::array<double, 36> covariance(const pipeline::SweepResult& r, const Eigen::Vector3d& lever) {
-  std::array<double, 36> out{};
-  Eigen::Matrix<double, 6, 6> cov = Eigen::Matrix<double, 6, 6>::Zero();
-  if (r.registered && r.icp.correspondences > 0) {
-    const auto& icp = r.icp;
-    const double sigma = std::max(0.01, 1.25 * icp.mean_error);
-    Eigen::SelfAdjointEigenSolver<Eigen::Matrix<double, 6, 6>> es(icp.information);
-    Eigen::Matrix<double, 6, 1> inv = Eigen::Matrix<double, 6, 1>::Zero();
-    for (int i = 0; i < 6; ++i) inv(i) = es.eigenvalues()(i) > 1e-9 ? 1.0 / es.eigenvalues()(i) : 1e6;
-    const Eigen::Matrix<double, 6, 6> c = sigma * sigma * es.eigenvectors() * inv.asDiagonal() * es.eigenvectors().transpose();
-    // Reorder: ours (r, t) -> ROS (t, r).
-    for (int i = 0; i < 6; ++i) {
-      for (int j = 0; j < 6; ++j) cov((i + 3) % 6, (j + 3) % 6) = c(i, j);
-    }
-  } else if (r.track != pipeline::Track::starting) {
-    // Dead reckoning: the prediction's uncertainty (its rotation part as the displacement at 20 m).
-    const double s = std::max(0.01, r.prediction_sigma_m);
-    const double a = s / 20.0;
-    cov.diagonal() << s * s, s * s, s * s, a * a, a * a, a * a;
-  }
-  // A rotation d_theta about the sensor moves the vehicle by d_theta x lever.
-  Eigen::Matrix<double, 6, 6> J = Eigen::Matrix<double, 6, 6>::Identity();
-  J.block<3, 3>(0, 3) << 0, lever.z(), -lever.y(), -lever.z(), 0, lever.x(), lever.y(), -lever.x(), 0;
-  cov = J * cov * J.transpose();
-  for (int i = 0; i < 6; ++i) {
-    for (int j = 0; j < 6; ++j) out[static_cast<std::size_t>(i * 6 + j)] = cov(i, j);
-  }
-  return out;
-}
-
-/// `T_parent_child` as one rt/tf transform.
-tr::TransformSample transform_sample(std::int64_t stamp_ns, const std::string& parent, const std::string& child, const pipeline::Pose& T_parent_child) {
-  tr::TransformSample out;
-  out.stamp_ns = stamp_ns;
-  out.frame_id = parent;
-  out.child_frame_id = child;
-  const Eigen::Quaterniond q(T_parent_child.linear());
-  out.translation = {T_parent_child.translation().x(), T_parent_child.translation().y(), T_parent_child.translation().z()};
-  out.rotation = {q.x(), q.y(), q.z(), q.w()};
-  return out;
 }
 
 }  // namespace
@@ -449,30 +401,9 @@ struct Daemon::Impl {
         // then; replay: the time in the pipeline (capture times are not this host's clock).
         double latency_ms = 0.0;
         const auto publish = [&](const pipeline::SweepResult& r) {
-          tr::PoseSample p;
-          p.stamp_ns = r.stamp_ns;
-          p.sweep = r.index;
-          // The vehicle, T_odom_vehicle: the sensor's pose through the mount.
-          const pipeline::Pose T_odom_vehicle = r.pose * T_sensor_vehicle;
-          const Eigen::Vector3d t = T_odom_vehicle.translation();
-          const Eigen::Quaterniond q(T_odom_vehicle.linear());
-          p.position = {t.x(), t.y(), t.z()};
-          p.orientation = {q.x(), q.y(), q.z(), q.w()};
-          p.covariance = covariance(r, t - r.pose.translation());
           // Over the interval the motion spans: since the last sweep's end, a gap included.
-          const double dt = std::max(1e-3, static_cast<double>(s.end_ns - s.start_ns) * 1e-9 + r.gap_s);
-          // Velocity in the vehicle frame (ROS twist convention: child frame).
-          const pipeline::Pose motion = T_sensor_vehicle.inverse() * r.motion * T_sensor_vehicle;
-          const Eigen::Vector3d v = motion.translation() / dt;
-          const Eigen::AngleAxisd aa(motion.linear());
-          const Eigen::Vector3d w = aa.axis() * aa.angle() / dt;
-          p.linear_velocity = {v.x(), v.y(), v.z()};
-          p.angular_velocity = {w.x(), w.y(), w.z()};
-          p.flags = (r.converged() ? tr::pose_flags::converged : 0U) | (r.registered && r.icp.degenerate > 0 ? tr::pose_flags::degenerate : 0U) |
-                    (r.track == pipeline::Track::lost ? tr::pose_flags::lost : 0U) |
-                    (r.track == pipeline::Track::relocalised ? tr::pose_flags::relocalised : 0U) |
-                    (r.track == pipeline::Track::restarted ? tr::pose_flags::restarted : 0U) |
-                    (r.still ? tr::pose_flags::still : 0U);
+          const double interval_s = static_cast<double>(s.end_ns - s.start_ns) * 1e-9 + r.gap_s;
+          tr::PoseSample p = pose_message(r, T_sensor_vehicle, interval_s);
           const pipeline::Correction c = backend ? backend->correction() : pipeline::Correction{};
           if (c.basis == pipeline::Basis::gps) p.flags |= tr::pose_flags::gps;  // map -> odom rests on fixes used lately
           poses.push(p);
