@@ -11,6 +11,7 @@ add_library(pceslam_pipeline STATIC
   src/tiled_map.cpp
   src/tiles.cpp
   src/odometry.cpp
+  src/place_descriptor.cpp
   src/pose_graph.cpp
   src/sweep_to_map.cpp
   src/sweep_to_sweep.cpp
