@@ -296,7 +296,7 @@ struct Daemon::Impl {
   }
 
   /// The frames for sweep `r` on rt/tf, as ROS REP 105: map -> odom (the back end's latest
-  /// correction; without the back end, none) and odom -> vehicle (the odometry's), so that
+  /// correction; without the back end, the identity) and odom -> vehicle (the odometry's), so that
   /// map -> vehicle is the fused pose; and the vehicle's fused position on rt/pceslam/fix once
   /// the back end has placed the map on the Earth.
   void publish_frames(const pipeline::SweepResult& r, const pipeline::Correction& c) {
