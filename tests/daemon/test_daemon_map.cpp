@@ -108,7 +108,9 @@ TEST_CASE("pceslamd's map survives SIGKILL at random moments during its writes",
   std::uniform_int_distribution<int> after_ms(150, 900);
   const auto deadline = std::chrono::steady_clock::now() + 150s;
   std::size_t kills = 0, interrupted = 0, tiles = 0;
-  while (kills < 50 && std::chrono::steady_clock::now() < deadline) {
+  // At least 50 kills, and on until 5 of them landed during a write (an idle, fast machine
+  // writes quicker, so fewer of the 50 land in one: 4 seen once).
+  while ((kills < 50 || interrupted < 5) && std::chrono::steady_clock::now() < deadline) {
     NotifySocket notify(dir / "notify.sock");
     Child d(args, {notify.env()}, dir / "pceslamd.log");
     std::vector<std::string> seen;
