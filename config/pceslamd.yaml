@@ -260,6 +260,28 @@ pipeline:
     window_s: 300
     # Ceres iterations per solve (integer [1, 1000])
     max_iterations: 20
+    # close loops: a keyframe that finds a place driven before, verified by ICP, joins the two in the pose graph (boolean)
+    loop_closure: true
+    # a keyframe every this much travel keeps its points and place descriptor and is tried for a closure, m (real [0.1, 1000])
+    loop_every_m: 5
+    # a keyframe more recent than this is no closure candidate ..., s (real [0, 1000000])
+    loop_min_age_s: 30
+    # ... nor one fewer metres of travel back than this, m (real [0, 1000000])
+    loop_min_travel_m: 50
+    # the nearest keyframe within this plus 3 sigma of the graph's uncertainty between the two is a candidate, m (real [0, 1000])
+    loop_radius_m: 5
+    # Scan Context distance under which the best match is a candidate (0: same, 1: nothing alike) (real [0, 1])
+    loop_descriptor_distance: 0.25
+    # a candidate's registration searches positions at most this far from its guess, m (real [0, 100])
+    loop_max_search_m: 8
+    # a candidate's map: the loop keyframes within this much travel of it, m (real [0, 1000])
+    loop_submap_m: 25
+    # a closure pairs at least this share of the keyframe's points with the candidate's map ... (real [0, 1])
+    loop_min_overlap: 0.5
+    # ... with a mean residual of at most this, m (real [0, 10])
+    loop_max_residual_m: 0.15
+    # added to a closure's ICP sigma (its rotation's: this over 20 m), m (real [0, 10])
+    loop_sigma_m: 0.05
   # pin the pipeline thread to this CPU (0-based); -1: any (integer [-1, 1023])
   cpu: -1
   # SCHED_FIFO priority of the pipeline thread; 0: normal scheduling (needs CAP_SYS_NICE, else a warning) (integer [0, 99])

@@ -5,6 +5,7 @@ add_library(pceslam_pipeline STATIC
   src/geo.cpp
   src/geometry.cpp
   src/local_map.cpp
+  src/loop_closure.cpp
   src/memory.cpp
   src/tile_pcd.cpp
   src/tile_store.cpp

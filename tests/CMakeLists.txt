@@ -75,6 +75,7 @@ pceslam_test(test_pipeline
   pipeline/test_backend.cpp
   pipeline/test_eval.cpp
   pipeline/test_geo.cpp
+  pipeline/test_loop_closure.cpp
   pipeline/test_place_descriptor.cpp
   pipeline/test_tiles.cpp)
 target_link_libraries(test_pipeline PRIVATE pceslam::pipeline pceslam::eval pceslam::sim)

@@ -337,6 +337,7 @@ struct Daemon::Impl {
     // Sweeps since the tiles were last handed over: a source that falls silent has its last
     // tiles saved and published after a second, not only at the next sweeps.
     std::uint64_t unflushed = 0;
+    std::size_t loops_seen = 0;  // the back end's closures as of the last pose (pose_flags::loop_closed)
     auto idle_since = Clock::now();
     while (!stop.load()) {
       drv::GpsFix fix;
@@ -406,6 +407,8 @@ struct Daemon::Impl {
           tr::PoseSample p = pose_message(r, T_sensor_vehicle, interval_s);
           const pipeline::Correction c = backend ? backend->correction() : pipeline::Correction{};
           if (c.basis == pipeline::Basis::gps) p.flags |= tr::pose_flags::gps;  // map -> odom rests on fixes used lately
+          if (c.loop_closures > loops_seen) p.flags |= tr::pose_flags::loop_closed;  // map -> odom took a closure since the last pose
+          loops_seen = c.loop_closures;
           poses.push(p);
           publish_frames(r, c);
           latency_ms = live && s.completed_receive_ns > 0 ? static_cast<double>(realtime_ns() - s.completed_receive_ns) * 1e-6
@@ -793,7 +796,7 @@ int Daemon::run() {
   }
 
   d.T_sensor_vehicle = pipeline::mount_pose(d.cfg.pipeline.mount).inverse();
-  if (d.cfg.pipeline.gps.fusion) d.backend = std::make_unique<pipeline::Backend>(d.cfg.pipeline, true);
+  if (d.cfg.pipeline.gps.fusion || d.cfg.pipeline.backend.loop_closure) d.backend = std::make_unique<pipeline::Backend>(d.cfg.pipeline, true);
   std::jthread pipeline([&d] { d.pipeline_thread(); });
   std::jthread map_publisher;
   if (d.map_publisher) map_publisher = std::jthread([&d] { d.map_thread(); });
@@ -865,6 +868,9 @@ int Daemon::run() {
     }
     log.info("gps: {} fixes, {} used{}{}; {} keyframes, {} solves", b.fixes, b.used, rejected.empty() ? "" : ", rejected:", rejected,
              b.keyframes, b.solves);
+    log.info("loops: {} candidates, {} closures, rejected: fit {} inconsistent {}", b.loop_candidates, b.loop_closures,
+             b.loop_rejected[static_cast<std::size_t>(pipeline::LoopRejection::fit)],
+             b.loop_rejected[static_cast<std::size_t>(pipeline::LoopRejection::inconsistent)]);
   }
   log.info("stopped: {}", d.summary());
   d.odometry.reset();

@@ -5,6 +5,8 @@
 #include <Eigen/Eigenvalues>
 
 #include <algorithm>
+#include <chrono>
+#include <limits>
 #include <cmath>
 #include <condition_variable>
 #include <deque>
@@ -82,6 +84,7 @@ struct SweepEvent {
   std::int64_t stamp_ns = 0;
   Pose pose = Pose::Identity();
   Matrix6d icp_cov = Matrix6d::Zero();
+  std::shared_ptr<const std::vector<Eigen::Vector3f>> cloud;  ///< SweepResult::cloud (loop closure)
 };
 using Event = std::variant<SweepEvent, drivers::GpsFix>;
 
@@ -108,6 +111,7 @@ struct Paired {
 struct Keyframe {
   std::int64_t stamp_ns = 0;
   Pose odometry = Pose::Identity();
+  double travelled_m = 0.0;  ///< the odometry's travel to it from the first
 };
 
 }  // namespace
@@ -164,7 +168,7 @@ Pose enu_to_enu(const Geodetic& from, const Geodetic& to) {
 }
 
 struct Backend::Impl {
-  Impl(const PipelineConfig& c, bool threaded) : cfg(c) {
+  Impl(const PipelineConfig& c, bool threaded) : cfg(c), loops(c.backend, c.mapping) {
     graph.set_tilt_rate_prior(cfg.backend.tilt_rate_deg_per_100m * kDeg / 100.0, cfg.backend.tilt_rate_gate_chi2);
     const Pose T_vehicle_sensor = mount_pose(c.mount);
     lever_sensor = T_vehicle_sensor.inverse() * Eigen::Vector3d(c.gps.antenna_x_m, c.gps.antenna_y_m, c.gps.antenna_z_m);
@@ -223,8 +227,9 @@ struct Backend::Impl {
     odometry.emplace_back(s.stamp_ns, s.pose);
     while (odometry.size() > 2 && odometry.back().first - odometry.front().first > kKeepOdometry_ns) odometry.pop_front();
     if (keyframes.empty()) {
-      keyframes.push_back({s.stamp_ns, s.pose});
+      keyframes.push_back({s.stamp_ns, s.pose, 0.0});
       graph.add_keyframe(s.pose);
+      keep_for_loops(s);
       publish();
     } else {
       edge_cov += s.icp_cov;
@@ -269,11 +274,64 @@ struct Backend::Impl {
     var_since_solve += cov.diagonal().tail<3>().maxCoeff();
     travelled_since_solve += d;
     const Pose initial = graph.keyframe(keyframes.size() - 1) * motion;
-    keyframes.push_back({s.stamp_ns, s.pose});
+    keyframes.push_back({s.stamp_ns, s.pose, keyframes.back().travelled_m + d});
     graph.add_keyframe(initial, e);
     edge_cov.setZero();
     travelled_since_fix += d;
+    if (keep_for_loops(s)) close_loop();
     publish();
+  }
+
+  // ---- loop closure ----
+
+  /// The keyframe just added keeps its points for loops if it is loop_every_m on from the last
+  /// that did; true if it did.
+  bool keep_for_loops(const SweepEvent& s) {
+    const BackendConfig& b = cfg.backend;
+    if (!b.loop_closure || !s.cloud || s.cloud->empty()) return false;
+    const Keyframe& k = keyframes.back();
+    if (loops.size() > 0 && k.travelled_m - last_loop_keyframe_m < b.loop_every_m) return false;
+    last_loop_keyframe_m = k.travelled_m;
+    const double sigma = placement ? current_sigma() : std::numeric_limits<double>::infinity();
+    loops.add(keyframes.size() - 1, k.stamp_ns, k.travelled_m, sigma, *s.cloud, s.pose.linear().transpose() * up_in_map);
+    return true;
+  }
+
+  /// The last keyframe kept for loops against its candidates; the first verified joins the
+  /// graph, which is then solved from the closure's older end on.
+  void close_loop() {
+    for (const LoopCandidate& c : loops.candidates(graph)) {
+      ++stats.loop_candidates;
+      const auto t0 = std::chrono::steady_clock::now();
+      const auto verdict = loops.verify(c, graph);
+      loop_ms.push_back(std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count());
+      if (const auto* r = std::get_if<LoopRejection>(&verdict)) {
+        ++stats.loop_rejected[static_cast<std::size_t>(*r)];
+        continue;
+      }
+      const LoopClosure& l = std::get<LoopClosure>(verdict);
+      add_loop(l.from, l.to, l.T_from_to, l.information);
+      loops.closed(l.from, l.to);
+      return;
+    }
+  }
+
+  void add_loop(std::size_t from, std::size_t to, const Pose& T_from_to, const Matrix6d& information) {
+    graph.add_loop({from, to, T_from_to, information});
+    ++stats.loop_closures;
+    // The fixes that hang from keyframes from `from` on are solved with them.
+    std::size_t first_fix = graph.fixes();
+    while (first_fix > 0 && graph.fix(first_fix - 1).keyframe >= from) --first_fix;
+    const PoseGraph::Report rep = graph.solve(from + 1, first_fix, std::max<std::size_t>(50, cfg.backend.max_iterations));
+    solve_ms.push_back(rep.ms);
+    ++stats.solves;
+    travelled_since_solve = 0.0;
+    var_since_solve = 0.0;
+    if (placement && graph.fixes() > 0) {
+      Placement pl = *placement;
+      pl.T_enu_map = graph.placement();
+      placement = pl;
+    }
   }
 
   /// The odometry's pose at `t` (interpolated), if it covers t without a gap of over a second.
@@ -537,6 +595,15 @@ struct Backend::Impl {
     }
   }
 
+  /// The fused pose's horizontal sigma per axis (Correction::sigma_m), once placed.
+  double current_sigma() const {
+    // The slow part of the last fix's error stays (the white part averages away), plus the
+    // odometry's drift since.
+    const double s_h = last_sigma_h * std::sqrt(cfg.gps.correlated_share);
+    const double drift = cfg.backend.drift_deg_per_100m * kDeg * std::sqrt(travelled_since_fix / 100.0) * travelled_since_fix;
+    return std::hypot(s_h, drift);
+  }
+
   void publish() {
     Correction c;
     const std::size_t last = keyframes.size() - 1;
@@ -547,12 +614,9 @@ struct Backend::Impl {
     if (placement) {
       const double since = last_used_ns ? seconds(keyframes[last].stamp_ns - *last_used_ns) : 1e9;
       c.basis = since <= cfg.gps.outage_s ? Basis::gps : Basis::outage;
-      // The slow part of the last fix's error stays (the white part averages away), plus the
-      // odometry's drift since.
-      const double s_h = last_sigma_h * std::sqrt(cfg.gps.correlated_share);
-      const double drift = cfg.backend.drift_deg_per_100m * kDeg * std::sqrt(travelled_since_fix / 100.0) * travelled_since_fix;
-      c.sigma_m = std::hypot(s_h, drift);
+      c.sigma_m = current_sigma();
     }
+    c.loop_closures = graph.loops();
     BackendStats counts = stats;  // the solve times (solve_ms) only after finish()
     counts.keyframes = keyframes.size();
     std::lock_guard lock(out_mutex);
@@ -566,6 +630,9 @@ struct Backend::Impl {
 
   // The graph's side (the worker thread, or the caller's when not threaded).
   PoseGraph graph;
+  LoopDetector loops;
+  double last_loop_keyframe_m = 0.0;  ///< the travel to the last keyframe kept for loops
+  std::vector<double> loop_ms;        ///< each candidate's verification (BackendStats::loop_ms after finish())
   std::vector<Keyframe> keyframes;
   std::deque<std::pair<std::int64_t, Pose>> odometry;
   Matrix6d edge_cov = Matrix6d::Zero();
@@ -607,6 +674,7 @@ void Backend::add_sweep(const SweepResult& r) {
   SweepEvent e;
   e.stamp_ns = r.stamp_ns;
   e.pose = r.pose;
+  e.cloud = r.cloud;
   if (!r.still) e.icp_cov = icp_covariance(r, impl_->cfg);
   impl_->push(std::move(e));
 }
@@ -631,15 +699,17 @@ void Backend::finish() {
     m.pending.pop_front();
     m.take(p);
   }
-  if (m.graph.fixes() > 0) {
+  if (m.graph.fixes() > 0 || m.graph.loops() > 0) {
     const PoseGraph::Report rep = m.graph.solve(1, 0, std::max<std::size_t>(100, m.cfg.backend.max_iterations));
     m.stats.final_solve_ms = rep.ms;
     m.stats.tilt_rate_deg_per_100m = m.graph.tilt_rate() * 100.0 / kDeg;
     m.stats.tilt_rate_chi2 = m.graph.tilt_rate_chi2();
-    Placement pl = *m.placement;
-    pl.T_enu_map = m.graph.placement();
-    m.placement = pl;
-    m.fit_map_georeference();
+    if (m.placement && m.graph.fixes() > 0) {
+      Placement pl = *m.placement;
+      pl.T_enu_map = m.graph.placement();
+      m.placement = pl;
+      m.fit_map_georeference();
+    }
   }
   if (!m.keyframes.empty()) m.publish();
   m.finished = true;
@@ -659,8 +729,8 @@ void Backend::stop() {
 
 Pose Backend::final_pose(std::int64_t stamp_ns, const Pose& odometry) const {
   const Impl& m = *impl_;
-  // No fix in the graph: nothing has moved, and the odometry stays as it is, to the bit.
-  if (m.keyframes.empty() || m.graph.fixes() == 0) return odometry;
+  // No fix and no closure in the graph: nothing has moved, and the odometry stays as it is, to the bit.
+  if (m.keyframes.empty() || (m.graph.fixes() == 0 && m.graph.loops() == 0)) return odometry;
   auto correction = [&](std::size_t i) { return m.graph.keyframe(i) * m.keyframes[i].odometry.inverse(); };
   auto it = std::upper_bound(m.keyframes.begin(), m.keyframes.end(), stamp_ns, [](std::int64_t t, const Keyframe& k) { return t < k.stamp_ns; });
   if (it == m.keyframes.begin()) return correction(0) * odometry;
@@ -688,6 +758,7 @@ BackendStats Backend::stats() const {
   BackendStats s = impl_->stats;
   s.keyframes = impl_->keyframes.size();
   s.solve_ms = impl_->solve_ms;
+  s.loop_ms = impl_->loop_ms;
   return s;
 }
 

@@ -147,6 +147,17 @@ const std::vector<Entry>& table() {
     real("backend.max_icp_sigma_m", "m", 0.001, 1000, "a sweep's ICP covariance is capped at this (degenerate directions)", [](PipelineConfig& c) { return &c.backend.max_icp_sigma_m; });
     real("backend.window_s", "s", 1, 1e6, "the graph is solved over this much data time of keyframes after each fix", [](PipelineConfig& c) { return &c.backend.window_s; });
     count("backend.max_iterations", 1, 1000, "Ceres iterations per solve", [](PipelineConfig& c) { return &c.backend.max_iterations; });
+    flag("backend.loop_closure", "close loops: a keyframe that finds a place driven before, verified by ICP, joins the two in the pose graph", [](PipelineConfig& c) { return &c.backend.loop_closure; });
+    real("backend.loop_every_m", "m", 0.1, 1000, "a keyframe every this much travel keeps its points and place descriptor and is tried for a closure", [](PipelineConfig& c) { return &c.backend.loop_every_m; });
+    real("backend.loop_min_age_s", "s", 0, 1e6, "a keyframe more recent than this is no closure candidate ...", [](PipelineConfig& c) { return &c.backend.loop_min_age_s; });
+    real("backend.loop_min_travel_m", "m", 0, 1e6, "... nor one fewer metres of travel back than this", [](PipelineConfig& c) { return &c.backend.loop_min_travel_m; });
+    real("backend.loop_radius_m", "m", 0, 1000, "the nearest keyframe within this plus 3 sigma of the graph's uncertainty between the two is a candidate", [](PipelineConfig& c) { return &c.backend.loop_radius_m; });
+    real("backend.loop_descriptor_distance", "", 0, 1, "Scan Context distance under which the best match is a candidate (0: same, 1: nothing alike)", [](PipelineConfig& c) { return &c.backend.loop_descriptor_distance; });
+    real("backend.loop_max_search_m", "m", 0, 100, "a candidate's registration searches positions at most this far from its guess", [](PipelineConfig& c) { return &c.backend.loop_max_search_m; });
+    real("backend.loop_submap_m", "m", 0, 1000, "a candidate's map: the loop keyframes within this much travel of it", [](PipelineConfig& c) { return &c.backend.loop_submap_m; });
+    real("backend.loop_min_overlap", "", 0, 1, "a closure pairs at least this share of the keyframe's points with the candidate's map ...", [](PipelineConfig& c) { return &c.backend.loop_min_overlap; });
+    real("backend.loop_max_residual_m", "m", 0, 10, "... with a mean residual of at most this", [](PipelineConfig& c) { return &c.backend.loop_max_residual_m; });
+    real("backend.loop_sigma_m", "m", 0, 10, "added to a closure's ICP sigma (its rotation's: this over 20 m)", [](PipelineConfig& c) { return &c.backend.loop_sigma_m; });
     return t;
   }();
   return entries;

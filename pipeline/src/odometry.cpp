@@ -555,6 +555,7 @@ void Odometry::update(Deskewed d, SweepResult& res) {
   const Eigen::Vector3f t = res.pose.translation().cast<float>();
   for (std::size_t i = 0; i < d.points.size(); ++i) world[i] = r * d.points[i] + t;
   map_->update(std::move(world), (res.pose * velocity_).translation(), std::move(d.intensity));
+  res.cloud = std::make_shared<const std::vector<Eigen::Vector3f>>(std::move(d.points));
 }
 
 }  // namespace pceslam::pipeline

@@ -17,10 +17,25 @@ using Quat = Eigen::Quaternion<T>;
 template <typename T>
 using Vec3 = Eigen::Matrix<T, 3, 1>;
 
-/// An odometry edge: the error of the estimated T_a^-1 T_b against the measured motion followed
-/// by the systematic tilt over its travel (PoseGraph::set_tilt_rate_prior), as the rotation vector
-/// of (expected^-1 estimated) (twice its quaternion's vector part, to first order) and the
-/// translation difference, whitened by the edge's information.
+/// The error of the estimated T_a^-1 T_b against an expected motion, as the rotation vector of
+/// (expected^-1 estimated) (twice its quaternion's vector part, to first order) and the
+/// translation difference, whitened by `sqrt_info`: an edge's and a loop closure's residual.
+template <typename T>
+void relative_error(const T* qa, const T* ta, const T* qb, const T* tb, const Quat<T>& q_expected, const Vec3<T>& t_expected,
+                    const Matrix6d& sqrt_info, T* out) {
+  const Eigen::Map<const Quat<T>> q_a(qa), q_b(qb);
+  const Eigen::Map<const Vec3<T>> t_a(ta), t_b(tb);
+  const Quat<T> qa_inv = q_a.conjugate();
+  const Quat<T> dq = q_expected.conjugate() * (qa_inv * q_b);
+  Eigen::Matrix<T, 6, 1> e;
+  e.template head<3>() = T(2.0) * dq.vec();
+  e.template tail<3>() = qa_inv * (t_b - t_a) - t_expected;
+  Eigen::Map<Eigen::Matrix<T, 6, 1>> r(out);
+  r = sqrt_info.template cast<T>() * e;
+}
+
+/// An odometry edge: the measured motion followed by the systematic tilt over its travel
+/// (PoseGraph::set_tilt_rate_prior) is what T_a^-1 T_b is expected to be.
 struct EdgeCost {
   EdgeCost(const Pose& measured, const Matrix6d& sqrt_information)
       : q_(measured.linear()), t_(measured.translation()), sqrt_info_(sqrt_information),
@@ -28,22 +43,12 @@ struct EdgeCost {
 
   template <typename T>
   bool operator()(const T* qa, const T* ta, const T* qb, const T* tb, const T* rate, T* out) const {
-    const Eigen::Map<const Quat<T>> q_a(qa), q_b(qb);
-    const Eigen::Map<const Vec3<T>> t_a(ta), t_b(tb);
-    const Quat<T> qa_inv = q_a.conjugate();
-    const Quat<T> q_ab = qa_inv * q_b;
-    const Vec3<T> t_ab = qa_inv * (t_b - t_a);
     const Vec3<T> tilt = across_.template cast<T>() * rate[0] + t_.template cast<T>() * rate[1];
     T tq[4];
     const T aa[3] = {tilt[0], tilt[1], tilt[2]};
     ceres::AngleAxisToQuaternion(aa, tq);  // w x y z
     const Quat<T> q_tilt(tq[0], tq[1], tq[2], tq[3]);
-    const Quat<T> dq = (q_.template cast<T>() * q_tilt).conjugate() * q_ab;
-    Eigen::Matrix<T, 6, 1> e;
-    e.template head<3>() = T(2.0) * dq.vec();
-    e.template tail<3>() = t_ab - t_.template cast<T>();
-    Eigen::Map<Eigen::Matrix<T, 6, 1>> r(out);
-    r = sqrt_info_.template cast<T>() * e;
+    relative_error(qa, ta, qb, tb, Quat<T>(q_.template cast<T>() * q_tilt), Vec3<T>(t_.template cast<T>()), sqrt_info_, out);
     return true;
   }
 
@@ -51,6 +56,22 @@ struct EdgeCost {
   Eigen::Vector3d t_;
   Matrix6d sqrt_info_;
   Eigen::Vector3d across_;  ///< z x t: the axis a cone's tilt turns about
+};
+
+/// A loop closure: the measured relative pose itself (no tilt rate: the closure measures it
+/// directly).
+struct LoopCost {
+  LoopCost(const Pose& measured, const Matrix6d& sqrt_information) : q_(measured.linear()), t_(measured.translation()), sqrt_info_(sqrt_information) {}
+
+  template <typename T>
+  bool operator()(const T* qa, const T* ta, const T* qb, const T* tb, T* out) const {
+    relative_error(qa, ta, qb, tb, Quat<T>(q_.template cast<T>()), Vec3<T>(t_.template cast<T>()), sqrt_info_, out);
+    return true;
+  }
+
+  Eigen::Quaterniond q_;
+  Eigen::Vector3d t_;
+  Matrix6d sqrt_info_;
 };
 
 /// The tilt rates' zero-mean prior.
@@ -162,6 +183,11 @@ std::size_t PoseGraph::add_fix(const Fix& fix) {
   return fixes_.size() - 1;
 }
 
+std::size_t PoseGraph::add_loop(const Loop& loop) {
+  loops_.push_back(loop);
+  return loops_.size() - 1;
+}
+
 void PoseGraph::relax(std::size_t first, std::size_t last, double sigma_m) {
   last = std::min(last, edges_.size() - 1);
   if (last <= first) return;
@@ -224,6 +250,15 @@ PoseGraph::Report PoseGraph::solve(std::size_t first_keyframe, std::size_t first
     const Matrix6d L = edges_[i].information.llt().matrixU();
     problem.AddResidualBlock(new ceres::AutoDiffCostFunction<EdgeCost, 6, 4, 3, 4, 3, 2>(new EdgeCost(edges_[i].measured, L)), nullptr,
                              poses_[i - 1].q, poses_[i - 1].t, poses_[i].q, poses_[i].t, tilt_rate_);
+  }
+  // A closure's whitened residual beyond about 3 (its 6 degrees of freedom at 2.5 sigma) weighs
+  // less and less: the Cauchy loss's influence falls back towards 0 far out.
+  ceres::CauchyLoss cauchy(3.0);
+  for (const Loop& l : loops_) {
+    if (l.from < from || l.to < from) continue;  // hangs from a keyframe outside the window
+    const Matrix6d L = l.information.llt().matrixU();
+    problem.AddResidualBlock(new ceres::AutoDiffCostFunction<LoopCost, 6, 4, 3, 4, 3>(new LoopCost(l.measured, L)), &cauchy, poses_[l.from].q,
+                             poses_[l.from].t, poses_[l.to].q, poses_[l.to].t);
   }
   bool any_fix = false;
   for (std::size_t k = first_fix; k < fixes_.size(); ++k) {

@@ -513,8 +513,9 @@ TEST_CASE("GPS fusion on urban-loop, as the road makes it: pceslam-run --out-enu
   const auto odo = ev::evaluate(ev::associate(ev::read_trajectory(dir / "o.tum"), truth, false));
   CHECK(odo.ate_rmse_m < 0.5);
 
-  // No fusion: the final estimate is the odometry's, and there is no ENU frame to write.
-  const auto off = pceslam::test::run_command(run + keys.str() + " --set gps.fusion=false --out " + out("o2.tum") + " --out-final " + out("f2.tum") +
+  // No fusion and no loop closure: the final estimate is the odometry's, and there is no ENU
+  // frame to write. (With closures on, the closure at the lap's end moves it: "[loop]".)
+  const auto off = pceslam::test::run_command(run + keys.str() + " --set gps.fusion=false --set backend.loop_closure=false --out " + out("o2.tum") + " --out-final " + out("f2.tum") +
                                               " --out-enu " + out("e2.tum") + " 2>&1");
   INFO(off.out);
   CHECK(off.status == 1);
@@ -524,6 +525,26 @@ TEST_CASE("GPS fusion on urban-loop, as the road makes it: pceslam-run --out-enu
   double worst = 0;
   for (std::size_t i = 0; i < o2.size(); ++i) worst = std::max(worst, (o2[i].pose.translation() - f2[i].pose.translation()).norm());
   CHECK(worst < 1e-5);
+
+  // Loop closure alone (the default, without fixes): the lap comes back to its start at its end,
+  // and the closures there take the final estimate closer to the truth than the odometry,
+  // horizontally most (2026-12-24: 2 closures, ATE 0.449 -> 0.385 m, horizontal 0.080 -> 0.046 m).
+  const auto loop = pceslam::test::run_command(run + keys.str() + " --set gps.fusion=false --out " + out("o3.tum") + " --out-final " + out("f3.tum"));
+  INFO(loop.out);
+  REQUIRE(loop.status == 0);
+  const auto key = [&](const std::string& name) {
+    const auto at = loop.out.find("\n" + name + "=");
+    REQUIRE(at != std::string::npos);
+    return std::stod(loop.out.substr(at + name.size() + 2));
+  };
+  CHECK(key("loop_closures") >= 1);
+  CHECK(key("loop_candidates") == key("loop_closures") + key("loop_rejected"));  // each verified once
+  const auto odo3 = ev::evaluate(ev::associate(ev::read_trajectory(dir / "o3.tum"), truth, false));
+  const auto closed = ev::evaluate(ev::associate(ev::read_trajectory(dir / "f3.tum"), truth, false));
+  INFO("odometry ATE " << odo3.ate_rmse_m << " m (horizontal " << odo3.ate_horizontal_rmse_m << "), loop-closed " << closed.ate_rmse_m << " m ("
+                       << closed.ate_horizontal_rmse_m << ")");
+  CHECK(closed.ate_rmse_m < odo3.ate_rmse_m);
+  CHECK(closed.ate_horizontal_rmse_m < 0.8 * odo3.ate_horizontal_rmse_m);
 }
 
 TEST_CASE("GPS fusion on the real captures with fixes: decoded, paired or counted, and nothing moves", "[pipeline][regression][gps]") {

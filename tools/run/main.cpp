@@ -257,6 +257,15 @@ int main(int argc, char** argv) {
     std::printf("backend_tilt_rate_across_deg_per_100m=%.4f\nbackend_tilt_rate_along_deg_per_100m=%.4f\n", b.tilt_rate_deg_per_100m.x(),
                 b.tilt_rate_deg_per_100m.y());
     std::printf("backend_tilt_rate_chi2=%.3f\nbackend_tilt_rate_kept_solves=%zu\n", b.tilt_rate_chi2, b.tilt_rate_kept_solves);
+    std::size_t rejected = 0;
+    for (const std::size_t n : b.loop_rejected) rejected += n;
+    std::printf("loop_candidates=%zu\nloop_closures=%zu\nloop_rejected=%zu\n", b.loop_candidates, b.loop_closures, rejected);
+    for (std::size_t k = 0; k < b.loop_rejected.size(); ++k) {
+      std::printf("loop_rejected_%s=%zu\n", pl::to_string(static_cast<pl::LoopRejection>(k)), b.loop_rejected[k]);
+    }
+    std::vector<double> lms = b.loop_ms;
+    std::sort(lms.begin(), lms.end());
+    std::printf("loop_verify_ms_p50=%.1f\nloop_verify_ms_max=%.1f\n", lms.empty() ? 0.0 : lms[lms.size() / 2], lms.empty() ? 0.0 : lms.back());
     if (placement) {
       const pl::GeoFrame g = placement->geo_frame();
       std::printf("map_origin=%.9f,%.9f,%.3f\nmap_heading_deg=%.4f\n", g.lat_deg, g.lon_deg, g.alt_m, g.heading_deg);

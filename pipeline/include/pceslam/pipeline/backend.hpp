@@ -1,7 +1,8 @@
 #pragma once
-/// The back end (issue 19): keyframes of the odometry and the GPS fixes in a pose graph
-/// (pose_graph.hpp), solved over a sliding window after each fix on a thread of its own, so
-/// that the odometry's pose is never delayed by it. The odometry's poses stay what they are;
+/// The back end (issues 19 and 20): keyframes of the odometry, the GPS fixes and loop closures
+/// (loop_closure.hpp) in a pose graph (pose_graph.hpp), solved over a sliding window after each
+/// fix, and from a closure's older end after each closure, on a thread of its own, so that the
+/// odometry's pose is never delayed by it. The odometry's poses stay what they are;
 /// the back end gives the correction that takes them to the fused estimate, in the map frame and
 /// (once the fixes place the map) on the Earth.
 #include <array>
@@ -17,6 +18,7 @@
 #include "pceslam/pipeline/config.hpp"
 #include "pceslam/pipeline/geo.hpp"
 #include "pceslam/pipeline/geometry.hpp"
+#include "pceslam/pipeline/loop_closure.hpp"
 #include "pceslam/pipeline/odometry.hpp"
 
 namespace pceslam::pipeline {
@@ -60,6 +62,7 @@ struct Correction {
   /// Refitted every 30 fixes used; `map_georeference_fixes` says after how many.
   std::optional<GeoFrame> map_georeference;
   std::size_t map_georeference_fixes = 0;
+  std::size_t loop_closures = 0;  ///< in the graph so far: the correction rests on them too
 };
 
 struct BackendStats {
@@ -78,6 +81,12 @@ struct BackendStats {
   /// window solves that kept it.
   double tilt_rate_chi2 = -1.0;
   std::size_t tilt_rate_kept_solves = 0;
+  /// Loop closure (loop_closure.hpp): candidates verified, closures put in the graph, candidates
+  /// rejected (by LoopRejection), and each closure's solve time.
+  std::size_t loop_candidates = 0;
+  std::size_t loop_closures = 0;
+  std::array<std::size_t, kLoopRejections> loop_rejected{};
+  std::vector<double> loop_ms;  ///< each candidate's verification time (after finish())
 };
 
 class Backend {

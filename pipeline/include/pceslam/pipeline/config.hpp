@@ -250,6 +250,22 @@ struct BackendConfig {
   /// each fix (older ones held), and over all of them at the end.
   double window_s = 300.0;
   std::size_t max_iterations = 20;       ///< Ceres iterations per solve
+
+  /// Loop closure (loop_closure.hpp): a keyframe every loop_every_m of travel keeps its points
+  /// and a place descriptor, and is tried against the older ones.
+  bool loop_closure = true;
+  double loop_every_m = 5.0;
+  double loop_min_age_s = 30.0;          ///< a keyframe more recent than this is no candidate ...
+  double loop_min_travel_m = 50.0;       ///< ... nor one fewer metres of travel back than this
+  /// A keyframe within this plus 3 sigma of the graph's uncertainty between the two is a
+  /// candidate (the nearest such); the descriptor proposes the best match anywhere.
+  double loop_radius_m = 5.0;
+  double loop_descriptor_distance = 0.25;  ///< Scan Context distance under which a match is a candidate
+  double loop_max_search_m = 8.0;        ///< the registration searches positions at most this far from its guess
+  double loop_submap_m = 25.0;           ///< the candidate's map: the keyframes within this much travel of it
+  double loop_min_overlap = 0.5;         ///< of the keyframe's points, the share paired with that map at least ...
+  double loop_max_residual_m = 0.15;     ///< ... and their mean residual at most this
+  double loop_sigma_m = 0.05;            ///< added to a closure's ICP sigma (rotation: this over 20 m)
 };
 
 struct PipelineConfig {

@@ -8,6 +8,7 @@
 #include <memory>
 #include <utility>
 #include <optional>
+#include <vector>
 
 #include "pceslam/drivers/sweep.hpp"
 #include "pceslam/pipeline/config.hpp"
@@ -82,6 +83,9 @@ struct SweepResult {
   double still_d2 = 0.0;
   bool still = false;
   StageTimes ms;
+  /// The sweep's mapping features, deskewed, in its end frame (the points the map got): what
+  /// the back end keeps of a keyframe for loop closure. Null for a lost sweep.
+  std::shared_ptr<const std::vector<Eigen::Vector3f>> cloud;
   /// Registered, and ICP converged: the pose is what the map says.
   [[nodiscard]] bool converged() const noexcept { return registered && icp.converged; }
 };

@@ -38,6 +38,15 @@ class PoseGraph {
     double phi = 0.0;      ///< correlation with the previous fix's bias (0: none)
     bool has_height = true;
   };
+  /// A loop closure: keyframe `to` seen from keyframe `from` (T_from_to, by ICP against the map
+  /// around `from`) and its information (as an Edge's). It weighs through a Cauchy loss: a
+  /// closure that disagrees with the rest of the graph by many sigma pulls it little (the
+  /// robust back end that one wrong closure cannot wreck).
+  struct Loop {
+    std::size_t from = 0, to = 0;
+    Pose measured = Pose::Identity();
+    Matrix6d information = Matrix6d::Identity();
+  };
   struct Report {
     std::size_t iterations = 0;
     double initial_cost = 0.0, final_cost = 0.0;
@@ -49,6 +58,7 @@ class PoseGraph {
   std::size_t add_keyframe(const Pose& initial);
   std::size_t add_keyframe(const Pose& initial, const Edge& from_previous);
   std::size_t add_fix(const Fix& fix);
+  std::size_t add_loop(const Loop& loop);
   /// Loosens the edges into keyframes first + 1 .. last: each one's translation variance grows by
   /// sigma_m^2 / n and its rotation's by (sigma_m / 20 m)^2 / n (n edges), so that together they
   /// can take a break of about sigma_m that the odometry did not report.
@@ -83,13 +93,16 @@ class PoseGraph {
   [[nodiscard]] bool tilt_rate_kept() const noexcept { return tilt_rate_kept_; }
 
   /// Solves for keyframes from `first_keyframe` on and the fixes from `first_fix` on (with the
-  /// placement); the others are held. `threads` for Ceres' linear solver.
+  /// placement); the others are held, and so are the loops and fixes that hang from keyframes
+  /// held (before first_keyframe - 1, the window's held anchor). `threads` for Ceres' linear solver.
   Report solve(std::size_t first_keyframe, std::size_t first_fix, std::size_t max_iterations, int threads = 1);
 
   [[nodiscard]] std::size_t keyframes() const noexcept { return poses_.size(); }
   [[nodiscard]] std::size_t fixes() const noexcept { return fixes_.size(); }
   [[nodiscard]] Pose keyframe(std::size_t i) const;
   [[nodiscard]] const Fix& fix(std::size_t i) const { return fixes_[i]; }
+  [[nodiscard]] std::size_t loops() const noexcept { return loops_.size(); }
+  [[nodiscard]] const Loop& loop(std::size_t i) const { return loops_[i]; }
   [[nodiscard]] Eigen::Vector3d bias(std::size_t i) const { return Eigen::Vector3d(biases_[i].data()); }
   [[nodiscard]] Pose placement() const;
   /// Where the graph puts fix i's antenna (ENU, without the bias).
@@ -106,6 +119,7 @@ class PoseGraph {
   std::vector<State> poses_;
   std::vector<Edge> edges_;  ///< edges_[i]: from keyframe i - 1 to i (edges_[0] unused)
   std::vector<Fix> fixes_;
+  std::vector<Loop> loops_;
   std::vector<std::array<double, 3>> biases_;
   State placement_ = to_state(Pose::Identity());
   Eigen::Vector3d up_in_map_ = Eigen::Vector3d::UnitZ();

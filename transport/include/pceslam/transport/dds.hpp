@@ -51,6 +51,9 @@ constexpr std::uint32_t restarted = 32;
 /// Standing still: the registration shows no motion from where the sensor came to rest, so the
 /// pose is that resting pose and the velocity zero (standstill.hpp).
 constexpr std::uint32_t still = 64;
+/// map -> odom (rt/tf) took a loop closure since the last pose: it moved by the closure's
+/// correction, which the vehicle's pose in `map` shows as a step (the pose in `odom` does not).
+constexpr std::uint32_t loop_closed = 128;
 }  // namespace pose_flags
 
 /// The vehicle's fused position on the Earth, as published on rt/pceslam/fix (ROS 2

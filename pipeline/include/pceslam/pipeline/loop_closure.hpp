@@ -1,0 +1,106 @@
+#pragma once
+/// Loop closure (issue 20): what the back end keeps of its keyframes to find a place it has
+/// driven before, and the check of a candidate, as in SC-LeGO-LOAM and LIO-SAM but verified
+/// against a map, not a single sweep. Every BackendConfig::loop_every_m of travel a keyframe
+/// keeps its points (voxel-filtered, in its sensor frame) and a Scan Context. Its candidates:
+/// the nearest older keyframe within the graph's uncertainty between the two (the travel
+/// between them along the graph, through earlier closures, or both ends' GPS sigma), and the
+/// best descriptor match anywhere (place_descriptor.hpp), which finds a place the drift has
+/// carried beyond that. A candidate is verified by the project's own ICP: the keyframe's points
+/// against the map of the keyframes around the candidate, searched around the guess
+/// (search_pose). It is a closure only with enough of its points paired, a low residual, and a
+/// transform within the graph's uncertainty of where the graph has it. The back end puts it in
+/// the pose graph (PoseGraph::Loop).
+#include <array>
+#include <cstddef>
+#include <cstdint>
+#include <optional>
+#include <utility>
+#include <variant>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "pceslam/pipeline/config.hpp"
+#include "pceslam/pipeline/geometry.hpp"
+#include "pceslam/pipeline/place_descriptor.hpp"
+
+namespace pceslam::pipeline {
+
+class PoseGraph;
+
+/// Why a candidate was not taken.
+enum class LoopRejection : std::uint8_t {
+  fit,           ///< ICP found no fit: too few of the points paired, or their residual too high
+  inconsistent,  ///< the fit is farther from the graph's estimate than the graph's uncertainty allows
+};
+inline constexpr std::size_t kLoopRejections = 2;
+static_assert(static_cast<std::size_t>(LoopRejection::inconsistent) + 1 == kLoopRejections);
+[[nodiscard]] const char* to_string(LoopRejection r);
+
+struct LoopCandidate {
+  std::size_t keyframe = 0;     ///< the older keyframe (the graph's index)
+  Pose guess = Pose::Identity();  ///< T_old_new to search around
+  double radius_m = 0.0;        ///< positions within this of the guess are tried
+  double yaw_range_deg = 0.0;   ///< and headings within this of its
+  double sigma_m = 0.0;         ///< the graph's uncertainty between the two (one sigma)
+  double sigma_yaw_deg = 0.0;
+  bool from_descriptor = false;  ///< proposed by the place descriptor (else by the graph's positions)
+  double descriptor_distance = 1.0;
+};
+
+struct LoopClosure {
+  std::size_t from = 0, to = 0;  ///< the older keyframe and the newer (the graph's indices)
+  Pose T_from_to = Pose::Identity();
+  Matrix6d information = Matrix6d::Identity();  ///< as a PoseGraph::Edge's
+  double overlap = 0.0;          ///< the share of the keyframe's points paired with the map
+  double residual_m = 0.0;       ///< their mean residual
+  double offset_m = 0.0;         ///< how far the closure moves the newer keyframe from where the graph had it
+};
+
+class LoopDetector {
+ public:
+  LoopDetector(const BackendConfig& backend, const MappingConfig& mapping, const ScanContextConfig& descriptor = {});
+
+  /// Keeps keyframe `id` (ids ascending) for loops: `points` in its sensor frame (voxel-filtered
+  /// here), `up` the vertical in that frame, `travelled_m` the odometry's travel to it from the
+  /// start, `sigma_m` the back end's horizontal sigma of it on the Earth (infinite: not placed
+  /// or no GPS).
+  void add(std::size_t id, std::int64_t stamp_ns, double travelled_m, double sigma_m, const std::vector<Eigen::Vector3f>& points,
+           const Eigen::Vector3d& up);
+  /// A closure found between keyframes `from` and `to`: the graph's uncertainty between
+  /// keyframes near both ends is then that of the travel to them from the closure.
+  void closed(std::size_t from, std::size_t to);
+  [[nodiscard]] std::size_t size() const noexcept { return keyframes_.size(); }
+
+  /// The candidates for the last keyframe added (at most two: by position, by descriptor).
+  [[nodiscard]] std::vector<LoopCandidate> candidates(const PoseGraph& graph) const;
+  /// Verifies a candidate of the last keyframe added against the map around it.
+  [[nodiscard]] std::variant<LoopClosure, LoopRejection> verify(const LoopCandidate& candidate, const PoseGraph& graph) const;
+
+ private:
+  struct Keyframe {
+    std::size_t id = 0;
+    std::int64_t stamp_ns = 0;
+    double travelled_m = 0.0;
+    double sigma_m = 0.0;
+    std::vector<Eigen::Vector3f> points;
+    Eigen::Matrix3d level = Eigen::Matrix3d::Identity();  ///< R_level_sensor: the vertical to z
+  };
+  /// The entry of keyframe `id` (which was added).
+  [[nodiscard]] const Keyframe& entry(std::size_t id) const;
+  /// The graph's uncertainty between two kept keyframes: position (m) and heading (deg), one sigma.
+  [[nodiscard]] std::pair<double, double> sigma(const Keyframe& a, const Keyframe& b) const;
+  /// How many of the last added are too recent to be candidates of the last one.
+  [[nodiscard]] std::size_t recent() const;
+
+  BackendConfig config_;
+  MappingConfig mapping_;
+  ScanContextConfig descriptor_;
+  std::vector<Keyframe> keyframes_;
+  PlaceIndex index_;
+  ScanContext last_descriptor_;  ///< the last added keyframe's
+  std::vector<std::pair<std::size_t, std::size_t>> closures_;  ///< (from, to) entry positions, the last ones
+};
+
+}  // namespace pceslam::pipeline

@@ -1,0 +1,289 @@
+// Loop closure (issue 20): the pose graph closed by a closure and not wrecked by a wrong one; the
+// detector's candidates and verification on a synthetic town; the back end closing a drifting
+// lap of it.
+#include <catch2/catch.hpp>
+
+#include <cmath>
+#include <limits>
+#include <memory>
+#include <random>
+#include <variant>
+#include <vector>
+
+#include <Eigen/Geometry>
+
+#include "pceslam/pipeline/backend.hpp"
+#include "pceslam/pipeline/loop_closure.hpp"
+#include "pceslam/pipeline/pose_graph.hpp"
+
+namespace pl = pceslam::pipeline;
+using Eigen::Vector3d;
+
+namespace {
+
+constexpr double kDeg = M_PI / 180.0;
+constexpr std::int64_t kT0 = 1'780'308'000'000'000'000;
+
+pl::Pose yaw_pose(double yaw, const Vector3d& t) {
+  pl::Pose p = pl::Pose::Identity();
+  p.linear() = Eigen::AngleAxisd(yaw, Vector3d::UnitZ()).toRotationMatrix();
+  p.translation() = t;
+  return p;
+}
+
+/// A lap of a 160 x 100 m block and 70 m on along its first side again: the sensor's pose (2 m
+/// up) after s metres, with sharp corners.
+pl::Pose lap(double s) {
+  const double sides[4] = {160.0, 100.0, 160.0, 100.0};
+  Vector3d p(0, 0, 2.0);
+  double heading = 0.0;
+  for (int k = 0;; k = (k + 1) % 4) {
+    if (s <= sides[k]) return yaw_pose(heading, p + s * Vector3d(std::cos(heading), std::sin(heading), 0.0));
+    s -= sides[k];
+    p += sides[k] * Vector3d(std::cos(heading), std::sin(heading), 0.0);
+    heading += M_PI / 2;
+  }
+}
+constexpr double kLap_m = 520.0;
+constexpr double kDrive_m = kLap_m + 70.0;
+
+/// The town's walls: building fronts along both sides of the block's streets, 9-13 m from the
+/// street's centre, with gaps, and across-street walls and poles now and then, as points every
+/// 0.3 m (world frame, the ground at z = 0).
+std::vector<Eigen::Vector3f> town(unsigned seed) {
+  std::mt19937 rng(seed);
+  std::uniform_real_distribution<double> u(0.0, 1.0);
+  std::vector<Eigen::Vector3f> out;
+  auto wall = [&](const Vector3d& a, const Vector3d& b, double height) {
+    const double len = (b - a).norm();
+    for (double s = 0.0; s <= len; s += 0.3) {
+      const Vector3d p = a + (b - a) * (s / len);
+      for (double z = 0.0; z <= height; z += 0.3) out.emplace_back(static_cast<float>(p.x()), static_cast<float>(p.y()), static_cast<float>(z));
+    }
+  };
+  const Vector3d corners[5] = {{0, 0, 0}, {160, 0, 0}, {160, 100, 0}, {0, 100, 0}, {0, 0, 0}};
+  for (int k = 0; k < 4; ++k) {
+    const Vector3d dir = (corners[k + 1] - corners[k]).normalized();
+    const Vector3d left(-dir.y(), dir.x(), 0.0);
+    for (const double side : {-1.0, 1.0}) {
+      double s = -20.0;
+      while (s < 180.0) {
+        const double len = 6.0 + 14.0 * u(rng), offset = 9.0 + 4.0 * u(rng), height = 4.0 + 12.0 * u(rng);
+        const Vector3d a = corners[k] + s * dir + side * offset * left;
+        wall(a, a + len * dir, height);
+        if (u(rng) < 0.5) wall(a, a + side * 6.0 * left, height);  // a building's end wall, across the street
+        s += len + 2.0 + 8.0 * u(rng);
+      }
+      // Poles by the kerb: vertical edges.
+      for (double t = 5.0; t < 160.0; t += 15.0 + 10.0 * u(rng)) {
+        const Vector3d p = corners[k] + t * dir + side * 6.0 * left;
+        for (double z = 0.0; z <= 5.0; z += 0.2) out.emplace_back(static_cast<float>(p.x()), static_cast<float>(p.y()), static_cast<float>(z));
+      }
+    }
+  }
+  return out;
+}
+
+/// What a sensor at `T_world_sensor` sees of the town within 60 m, and the ground around it in
+/// rings (its frame; no occlusion).
+std::shared_ptr<const std::vector<Eigen::Vector3f>> seen(const std::vector<Eigen::Vector3f>& world, const pl::Pose& T_world_sensor) {
+  auto out = std::make_shared<std::vector<Eigen::Vector3f>>();
+  const Eigen::Isometry3f T = T_world_sensor.inverse().cast<float>();
+  for (const auto& p : world) {
+    const Eigen::Vector3f q = T * p;
+    if (q.head<2>().norm() < 60.0F) out->push_back(q);
+  }
+  for (double r = 3.0; r < 40.0; r *= 1.15) {
+    for (double a = 0.0; a < 2 * M_PI; a += 0.4 / r) out->emplace_back(static_cast<float>(r * std::cos(a)), static_cast<float>(r * std::sin(a)), -2.0F);
+  }
+  return out;
+}
+
+/// The odometry's poses for the truth's: each step turned by a heading error of
+/// `deg_per_100m` per 100 m (a smooth drift).
+std::vector<pl::Pose> drifting(const std::vector<pl::Pose>& truth, double deg_per_100m) {
+  std::vector<pl::Pose> out{truth.front()};
+  for (std::size_t i = 1; i < truth.size(); ++i) {
+    const pl::Pose step = truth[i - 1].inverse() * truth[i];
+    out.push_back(out.back() * step * yaw_pose(deg_per_100m * kDeg * step.translation().norm() / 100.0, Vector3d::Zero()));
+  }
+  return out;
+}
+
+double rms(const std::vector<pl::Pose>& a, const std::vector<pl::Pose>& b) {
+  double s = 0;
+  for (std::size_t i = 0; i < a.size(); ++i) s += (a[i].translation() - b[i].translation()).squaredNorm();
+  return std::sqrt(s / static_cast<double>(a.size()));
+}
+
+pl::Matrix6d edge_information(double sigma_m, double sigma_rad) {
+  pl::Matrix6d info = pl::Matrix6d::Zero();
+  info.diagonal() << Vector3d::Constant(1.0 / (sigma_rad * sigma_rad)), Vector3d::Constant(1.0 / (sigma_m * sigma_m));
+  return info;
+}
+
+/// A pose graph of the drive every 5 m, its edges the drifting odometry's steps.
+pl::PoseGraph graph_of(const std::vector<pl::Pose>& odometry) {
+  pl::PoseGraph g;
+  g.add_keyframe(odometry.front());
+  for (std::size_t i = 1; i < odometry.size(); ++i) {
+    pl::PoseGraph::Edge e;
+    e.measured = odometry[i - 1].inverse() * odometry[i];
+    // 0.1 deg per 100 m of heading drift over 5 m, a millimetre of translation.
+    e.information = edge_information(0.005, 0.1 * kDeg * std::sqrt(0.05));
+    g.add_keyframe(odometry[i], e);
+  }
+  return g;
+}
+
+std::vector<pl::Pose> poses(const pl::PoseGraph& g) {
+  std::vector<pl::Pose> out;
+  for (std::size_t i = 0; i < g.keyframes(); ++i) out.push_back(g.keyframe(i));
+  return out;
+}
+
+}  // namespace
+
+TEST_CASE("pose graph: a closure takes a drifting lap back to its shape, and a wrong one does not wreck it", "[loop]") {
+  std::vector<pl::Pose> truth;
+  for (double s = 0.0; s <= kDrive_m; s += 5.0) truth.push_back(lap(s));
+  const std::vector<pl::Pose> odometry = drifting(truth, 0.8);
+  const double open = rms(odometry, truth);
+  INFO("odometry alone: " << open << " m");
+  REQUIRE(open > 3.0);
+
+  // Closures where the lap comes back, every 5 m over the last 70 m: the true relative pose.
+  pl::PoseGraph g = graph_of(odometry);
+  const std::size_t laps = static_cast<std::size_t>(kLap_m / 5.0);
+  for (std::size_t i = laps; i < truth.size(); i += 2) {
+    pl::PoseGraph::Loop l;
+    l.from = i - laps;
+    l.to = i;
+    l.measured = truth[l.from].inverse() * truth[l.to];
+    l.information = edge_information(0.05, 0.05 / 20.0);
+    g.add_loop(l);
+  }
+  REQUIRE(g.loops() == 8);
+  const pl::PoseGraph::Report rep = g.solve(1, 0, 100);
+  REQUIRE(rep.usable);
+  const std::vector<pl::Pose> closed = poses(g);
+  const double closed_rms = rms(closed, truth);
+  INFO("closed: " << closed_rms << " m");
+  CHECK(closed_rms < open / 3.0);
+  CHECK(closed_rms < 0.5);
+
+  // A wrong closure on top, joining the far side of the block to the start as if it were there
+  // (120 m off): the robust loss leaves the closed graph where it was, within 0.1 m.
+  for (const double wrong_m : {120.0, 8.0}) {
+    pl::PoseGraph w = graph_of(odometry);
+    for (std::size_t i = 0; i < g.loops(); ++i) w.add_loop(g.loop(i));
+    pl::PoseGraph::Loop l;
+    l.from = 5;
+    l.to = 40;
+    l.measured = truth[l.from].inverse() * truth[l.to];
+    l.measured.translation() += Vector3d(0.0, wrong_m, 0.0);
+    l.information = edge_information(0.05, 0.05 / 20.0);
+    w.add_loop(l);
+    REQUIRE(w.solve(1, 0, 100).usable);
+    const std::vector<pl::Pose> wrecked = poses(w);
+    INFO("a wrong closure " << wrong_m << " m off: " << rms(wrecked, truth) << " m against the closed graph's " << closed_rms);
+    CHECK(std::abs(rms(wrecked, truth) - closed_rms) < 0.1);
+  }
+}
+
+TEST_CASE("loop detector: the revisit is found and verified, a wrong place and an inconsistent fit are not taken", "[loop]") {
+  const std::vector<Eigen::Vector3f> world = town(3);
+  std::vector<pl::Pose> truth;
+  for (double s = 0.0; s <= kDrive_m; s += 5.0) truth.push_back(lap(s));
+  const std::vector<pl::Pose> odometry = drifting(truth, 0.2);
+  pl::PipelineConfig cfg;
+  const pl::PoseGraph g = graph_of(odometry);
+
+  pl::LoopDetector detector(cfg.backend, cfg.mapping);
+  const std::size_t back = static_cast<std::size_t>(kLap_m / 5.0) + 4;  // 20 m into the second lap
+  for (std::size_t i = 0; i <= back; ++i) {
+    detector.add(i, kT0 + static_cast<std::int64_t>(i) * 500'000'000, 5.0 * static_cast<double>(i), std::numeric_limits<double>::infinity(),
+                 *seen(world, truth[i]), Vector3d::UnitZ());
+    if (i < 100) {
+      // Before the lap comes back (from 500 m on, the start 20 m ahead): no candidate among the
+      // keyframes just driven past.
+      const auto early = detector.candidates(g);
+      for (const auto& e : early) UNSCOPED_INFO("keyframe " << i << ": candidate " << e.keyframe << " descriptor " << e.from_descriptor << " " << e.descriptor_distance);
+      CHECK(early.empty());
+    }
+  }
+  const std::vector<pl::LoopCandidate> found = detector.candidates(g);
+  REQUIRE(!found.empty());
+  const pl::LoopCandidate& c = found.front();
+  INFO("candidate " << c.keyframe << " (descriptor " << c.from_descriptor << "), sigma " << c.sigma_m << " m, search " << c.radius_m << " m");
+  CHECK(c.keyframe >= 2);
+  CHECK(c.keyframe <= 6);
+  const auto verdict = detector.verify(c, g);
+  REQUIRE(std::holds_alternative<pl::LoopClosure>(verdict));
+  const pl::LoopClosure& l = std::get<pl::LoopClosure>(verdict);
+  const pl::Pose expected = truth[l.from].inverse() * truth[l.to];
+  const pl::Pose error = expected.inverse() * l.T_from_to;
+  INFO("closure " << l.from << " -> " << l.to << ": overlap " << l.overlap << ", residual " << l.residual_m << " m, error "
+                  << error.translation().norm() << " m, " << Eigen::AngleAxisd(error.linear()).angle() / kDeg << " deg; the graph had it "
+                  << l.offset_m << " m off");
+  CHECK(l.to == back);
+  CHECK(error.translation().norm() < 0.1);
+  CHECK(Eigen::AngleAxisd(error.linear()).angle() / kDeg < 0.3);
+  CHECK(l.offset_m > 1.0);  // the drift it corrects
+
+  // The far side of the block (another street) as the candidate, guessed as if it were here.
+  pl::LoopCandidate wrong = c;
+  wrong.keyframe = 50;
+  wrong.guess = pl::Pose::Identity();
+  wrong.radius_m = 4.0;
+  const auto w = detector.verify(wrong, g);
+  REQUIRE(std::holds_alternative<pl::LoopRejection>(w));
+  CHECK(std::get<pl::LoopRejection>(w) == pl::LoopRejection::fit);
+
+  // The right place, but the graph claims to know better than the fit: inconsistent.
+  pl::LoopCandidate sure = c;
+  sure.sigma_m = 0.1;
+  const auto s = detector.verify(sure, g);
+  REQUIRE(std::holds_alternative<pl::LoopRejection>(s));
+  CHECK(std::get<pl::LoopRejection>(s) == pl::LoopRejection::inconsistent);
+}
+
+TEST_CASE("back end: loop closure takes a drifting lap back to its shape, and off it leaves the odometry", "[loop]") {
+  const std::vector<Eigen::Vector3f> world = town(5);
+  // Sweeps every metre (10 m/s at 10 Hz).
+  std::vector<pl::Pose> truth;
+  for (double s = 0.0; s <= kDrive_m; s += 1.0) truth.push_back(lap(s));
+  const std::vector<pl::Pose> odometry = drifting(truth, 0.2);
+  auto run = [&](bool closure, pl::BackendStats& stats) {
+    pl::PipelineConfig cfg;
+    cfg.backend.loop_closure = closure;
+    pl::Backend b(cfg, false);
+    for (std::size_t i = 0; i < truth.size(); ++i) {
+      pl::SweepResult r;
+      r.index = i;
+      r.stamp_ns = kT0 + static_cast<std::int64_t>(i) * 100'000'000;
+      r.pose = odometry[i];
+      r.registered = true;
+      r.icp.converged = true;
+      r.icp.information = 1e6 * pl::Matrix6d::Identity();
+      r.cloud = seen(world, truth[i]);
+      b.add_sweep(r);
+    }
+    b.finish();
+    stats = b.stats();
+    std::vector<pl::Pose> out;
+    for (std::size_t i = 0; i < truth.size(); ++i) out.push_back(b.final_pose(kT0 + static_cast<std::int64_t>(i) * 100'000'000, odometry[i]));
+    return out;
+  };
+  pl::BackendStats off_stats, on_stats;
+  const std::vector<pl::Pose> off = run(false, off_stats);
+  const std::vector<pl::Pose> on = run(true, on_stats);
+  const double open = rms(odometry, truth), closed = rms(on, truth);
+  INFO("odometry " << open << " m, closed " << closed << " m; candidates " << on_stats.loop_candidates << ", closures " << on_stats.loop_closures
+                   << ", rejected " << on_stats.loop_rejected[0] << " + " << on_stats.loop_rejected[1]);
+  CHECK(off_stats.loop_candidates == 0);
+  for (std::size_t i = 0; i < off.size(); ++i) REQUIRE(off[i].matrix() == odometry[i].matrix());  // to the bit: nothing moved
+  CHECK(on_stats.loop_closures >= 3);
+  CHECK(on_stats.loop_rejected[1] == 0);
+  CHECK(closed < open / 3.0);
+}
