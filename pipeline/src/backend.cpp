@@ -310,6 +310,7 @@ struct Backend::Impl {
         continue;
       }
       const LoopClosure& l = std::get<LoopClosure>(verdict);
+      closures.push_back({keyframes[l.from].stamp_ns, keyframes[l.to].stamp_ns, l.T_from_to, l.overlap, l.residual_m, l.offset_m});
       add_loop(l.from, l.to, l.T_from_to, l.information);
       loops.closed(l.from, l.to);
       return;
@@ -633,6 +634,7 @@ struct Backend::Impl {
   LoopDetector loops;
   double last_loop_keyframe_m = 0.0;  ///< the travel to the last keyframe kept for loops
   std::vector<double> loop_ms;        ///< each candidate's verification (BackendStats::loop_ms after finish())
+  std::vector<Closure> closures;
   std::vector<Keyframe> keyframes;
   std::deque<std::pair<std::int64_t, Pose>> odometry;
   Matrix6d edge_cov = Matrix6d::Zero();
@@ -760,6 +762,11 @@ BackendStats Backend::stats() const {
   s.solve_ms = impl_->solve_ms;
   s.loop_ms = impl_->loop_ms;
   return s;
+}
+
+std::vector<Backend::Closure> Backend::closures() const {
+  if (!impl_->finished) throw std::logic_error("Backend::closures before finish() or stop()");
+  return impl_->closures;
 }
 
 }  // namespace pceslam::pipeline

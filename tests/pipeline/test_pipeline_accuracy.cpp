@@ -90,6 +90,44 @@ Run run_pipeline(const std::string& input, const std::function<void(pceslam::dri
 }
 
 /// The demo drive (as tools/demo.sh makes it) and the pipeline's run on it without loss.
+/// pceslam-run --out-loops's closures against the true sensor path: each closure's largest error
+/// (m) against the truth's relative pose of its two keyframes, and how many are false (more than
+/// 1 m off: another place).
+struct ClosureCheck {
+  std::size_t closures = 0, false_closures = 0;
+  double worst_m = 0.0;
+};
+ClosureCheck check_closures(const std::filesystem::path& csv, const ev::Trajectory& truth) {
+  ClosureCheck c;
+  std::ifstream in(csv);
+  std::string line;
+  REQUIRE(std::getline(in, line));  // the header
+  while (std::getline(in, line)) {
+    std::vector<double> v;
+    std::stringstream ss(line);
+    for (std::string field; std::getline(ss, field, ',');) v.push_back(std::stod(field));
+    REQUIRE(v.size() == 12);
+    const auto a = ev::interpolate(truth, v[0]), b = ev::interpolate(truth, v[1]);
+    REQUIRE(a);
+    REQUIRE(b);
+    Eigen::Isometry3d measured = Eigen::Isometry3d::Identity();
+    measured.linear() = Eigen::Quaterniond(v[8], v[5], v[6], v[7]).normalized().toRotationMatrix();
+    measured.translation() = Eigen::Vector3d(v[2], v[3], v[4]);
+    const double error = ((a->inverse() * *b).inverse() * measured).translation().norm();
+    ++c.closures;
+    c.worst_m = std::max(c.worst_m, error);
+    if (error > 1.0) ++c.false_closures;
+  }
+  return c;
+}
+
+/// A key's value in a program's key=value output.
+double output_key(const std::string& out, const std::string& name) {
+  const auto at = out.find("\n" + name + "=");
+  REQUIRE(at != std::string::npos);
+  return std::stod(out.substr(at + name.size() + 2));
+}
+
 struct LossDrive {
   std::filesystem::path dir;
   ev::Trajectory truth;
@@ -529,15 +567,16 @@ TEST_CASE("GPS fusion on urban-loop, as the road makes it: pceslam-run --out-enu
   // Loop closure alone (the default, without fixes): the lap comes back to its start at its end,
   // and the closures there take the final estimate closer to the truth than the odometry,
   // horizontally most (2026-12-24: 2 closures, ATE 0.449 -> 0.385 m, horizontal 0.080 -> 0.046 m).
-  const auto loop = pceslam::test::run_command(run + keys.str() + " --set gps.fusion=false --out " + out("o3.tum") + " --out-final " + out("f3.tum"));
+  const auto loop = pceslam::test::run_command(run + keys.str() + " --set gps.fusion=false --out " + out("o3.tum") + " --out-final " + out("f3.tum") +
+                                               " --out-loops " + out("loops.csv"));
   INFO(loop.out);
   REQUIRE(loop.status == 0);
-  const auto key = [&](const std::string& name) {
-    const auto at = loop.out.find("\n" + name + "=");
-    REQUIRE(at != std::string::npos);
-    return std::stod(loop.out.substr(at + name.size() + 2));
-  };
+  const auto key = [&](const std::string& name) { return output_key(loop.out, name); };
   CHECK(key("loop_closures") >= 1);
+  const ClosureCheck closures = check_closures(dir / "loops.csv", truth);
+  INFO("closures " << closures.closures << ", the worst " << closures.worst_m << " m off the truth");
+  CHECK(static_cast<double>(closures.closures) == key("loop_closures"));
+  CHECK(closures.worst_m < 0.3);
   CHECK(key("loop_candidates") == key("loop_closures") + key("loop_rejected"));  // each verified once
   const auto odo3 = ev::evaluate(ev::associate(ev::read_trajectory(dir / "o3.tum"), truth, false));
   const auto closed = ev::evaluate(ev::associate(ev::read_trajectory(dir / "f3.tum"), truth, false));
@@ -593,4 +632,27 @@ TEST_CASE("GPS fusion on the real captures with fixes: decoded, paired or counte
       CHECK(text(dir / "f.tum") == odometry);
     }
   }
+}
+
+TEST_CASE("loop closure on repeated-streets: the identical district is proposed and rejected, no false closure", "[pipeline][sim][loop]") {
+  // Two districts built alike side by side, driven one after the other: Scan Context finds the
+  // twin of every street, and the graph, which knows it is 80 m and more away, rejects each.
+  const auto dir = pceslam::test::scratch_dir("pipeline-loop-repeated");
+  auto sim = *pceslam::sim::scenario_defaults("repeated-streets");
+  REQUIRE_FALSE(pceslam::sim::apply_profile(sim, "real"));
+  pceslam::sim::Drive(sim).write(dir);
+  std::ostringstream keys;
+  keys << " --set sensor.mount_x_m=" << sim.sensor.mount_x_m << " --set sensor.mount_y_m=" << sim.sensor.mount_y_m
+       << " --set sensor.mount_z_m=" << sim.sensor.mount_height_m << " --set sensor.mount_roll_deg=" << sim.sensor.mount_roll_deg
+       << " --set sensor.mount_pitch_deg=" << sim.sensor.mount_pitch_deg << " --set sensor.mount_yaw_deg=" << sim.sensor.mount_yaw_deg;
+  const auto r = pceslam::test::run_command(PCESLAM_BINARY_DIR "/tools/run/pceslam-run --quiet --input pcap:" + (dir / "drive.pcap").string() + keys.str() +
+                                            " --set gps.fusion=false --out-loops " + (dir / "loops.csv").string());
+  INFO(r.out);
+  REQUIRE(r.status == 0);
+  // 2026-12-24: 29 candidates, 24 of them the twin (inconsistent), 5 that did not fit, no closure.
+  CHECK(output_key(r.out, "loop_rejected_inconsistent") >= 5);
+  const ClosureCheck closures = check_closures(dir / "loops.csv", ev::read_trajectory(dir / "groundtruth.tum"));
+  INFO("closures " << closures.closures << ", the worst " << closures.worst_m << " m off the truth");
+  CHECK(static_cast<double>(closures.closures) == output_key(r.out, "loop_closures"));
+  CHECK(closures.false_closures == 0);
 }

@@ -10,6 +10,7 @@
 #include <chrono>
 #include <cstdio>
 #include <fstream>
+#include <iomanip>
 #include <iostream>
 #include <memory>
 #include <thread>
@@ -29,6 +30,24 @@ namespace drv = pceslam::drivers;
 namespace pl = pceslam::pipeline;
 using Clock = std::chrono::steady_clock;
 
+namespace {
+
+/// --out-loops: one closure per line.
+void write_loops(const std::string& path, const std::vector<pl::Backend::Closure>& closures) {
+  std::ofstream out(path);
+  out << "from_s,to_s,x,y,z,qx,qy,qz,qw,overlap,residual_m,offset_m\n" << std::fixed;
+  for (const auto& c : closures) {
+    const Eigen::Quaterniond q(c.T_from_to.linear());
+    const Eigen::Vector3d t = c.T_from_to.translation();
+    out << std::setprecision(6) << static_cast<double>(c.from_ns) * 1e-9 << ',' << static_cast<double>(c.to_ns) * 1e-9 << ',' << t.x() << ','
+        << t.y() << ',' << t.z() << ',' << std::setprecision(9) << q.x() << ',' << q.y() << ',' << q.z() << ',' << q.w() << ','
+        << std::setprecision(4) << c.overlap << ',' << c.residual_m << ',' << c.offset_m << '\n';
+  }
+  if (!out) throw std::runtime_error(path + ": write failed");
+}
+
+}  // namespace
+
 int main(int argc, char** argv) {
   CLI::App app{"pceslam-run: LiDAR odometry and mapping over a recording (PCE-SLAM)."};
   std::string input, out_tum, out_kitti, out_map, out_stats, deskew;
@@ -39,7 +58,11 @@ int main(int argc, char** argv) {
   app.add_option("--kitti-poses", out_kitti, "trajectory, KITTI format (3x4 per line)");
   std::string out_final, enu_origin;
   pceslam::run::GeoOutputs geo;
-  app.add_option("--out-final", out_final, "the back end's final estimate (GPS fused) at every sweep, TUM, the map frame");
+  app.add_option("--out-final", out_final, "the back end's final estimate (GPS fused, loops closed) at every sweep, TUM, the map frame");
+  std::string out_loops;
+  app.add_option("--out-loops", out_loops,
+                 "the loop closures, CSV: the two keyframes' times (s), the measured pose of the later in the earlier's frame, overlap, residual (m), "
+                 "how far the graph had it (m)");
   app.add_option("--out-enu", geo.enu_tum, "the same in the east-north-up frame at --enu-origin, TUM");
   app.add_option("--enu-origin", enu_origin, "LAT,LON,HEIGHT (degrees, degrees, m above the ellipsoid) of --out-enu's frame (default: the map's origin)");
   app.add_option("--out-live-enu", geo.live_tum,
@@ -213,6 +236,7 @@ int main(int argc, char** argv) {
     pceslam::eval::Trajectory fused = traj;
     for (std::size_t i = 0; i < fused.size(); ++i) fused[i].pose = backend.final_pose(stamps[i], traj[i].pose);
     if (!out_final.empty()) pceslam::eval::write_tum(out_final, fused);
+    if (!out_loops.empty()) write_loops(out_loops, backend.closures());
     if (!out_map.empty() && odo) {
       const auto pts = odo->map_points();
       std::ofstream m(out_map);

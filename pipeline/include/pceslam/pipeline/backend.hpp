@@ -120,6 +120,14 @@ class Backend {
   /// finish() or stop(), fitted to the graph as it then is.
   [[nodiscard]] std::optional<GeoFrame> map_georeference() const;
   [[nodiscard]] BackendStats stats() const;
+  /// A closure in the graph: its two keyframes' times, the measured T_from_to and how it fitted.
+  struct Closure {
+    std::int64_t from_ns = 0, to_ns = 0;
+    Pose T_from_to = Pose::Identity();
+    double overlap = 0.0, residual_m = 0.0, offset_m = 0.0;  ///< LoopClosure's
+  };
+  /// After finish() or stop(): the closures in the order they were found.
+  [[nodiscard]] std::vector<Closure> closures() const;
 
  private:
   struct Impl;
