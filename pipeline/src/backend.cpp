@@ -596,6 +596,12 @@ struct Backend::Impl {
     }
   }
 
+  void loop_counts(BackendStats& s) const {
+    s.loop_keyframes = loops.size();
+    s.loop_bytes = loops.bytes();
+    s.loop_forgotten = loops.forgotten();
+  }
+
   /// The fused pose's horizontal sigma per axis (Correction::sigma_m), once placed.
   double current_sigma() const {
     // The slow part of the last fix's error stays (the white part averages away), plus the
@@ -620,6 +626,7 @@ struct Backend::Impl {
     c.loop_closures = graph.loops();
     BackendStats counts = stats;  // the solve times (solve_ms) only after finish()
     counts.keyframes = keyframes.size();
+    loop_counts(counts);
     std::lock_guard lock(out_mutex);
     current = c;
     snapshot = std::move(counts);
@@ -761,6 +768,7 @@ BackendStats Backend::stats() const {
   s.keyframes = impl_->keyframes.size();
   s.solve_ms = impl_->solve_ms;
   s.loop_ms = impl_->loop_ms;
+  impl_->loop_counts(s);
   return s;
 }
 

@@ -73,14 +73,40 @@ void LoopDetector::add(std::size_t id, std::int64_t stamp_ns, double travelled_m
   k.stamp_ns = stamp_ns;
   k.travelled_m = travelled_m;
   k.sigma_m = sigma_m;
-  k.points = voxel_filter(points, mapping_.voxel_m);
+  k.points = pack(voxel_filter(points, mapping_.voxel_m));
   k.level = Eigen::Quaterniond::FromTwoVectors(up.normalized(), Eigen::Vector3d::UnitZ()).toRotationMatrix();
-  std::vector<Eigen::Vector3f> level(k.points.size());
+  const std::vector<Eigen::Vector3f> kept = unpack(k.points);
+  std::vector<Eigen::Vector3f> level(kept.size());
   const Eigen::Matrix3f r = k.level.cast<float>();
-  for (std::size_t i = 0; i < k.points.size(); ++i) level[i] = r * k.points[i];
+  for (std::size_t i = 0; i < kept.size(); ++i) level[i] = r * kept[i];
   index_.add(id, ScanContext(level, descriptor_));
   last_descriptor_ = ScanContext(level, descriptor_);
+  bytes_ += k.points.size() * sizeof(Packed);
   keyframes_.push_back(std::move(k));
+  // Over the budget: the oldest let their points go (the last one always stays).
+  const auto budget = static_cast<std::size_t>(config_.loop_memory_mb * 1e6);
+  while (bytes_ > budget && forgotten_ + 1 < keyframes_.size()) {
+    std::vector<Packed>& old = keyframes_[forgotten_++].points;
+    bytes_ -= old.size() * sizeof(Packed);
+    std::vector<Packed>().swap(old);
+  }
+}
+
+std::vector<LoopDetector::Packed> LoopDetector::pack(const std::vector<Eigen::Vector3f>& points) {
+  std::vector<Packed> out;
+  out.reserve(points.size());
+  for (const auto& p : points) {
+    const Eigen::Vector3f cm = (p * 100.0F).array().round();
+    if (cm.cwiseAbs().maxCoeff() <= 32767.0F) out.push_back(cm.cast<std::int16_t>());
+  }
+  return out;
+}
+
+std::vector<Eigen::Vector3f> LoopDetector::unpack(const std::vector<Packed>& points) {
+  std::vector<Eigen::Vector3f> out;
+  out.reserve(points.size());
+  for (const auto& p : points) out.push_back(p.cast<float>() * 0.01F);
+  return out;
 }
 
 void LoopDetector::closed(std::size_t from, std::size_t to) {
@@ -97,10 +123,11 @@ const LoopDetector::Keyframe& LoopDetector::entry(std::size_t id) const {
   return *it;
 }
 
-std::pair<double, double> LoopDetector::sigma(const Keyframe& a, const Keyframe& b) const {
+std::pair<double, double> LoopDetector::sigma(const Keyframe& a, const Keyframe& b, bool through_closures) const {
   // The travel between the two along the graph: directly, or through a closure near both.
   double d = std::abs(b.travelled_m - a.travelled_m);
-  for (const auto& [f, t] : closures_) {
+  for (std::size_t i = 0; through_closures && i < closures_.size(); ++i) {
+    const auto [f, t] = closures_[i];
     const double via = std::abs(b.travelled_m - keyframes_[t].travelled_m) + std::abs(a.travelled_m - keyframes_[f].travelled_m);
     const double via_reversed = std::abs(b.travelled_m - keyframes_[f].travelled_m) + std::abs(a.travelled_m - keyframes_[t].travelled_m);
     d = std::min({d, via, via_reversed});
@@ -138,9 +165,10 @@ std::vector<LoopCandidate> LoopDetector::candidates(const PoseGraph& graph) cons
   // horizontally (the height drifts most, and a street is seen again at any height error).
   std::optional<std::size_t> near;
   double near_score = std::numeric_limits<double>::infinity();
-  for (std::size_t i = 0; i < searchable; ++i) {
+  for (std::size_t i = forgotten_; i < searchable; ++i) {
     const Keyframe& k = keyframes_[i];
     const double dist = (graph.keyframe(k.id).translation() - T_q.translation()).head<2>().norm();
+    if (dist > config_.loop_radius_m + 3.0 * sigma(k, q, false).first) continue;  // beyond even the direct travel's reach
     const double reach = config_.loop_radius_m + 3.0 * sigma(k, q).first;
     if (dist <= reach && dist / reach < near_score) {
       near = i;
@@ -163,7 +191,7 @@ std::vector<LoopCandidate> LoopDetector::candidates(const PoseGraph& graph) cons
   if (const auto m = index_.query(last_descriptor_, keyframes_.size() - searchable, 10, config_.loop_descriptor_distance)) {
     const Keyframe& k = entry(m->id);
     const bool same = near && std::abs(keyframes_[*near].travelled_m - k.travelled_m) <= config_.loop_submap_m;
-    if (!same) {
+    if (!same && !k.points.empty()) {  // (a keyframe whose points were let go cannot be verified)
       const auto [s, s_yaw] = sigma(k, q);
       LoopCandidate c;
       c.keyframe = k.id;
@@ -189,13 +217,13 @@ std::variant<LoopClosure, LoopRejection> LoopDetector::verify(const LoopCandidat
   // the older drive), put in its frame where the graph has them.
   const Pose T_map_c = graph.keyframe(centre->id);
   std::vector<Eigen::Vector3f> map;
-  for (std::size_t i = 0; i < searchable; ++i) {
+  for (std::size_t i = forgotten_; i < searchable; ++i) {
     const Keyframe& k = keyframes_[i];
     if (std::abs(k.travelled_m - centre->travelled_m) > config_.loop_submap_m) continue;
     const Pose T = T_map_c.inverse() * graph.keyframe(k.id);
     const Eigen::Matrix3f r = T.linear().cast<float>();
     const Eigen::Vector3f t = T.translation().cast<float>();
-    for (const auto& p : k.points) map.push_back(r * p + t);
+    for (const auto& p : k.points) map.push_back(r * (p.cast<float>() * 0.01F) + t);
   }
   MapSnapshot snap;
   snap.base = std::make_shared<const KdTree>(voxel_filter(map, mapping_.voxel_m));
@@ -210,9 +238,10 @@ std::variant<LoopClosure, LoopRejection> LoopDetector::verify(const LoopCandidat
   // On this thread alone: the back end's search must not take the pipeline's workers.
   tbb::task_arena arena(1);
   PoseSearchResult found;
-  arena.execute([&] { found = search_pose(q.points, snap, c.guess, search, mapping_); });
+  const std::vector<Eigen::Vector3f> points = unpack(q.points);
+  arena.execute([&] { found = search_pose(points, snap, c.guess, search, mapping_); });
   const IcpResult& icp = found.best;
-  const double overlap = icp.pose.matrix().allFinite() ? near_share(q.points, snap, icp.pose, mapping_.voxel_m) : 0.0;
+  const double overlap = icp.pose.matrix().allFinite() ? near_share(points, snap, icp.pose, mapping_.voxel_m) : 0.0;
   if (!icp.pose.matrix().allFinite() || !icp.converged || overlap < config_.loop_min_overlap ||
       icp.mean_error > config_.loop_max_residual_m) {
     return LoopRejection::fit;

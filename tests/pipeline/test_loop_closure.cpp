@@ -240,6 +240,25 @@ TEST_CASE("loop detector: the revisit is found and verified, a wrong place and a
   REQUIRE(std::holds_alternative<pl::LoopRejection>(w));
   CHECK(std::get<pl::LoopRejection>(w) == pl::LoopRejection::fit);
 
+  // The points kept at 1 cm, 6 bytes each, all of them within the budget.
+  CHECK(detector.forgotten() == 0);
+  CHECK(detector.bytes() % 6 == 0);
+  CHECK(detector.bytes() > 1000 * 6 * detector.size());
+
+  // A budget of a tenth of that: the oldest keyframes let their points go, and the lap's start
+  // is no candidate any more.
+  pl::PipelineConfig small = cfg;
+  small.backend.loop_memory_mb = static_cast<double>(detector.bytes()) * 1e-6 / 10.0;
+  pl::LoopDetector forgetful(small.backend, small.mapping);
+  for (std::size_t i = 0; i <= back; ++i) {
+    forgetful.add(i, kT0 + static_cast<std::int64_t>(i) * 500'000'000, 5.0 * static_cast<double>(i), std::numeric_limits<double>::infinity(),
+                  *seen(world, truth[i]), Vector3d::UnitZ());
+  }
+  INFO("kept " << forgetful.bytes() << " bytes of " << detector.bytes() << ", " << forgetful.forgotten() << " keyframes let go");
+  CHECK(static_cast<double>(forgetful.bytes()) <= small.backend.loop_memory_mb * 1e6);
+  CHECK(forgetful.forgotten() > back / 2);
+  for (const auto& f : forgetful.candidates(g)) CHECK(f.keyframe >= forgetful.forgotten());
+
   // The right place, but the graph claims to know better than the fit: inconsistent.
   pl::LoopCandidate sure = c;
   sure.sigma_m = 0.1;

@@ -290,6 +290,8 @@ int main(int argc, char** argv) {
     std::vector<double> lms = b.loop_ms;
     std::sort(lms.begin(), lms.end());
     std::printf("loop_verify_ms_p50=%.1f\nloop_verify_ms_max=%.1f\n", lms.empty() ? 0.0 : lms[lms.size() / 2], lms.empty() ? 0.0 : lms.back());
+    std::printf("loop_keyframes=%zu\nloop_keyframe_mb=%.1f\nloop_keyframes_let_go=%zu\n", b.loop_keyframes, static_cast<double>(b.loop_bytes) * 1e-6,
+                b.loop_forgotten);
     if (placement) {
       const pl::GeoFrame g = placement->geo_frame();
       std::printf("map_origin=%.9f,%.9f,%.3f\nmap_heading_deg=%.4f\n", g.lat_deg, g.lon_deg, g.alt_m, g.heading_deg);

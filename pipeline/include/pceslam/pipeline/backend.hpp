@@ -87,6 +87,9 @@ struct BackendStats {
   std::size_t loop_closures = 0;
   std::array<std::size_t, kLoopRejections> loop_rejected{};
   std::vector<double> loop_ms;  ///< each candidate's verification time (after finish())
+  std::size_t loop_keyframes = 0;   ///< keyframes kept for loops
+  std::size_t loop_bytes = 0;       ///< the RAM their points take
+  std::size_t loop_forgotten = 0;   ///< keyframes whose points were let go (BackendConfig::loop_memory_mb)
 };
 
 class Backend {

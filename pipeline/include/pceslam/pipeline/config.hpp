@@ -266,6 +266,9 @@ struct BackendConfig {
   double loop_min_overlap = 0.5;         ///< of the keyframe's points, the share paired with that map at least ...
   double loop_max_residual_m = 0.15;     ///< ... and their mean residual at most this
   double loop_sigma_m = 0.05;            ///< added to a closure's ICP sigma (rotation: this over 20 m)
+  /// The kept keyframes' points may take this much RAM (6 bytes a point, about 4 MB per km of
+  /// travel); beyond it the oldest keyframes' points are let go, and no loop closes against them.
+  double loop_memory_mb = 128.0;
 };
 
 struct PipelineConfig {

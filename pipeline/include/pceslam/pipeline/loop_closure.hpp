@@ -72,6 +72,10 @@ class LoopDetector {
   /// keyframes near both ends is then that of the travel to them from the closure.
   void closed(std::size_t from, std::size_t to);
   [[nodiscard]] std::size_t size() const noexcept { return keyframes_.size(); }
+  /// The RAM the kept points take, and how many keyframes' points were let go for
+  /// BackendConfig::loop_memory_mb (the oldest first).
+  [[nodiscard]] std::size_t bytes() const noexcept { return bytes_; }
+  [[nodiscard]] std::size_t forgotten() const noexcept { return forgotten_; }
 
   /// The candidates for the last keyframe added (at most two: by position, by descriptor).
   [[nodiscard]] std::vector<LoopCandidate> candidates(const PoseGraph& graph) const;
@@ -79,18 +83,25 @@ class LoopDetector {
   [[nodiscard]] std::variant<LoopClosure, LoopRejection> verify(const LoopCandidate& candidate, const PoseGraph& graph) const;
 
  private:
+  /// A point at 1 cm in its keyframe's sensor frame (the features reach 100 m; int16 holds
+  /// +-327 m): half a float point's RAM, and below the map's 0.5 m voxels.
+  using Packed = Eigen::Matrix<std::int16_t, 3, 1>;
+  [[nodiscard]] static std::vector<Packed> pack(const std::vector<Eigen::Vector3f>& points);
+  [[nodiscard]] static std::vector<Eigen::Vector3f> unpack(const std::vector<Packed>& points);
+
   struct Keyframe {
     std::size_t id = 0;
     std::int64_t stamp_ns = 0;
     double travelled_m = 0.0;
     double sigma_m = 0.0;
-    std::vector<Eigen::Vector3f> points;
+    std::vector<Packed> points;  ///< empty once let go (loop_memory_mb)
     Eigen::Matrix3d level = Eigen::Matrix3d::Identity();  ///< R_level_sensor: the vertical to z
   };
   /// The entry of keyframe `id` (which was added).
   [[nodiscard]] const Keyframe& entry(std::size_t id) const;
-  /// The graph's uncertainty between two kept keyframes: position (m) and heading (deg), one sigma.
-  [[nodiscard]] std::pair<double, double> sigma(const Keyframe& a, const Keyframe& b) const;
+  /// The graph's uncertainty between two kept keyframes: position (m) and heading (deg), one
+  /// sigma; without `through_closures` over the direct travel alone (an upper bound).
+  [[nodiscard]] std::pair<double, double> sigma(const Keyframe& a, const Keyframe& b, bool through_closures = true) const;
   /// How many of the last added are too recent to be candidates of the last one.
   [[nodiscard]] std::size_t recent() const;
 
@@ -101,6 +112,8 @@ class LoopDetector {
   PlaceIndex index_;
   ScanContext last_descriptor_;  ///< the last added keyframe's
   std::vector<std::pair<std::size_t, std::size_t>> closures_;  ///< (from, to) entry positions, the last ones
+  std::size_t bytes_ = 0;
+  std::size_t forgotten_ = 0;  ///< keyframes_[0, forgotten_) have let their points go
 };
 
 }  // namespace pceslam::pipeline
