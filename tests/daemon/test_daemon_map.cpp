@@ -93,6 +93,18 @@ std::size_t unfinished_files(const fs::path& map_dir) {
   return n;
 }
 
+/// Whether a file is being written in the map (drivers::write_file_atomic's ".tmp", in the
+/// directory or its tiles): a cheap look, for aiming a kill at a write.
+bool writing(const fs::path& map_dir) {
+  std::error_code ec;
+  for (const fs::path& d : {map_dir, map_dir / "tiles"}) {
+    for (fs::directory_iterator it(d, ec), end; !ec && it != end; it.increment(ec)) {
+      if (it->path().extension() == ".tmp") return true;
+    }
+  }
+  return false;
+}
+
 }  // namespace
 
 TEST_CASE("pceslamd's map survives SIGKILL at random moments during its writes", "[daemon][integration][map]") {
@@ -109,7 +121,7 @@ TEST_CASE("pceslamd's map survives SIGKILL at random moments during its writes",
   const auto deadline = std::chrono::steady_clock::now() + 150s;
   std::size_t kills = 0, interrupted = 0, tiles = 0;
   // At least 50 kills, and on until 5 of them landed during a write (an idle, fast machine
-  // writes quicker, so fewer of the 50 land in one: 4 seen once).
+  // writes quicker, so fewer random kills land in one: 4 of 50 seen once).
   while ((kills < 50 || interrupted < 5) && std::chrono::steady_clock::now() < deadline) {
     NotifySocket notify(dir / "notify.sock");
     Child d(args, {notify.env()}, dir / "pceslamd.log");
@@ -119,6 +131,13 @@ TEST_CASE("pceslamd's map survives SIGKILL at random moments during its writes",
     // Every restart loads the map the previous run left (a damaged index would stop it: exit 1).
     REQUIRE(ready);
     std::this_thread::sleep_for(std::chrono::milliseconds(after_ms(rng)));
+    if (kills % 2 == 1) {
+      // Every other kill is aimed: it waits (at most half a second) for a file being written. On
+      // a loaded machine the daemon writes less in the time before a random kill, and as the
+      // map grows each start takes longer: 3 of 225 random kills landed in a write once.
+      const auto until = std::chrono::steady_clock::now() + 500ms;
+      while (!writing(map_dir) && std::chrono::steady_clock::now() < until) std::this_thread::sleep_for(200us);
+    }
     d.signal(SIGKILL);
     REQUIRE(d.wait(5s) == 128 + SIGKILL);
     ++kills;
