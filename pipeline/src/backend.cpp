@@ -319,7 +319,6 @@ struct Backend::Impl {
 
   void add_loop(std::size_t from, std::size_t to, const Pose& T_from_to, const Matrix6d& information) {
     graph.add_loop({from, to, T_from_to, information});
-    ++stats.loop_closures;
     // The fixes that hang from keyframes from `from` on are solved with them.
     std::size_t first_fix = graph.fixes();
     while (first_fix > 0 && graph.fix(first_fix - 1).keyframe >= from) --first_fix;
@@ -597,6 +596,7 @@ struct Backend::Impl {
   }
 
   void loop_counts(BackendStats& s) const {
+    s.loop_closures = graph.loops();
     s.loop_keyframes = loops.size();
     s.loop_bytes = loops.bytes();
     s.loop_forgotten = loops.forgotten();

@@ -37,19 +37,6 @@ std::vector<Eigen::Vector3f> voxel_filter(const std::vector<Eigen::Vector3f>& po
   return out;
 }
 
-/// The share of `points` within `near_m` of a map point at `pose` (the map holds one point per
-/// voxel: a point on a mapped surface is within about a voxel of one).
-double near_share(const std::vector<Eigen::Vector3f>& points, const MapSnapshot& map, const Pose& pose, double near_m) {
-  if (points.empty()) return 0.0;
-  const Eigen::Matrix3f r = pose.linear().cast<float>();
-  const Eigen::Vector3f t = pose.translation().cast<float>();
-  const auto max_sq = static_cast<float>(near_m * near_m);
-  std::size_t near = 0, index = 0;
-  float sq = 0.0F;
-  for (const auto& p : points) near += map.knn(r * p + t, 1, &index, &sq, max_sq);
-  return static_cast<double>(near) / static_cast<double>(points.size());
-}
-
 /// The heading change of a rotation: its angle about z after levelling (deg).
 double yaw_deg(const Eigen::Matrix3d& r) { return std::abs(std::atan2(r(1, 0), r(0, 0))) / kDeg; }
 
@@ -241,7 +228,7 @@ std::variant<LoopClosure, LoopRejection> LoopDetector::verify(const LoopCandidat
   const std::vector<Eigen::Vector3f> points = unpack(q.points);
   arena.execute([&] { found = search_pose(points, snap, c.guess, search, mapping_); });
   const IcpResult& icp = found.best;
-  const double overlap = icp.pose.matrix().allFinite() ? near_share(points, snap, icp.pose, mapping_.voxel_m) : 0.0;
+  const double overlap = found.near_fraction;
   if (!icp.pose.matrix().allFinite() || !icp.converged || overlap < config_.loop_min_overlap ||
       icp.mean_error > config_.loop_max_residual_m) {
     return LoopRejection::fit;

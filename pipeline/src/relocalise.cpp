@@ -123,6 +123,7 @@ PoseSearchResult search_pose(const std::vector<Eigen::Vector3f>& points, const M
   }
   if (!have) out.best.pose = centre;
   out.inlier_fraction = paired_share(out.best, points.size());
+  out.near_fraction = have && !points.empty() ? static_cast<double>(best.near) / static_cast<double>(points.size()) : 0.0;
   return out;
 }
 

@@ -28,6 +28,9 @@ struct PoseSearchResult {
   IcpResult best;               ///< the full ICP from the best candidate
   std::size_t candidates = 0;   ///< poses tried
   double inlier_fraction = 0.0; ///< of the points, those paired with the map at the best pose
+  /// Of the points, those within a map voxel (MappingConfig::voxel_m) of a map point at the best
+  /// pose: the overlap the candidates are ranked by, stricter than ICP's pairs.
+  double near_fraction = 0.0;
 };
 
 /// The height of the ground around (x, y): the 5th percentile of the heights of `points` within
