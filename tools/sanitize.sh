@@ -4,6 +4,11 @@
 #            drivers and the pipeline: decoders, assembler, pcap, PCD, the real captures, the
 #            odometry on simulated drives, the tile store. tools/test.sh (so CI) runs this one;
 #            the configuration and the map files are fuzzed under the same sanitizers there.
+#            Two of the back end's tests are left to the Release suite here: the tilt rate's
+#            estimate and its gate (3 and 4 back ends over a 300 s drive; 184 and 283 s under
+#            the sanitizers, a third of the stage's test time, at stop 34). The rate in every edge
+#            and its test every tenth solve run in the stage's other back-end tests; the solve
+#            again with the rate kept, only in these two.
 #   address  the same sanitizers, the whole suite (the fuzz run excepted: it is built with ASan
 #            and UBSan already)
 #   thread   ThreadSanitizer on the threaded parts: the queues, the sensor driver, the map service, the back end,
@@ -38,7 +43,8 @@ for stage in "${stages[@]}"; do
     units)
       configure "$root/build-asan" address,undefined
       cmake --build "$root/build-asan" --target "${units[@]}"
-      (cd "$root/build-asan" && ctest --output-on-failure -j "$jobs" -R "^($(IFS='|'; echo "${units[*]}")):")
+      (cd "$root/build-asan" && ctest --output-on-failure -j "$jobs" -R "^($(IFS='|'; echo "${units[*]}")):" \
+        -E '^test_pipeline:back end: (a systematic tilt per metre|the tilt rate is kept only where)')
       ;;
     address)
       configure "$root/build-asan" address,undefined

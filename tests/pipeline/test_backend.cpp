@@ -452,6 +452,7 @@ TEST_CASE("back end: a 30 m jump, a frozen receiver, poor fixes and late ones mo
   // Each fault alone, injected into epochs [from, to) (fixes 2k and 2k+1 are epoch k's RMC and
   // GGA): its rejection is counted, and the estimate is the one without those epochs at all, so
   // the fault moves nothing; what is left against the clean drive is the fixes' absence alone.
+  // (A loop, not SECTIONs: those would run the clean drive again for each fault.)
   struct Fault {
     const char* name;
     pl::FixRejection reason;
@@ -464,49 +465,52 @@ TEST_CASE("back end: a 30 m jump, a frozen receiver, poor fixes and late ones mo
       {"an old epoch's sentence replayed after a newer one", pl::FixRejection::stale, 0, 0, 1},
   };
   for (const Fault& fault : faults) {
-    SECTION(fault.name) {
-      std::vector<drv::GpsFix> bad = d.fixes, absent;
-      for (std::size_t j = 0; j < d.fixes.size(); ++j) {
-        if (j / 2 < fault.from || j / 2 >= fault.to) absent.push_back(d.fixes[j]);
-      }
-      switch (fault.reason) {
-        case pl::FixRejection::gated:
-          for (std::size_t j : {2 * fault.from, 2 * fault.from + 1}) {
-            const Vector3d e = pl::to_map(kEnu, {bad[j].latitude_deg, bad[j].longitude_deg, 520.0});
-            const pl::Geodetic g = pl::to_geodetic(kEnu, e + Vector3d(30.0, 0, 0));
-            bad[j].latitude_deg = g.lat_deg;
-            bad[j].longitude_deg = g.lon_deg;
-          }
-          break;
-        case pl::FixRejection::frozen:
-          for (std::size_t j = 2 * fault.from; j < 2 * fault.to; ++j) {
-            bad[j].latitude_deg = bad[2 * fault.from - 2].latitude_deg;
-            bad[j].longitude_deg = bad[2 * fault.from - 2].longitude_deg;
-          }
-          break;
-        case pl::FixRejection::low_quality: bad[2 * fault.from + 1].hdop = 25.0; break;
-        default: {
-          drv::GpsFix late = bad[2 * 100];
-          late.stamp_ns = bad[2 * 180].stamp_ns + 1;
-          bad.insert(bad.begin() + static_cast<std::ptrdiff_t>(2 * 180 + 1), late);
+    INFO(fault.name);
+    std::vector<drv::GpsFix> bad = d.fixes, absent;
+    for (std::size_t j = 0; j < d.fixes.size(); ++j) {
+      if (j / 2 < fault.from || j / 2 >= fault.to) absent.push_back(d.fixes[j]);
+    }
+    switch (fault.reason) {
+      case pl::FixRejection::gated:
+        for (std::size_t j : {2 * fault.from, 2 * fault.from + 1}) {
+          const Vector3d e = pl::to_map(kEnu, {bad[j].latitude_deg, bad[j].longitude_deg, 520.0});
+          const pl::Geodetic g = pl::to_geodetic(kEnu, e + Vector3d(30.0, 0, 0));
+          bad[j].latitude_deg = g.lat_deg;
+          bad[j].longitude_deg = g.lon_deg;
         }
+        break;
+      case pl::FixRejection::frozen:
+        for (std::size_t j = 2 * fault.from; j < 2 * fault.to; ++j) {
+          bad[j].latitude_deg = bad[2 * fault.from - 2].latitude_deg;
+          bad[j].longitude_deg = bad[2 * fault.from - 2].longitude_deg;
+        }
+        break;
+      case pl::FixRejection::low_quality: bad[2 * fault.from + 1].hdop = 25.0; break;
+      default: {
+        drv::GpsFix late = bad[2 * 100];
+        late.stamp_ns = bad[2 * 180].stamp_ns + 1;
+        bad.insert(bad.begin() + static_cast<std::ptrdiff_t>(2 * 180 + 1), late);
       }
-      pl::Backend b(config(), false);
-      feed(b, d, bad);
-      const auto st = b.stats();
-      for (std::size_t r = 0; r < st.rejected.size(); ++r) {
-        CHECK(st.rejected[r] == (r == static_cast<std::size_t>(fault.reason) ? fault.rejected : 0U));
-      }
-      CHECK(st.used == 200 - (fault.to - fault.from));
+    }
+    pl::Backend b(config(), false);
+    feed(b, d, bad);
+    const auto st = b.stats();
+    for (std::size_t r = 0; r < st.rejected.size(); ++r) {
+      CHECK(st.rejected[r] == (r == static_cast<std::size_t>(fault.reason) ? fault.rejected : 0U));
+    }
+    CHECK(st.used == 200 - (fault.to - fault.from));
+    const auto fused = final_enu(b, d);
+    if (absent.size() == d.fixes.size()) {  // no epoch left out: that estimate is the clean one
+      CHECK(worst_gap(fused, clean) < 1e-6);
+    } else {
       pl::Backend without(config(), false);
       feed(without, d, absent);
-      const auto fused = final_enu(b, d);
       CHECK(worst_gap(fused, final_enu(without, d)) < 1e-6);
-      // Against the clean drive only the fixes' absence is left: worst / RMS 0.007 / 0.005 m for
-      // the jump's one epoch, 0.06 / 0.03 m for the poor one, 0.37 / 0.16 m for the frozen 10 s
-      // (the odometry alone over 100 m, drifting 0.3 deg per 100 m).
-      CHECK(rms(fused, clean) < 0.25);
     }
+    // Against the clean drive only the fixes' absence is left: worst / RMS 0.007 / 0.005 m for
+    // the jump's one epoch, 0.06 / 0.03 m for the poor one, 0.37 / 0.16 m for the frozen 10 s
+    // (the odometry alone over 100 m, drifting 0.3 deg per 100 m).
+    CHECK(rms(fused, clean) < 0.25);
   }
 }
 
