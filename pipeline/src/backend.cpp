@@ -499,8 +499,7 @@ struct Backend::Impl {
     const Eigen::Vector3d r = e - predicted;
     // Since the graph was last solved: the keyframes after it are the odometry chained on.
     const double run = travelled_since_solve;
-    const double drift =
-        std::hypot(0.5, cfg.backend.drift_deg_per_100m * kDeg * std::sqrt(run / 100.0) * run + cfg.backend.step_sigma_pct / 100.0 * run);
+    const double drift = std::hypot(0.5, cfg.backend.across_drift_m(run));
     // The bias's step since the last fix, and how well its level is known after the fixes so far:
     // the best estimate of a Gauss-Markov level from T seconds of it has 2 tau / (T + 2 tau) of
     // its variance left (tools/bench/gps_floor.py), all of it just after the map was placed.
@@ -607,8 +606,7 @@ struct Backend::Impl {
     // The slow part of the last fix's error stays (the white part averages away), plus the
     // odometry's drift since.
     const double s_h = last_sigma_h * std::sqrt(cfg.gps.correlated_share);
-    const double drift = cfg.backend.drift_deg_per_100m * kDeg * std::sqrt(travelled_since_fix / 100.0) * travelled_since_fix;
-    return std::hypot(s_h, drift);
+    return std::hypot(s_h, cfg.backend.heading_drift_m(travelled_since_fix));
   }
 
   void publish() {

@@ -4,11 +4,16 @@
 #include <cmath>
 #include <functional>
 #include <limits>
+#include <numbers>
 #include <sstream>
 #include <stdexcept>
 #include <variant>
 
 namespace pceslam::pipeline {
+
+double BackendConfig::heading_drift_m(double d) const { return drift_deg_per_100m * std::numbers::pi / 180.0 * std::sqrt(d / 100.0) * d; }
+double BackendConfig::across_drift_m(double d) const { return heading_drift_m(d) + step_sigma_pct / 100.0 * d; }
+double BackendConfig::up_drift_m(double d) const { return tilt_drift_deg_per_100m * std::numbers::pi / 180.0 * std::sqrt(d / 100.0) * d; }
 
 std::string to_string(Deskew d) {
   switch (d) {
@@ -157,7 +162,7 @@ const std::vector<Entry>& table() {
     real("backend.loop_submap_m", "m", 0, 1000, "a candidate's map: the loop keyframes within this much travel of it", [](PipelineConfig& c) { return &c.backend.loop_submap_m; });
     real("backend.loop_min_overlap", "", 0, 1, "a closure pairs at least this share of the keyframe's points with the candidate's map ...", [](PipelineConfig& c) { return &c.backend.loop_min_overlap; });
     real("backend.loop_max_residual_m", "m", 0, 10, "... with a mean residual of at most this", [](PipelineConfig& c) { return &c.backend.loop_max_residual_m; });
-    real("backend.loop_memory_mb", "MB", 1, 1e6, "the RAM the kept keyframes' points may take (about 4 MB per km); beyond it the oldest are let go and no loop closes against them", [](PipelineConfig& c) { return &c.backend.loop_memory_mb; });
+    real("backend.loop_memory_mb", "MB", 1, 1e6, "the RAM the kept keyframes' points and descriptors may take (about 4.5 MB per km); beyond it the oldest are let go and no loop closes against them", [](PipelineConfig& c) { return &c.backend.loop_memory_mb; });
     real("backend.loop_sigma_m", "m", 0, 10, "added to a closure's ICP sigma (its rotation's: this over 20 m)", [](PipelineConfig& c) { return &c.backend.loop_sigma_m; });
     return t;
   }();

@@ -66,17 +66,22 @@ void LoopDetector::add(std::size_t id, std::int64_t stamp_ns, double travelled_m
   std::vector<Eigen::Vector3f> level(kept.size());
   const Eigen::Matrix3f r = k.level.cast<float>();
   for (std::size_t i = 0; i < kept.size(); ++i) level[i] = r * kept[i];
-  index_.add(id, ScanContext(level, descriptor_));
   last_descriptor_ = ScanContext(level, descriptor_);
-  bytes_ += k.points.size() * sizeof(Packed);
+  index_.add(id, last_descriptor_);
+  bytes_ += k.points.size() * sizeof(Packed) + last_descriptor_.bytes();
   keyframes_.push_back(std::move(k));
-  // Over the budget: the oldest let their points go (the last one always stays).
+  // Over the budget: the oldest let their points and their descriptors go (the last one always
+  // stays), down to 95 % of it, so that the index is built again once per such step, not at
+  // every keyframe.
   const auto budget = static_cast<std::size_t>(config_.loop_memory_mb * 1e6);
-  while (bytes_ > budget && forgotten_ + 1 < keyframes_.size()) {
+  if (bytes_ <= budget) return;
+  const std::size_t first = forgotten_;
+  while (bytes_ > budget - budget / 20 && forgotten_ + 1 < keyframes_.size()) {
     std::vector<Packed>& old = keyframes_[forgotten_++].points;
-    bytes_ -= old.size() * sizeof(Packed);
+    bytes_ -= old.size() * sizeof(Packed) + last_descriptor_.bytes();
     std::vector<Packed>().swap(old);
   }
+  index_.forget_oldest(forgotten_ - first);
 }
 
 std::vector<LoopDetector::Packed> LoopDetector::pack(const std::vector<Eigen::Vector3f>& points) {
@@ -120,13 +125,10 @@ std::pair<double, double> LoopDetector::sigma(const Keyframe& a, const Keyframe&
     d = std::min({d, via, via_reversed});
   }
   // The odometry's drift over that travel, as the back end's edges model it (BackendConfig).
-  const double root = std::sqrt(d / 100.0);
-  const double across = config_.drift_deg_per_100m * kDeg * root * d + config_.step_sigma_pct / 100.0 * d;
-  const double up = config_.tilt_drift_deg_per_100m * kDeg * root * d;
-  double s = std::hypot(0.5, across, up);
+  double s = std::hypot(0.5, config_.across_drift_m(d), config_.up_drift_m(d));
   // Both on the Earth by the fixes: at most the two positions' own uncertainty.
   if (std::isfinite(a.sigma_m) && std::isfinite(b.sigma_m)) s = std::min(s, std::hypot(0.5, a.sigma_m, b.sigma_m));
-  const double yaw = std::max(1.0, std::hypot(config_.drift_floor_deg, config_.drift_deg_per_100m * root));
+  const double yaw = std::max(1.0, std::hypot(config_.drift_floor_deg, config_.drift_deg_per_100m * std::sqrt(d / 100.0)));
   return {s, yaw};
 }
 
@@ -178,7 +180,7 @@ std::vector<LoopCandidate> LoopDetector::candidates(const PoseGraph& graph) cons
   if (const auto m = index_.query(last_descriptor_, keyframes_.size() - searchable, 10, config_.loop_descriptor_distance)) {
     const Keyframe& k = entry(m->id);
     const bool same = near && std::abs(keyframes_[*near].travelled_m - k.travelled_m) <= config_.loop_submap_m;
-    if (!same && !k.points.empty()) {  // (a keyframe whose points were let go cannot be verified)
+    if (!same) {
       const auto [s, s_yaw] = sigma(k, q);
       LoopCandidate c;
       c.keyframe = k.id;

@@ -89,7 +89,20 @@ PlaceIndex::~PlaceIndex() = default;
 
 void PlaceIndex::add(std::size_t id, ScanContext descriptor) {
   entries_.push_back({id, std::move(descriptor)});
-  if (entries_.size() - tree_size_ < rebuild_every_) return;
+  if (entries_.size() - tree_size_ >= rebuild_every_) build();
+}
+
+void PlaceIndex::forget_oldest(std::size_t n) {
+  n = std::min(n, entries_.size());
+  if (n == 0) return;
+  entries_.erase(entries_.begin(), entries_.begin() + static_cast<std::ptrdiff_t>(n));
+  build();
+}
+
+void PlaceIndex::build() {
+  tree_.reset();
+  tree_size_ = 0;
+  if (entries_.empty()) return;
   auto tree = std::make_unique<Tree>();
   tree->keys.keys.reserve(entries_.size());
   for (const Entry& e : entries_) tree->keys.keys.push_back(e.descriptor.ring_key());

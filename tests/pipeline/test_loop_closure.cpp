@@ -240,10 +240,13 @@ TEST_CASE("loop detector: the revisit is found and verified, a wrong place and a
   REQUIRE(std::holds_alternative<pl::LoopRejection>(w));
   CHECK(std::get<pl::LoopRejection>(w) == pl::LoopRejection::fit);
 
-  // The points kept at 1 cm, 6 bytes each, all of them within the budget.
+  // The points kept at 1 cm, 6 bytes each, and a descriptor of 20 x 60 cells and its two keys
+  // (5,120 bytes) per keyframe, all of them within the budget.
   CHECK(detector.forgotten() == 0);
-  CHECK(detector.bytes() % 6 == 0);
-  CHECK(detector.bytes() > 1000 * 6 * detector.size());
+  const std::size_t descriptors = detector.size() * (20 * 60 + 20 + 60) * sizeof(float);
+  REQUIRE(detector.bytes() > descriptors);
+  CHECK((detector.bytes() - descriptors) % 6 == 0);
+  CHECK(detector.bytes() - descriptors > 1000 * 6 * detector.size());
 
   // A budget of a tenth of that: the oldest keyframes let their points go, and the lap's start
   // is no candidate any more.

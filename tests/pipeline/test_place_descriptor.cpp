@@ -111,4 +111,15 @@ TEST_CASE("scan context: the index finds the place seen again among many, and no
   CHECK(recent->id == 1000 + 205);
   // An unseen place: no candidate under the threshold.
   CHECK(!index.query(pl::ScanContext(place(7777), cfg), 0, 10, 0.3));
+  // The 130 oldest let go (a memory budget): 123 is no candidate any more, 205 still is, from
+  // the tree built again over the 80 left.
+  index.forget_oldest(130);
+  CHECK(index.size() == 80);
+  CHECK(!index.query(again, 0, 10, 0.3));
+  const auto kept = index.query(pl::ScanContext(seen_from(place(100 + 205), 0, 0, 1.0), cfg), 0, 10, 0.3);
+  REQUIRE(kept);
+  CHECK(kept->id == 1000 + 205);
+  index.forget_oldest(1000);
+  CHECK(index.size() == 0);
+  CHECK(!index.query(again, 0, 10, 0.3));
 }

@@ -242,6 +242,13 @@ struct BackendConfig {
   double step_sigma_pct = 0.1;
   double drift_floor_m = 0.01;           ///< per keyframe, even when standing
   double drift_floor_deg = 0.02;
+  /// What that drift makes of a position after `d` metres of travel, one sigma (m): the
+  /// heading's random walk (its sigma grows as sqrt(d), the offset across the travel as d^1.5),
+  /// the same with the steps' own error, and the tilt's, up. One formula for the back end's
+  /// GPS gate and published sigma and for the loop closures' search.
+  double heading_drift_m(double d) const;
+  double across_drift_m(double d) const;
+  double up_drift_m(double d) const;
   /// The ICP's own covariance of a sweep's pose (sigma^2 times the inverse normal matrix) is added
   /// for each sweep of an edge; a direction it does not constrain (a tunnel) is left to the GPS.
   double icp_sigma_m = 0.03;
@@ -266,8 +273,9 @@ struct BackendConfig {
   double loop_min_overlap = 0.5;         ///< of the keyframe's points, the share paired with that map at least ...
   double loop_max_residual_m = 0.15;     ///< ... and their mean residual at most this
   double loop_sigma_m = 0.05;            ///< added to a closure's ICP sigma (rotation: this over 20 m)
-  /// The kept keyframes' points may take this much RAM (6 bytes a point, about 4 MB per km of
-  /// travel); beyond it the oldest keyframes' points are let go, and no loop closes against them.
+  /// The kept keyframes' points and descriptors may take this much RAM (6 bytes a point, 5 KB a
+  /// descriptor: about 4.5 MB per km of travel); beyond it the oldest keyframes let both go, and
+  /// no loop closes against them.
   double loop_memory_mb = 128.0;
 };
 

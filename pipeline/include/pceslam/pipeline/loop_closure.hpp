@@ -72,7 +72,7 @@ class LoopDetector {
   /// keyframes near both ends is then that of the travel to them from the closure.
   void closed(std::size_t from, std::size_t to);
   [[nodiscard]] std::size_t size() const noexcept { return keyframes_.size(); }
-  /// The RAM the kept points take, and how many keyframes' points were let go for
+  /// The RAM the kept points and descriptors take, and how many keyframes let them go for
   /// BackendConfig::loop_memory_mb (the oldest first).
   [[nodiscard]] std::size_t bytes() const noexcept { return bytes_; }
   [[nodiscard]] std::size_t forgotten() const noexcept { return forgotten_; }

@@ -39,6 +39,10 @@ class ScanContext {
   [[nodiscard]] const Eigen::VectorXf& ring_key() const noexcept { return ring_key_; }
   /// Per sector, its mean over the rings: turns with the heading (a first guess of the turn).
   [[nodiscard]] const Eigen::VectorXf& sector_key() const noexcept { return sector_key_; }
+  /// The RAM its grid and keys take.
+  [[nodiscard]] std::size_t bytes() const noexcept {
+    return static_cast<std::size_t>(grid_.size() + ring_key_.size() + sector_key_.size()) * sizeof(float);
+  }
 
  private:
   Eigen::MatrixXf grid_;  ///< rings x sectors
@@ -73,6 +77,8 @@ class PlaceIndex {
 
   /// Adds keyframe `id`'s descriptor; ids are the caller's.
   void add(std::size_t id, ScanContext descriptor);
+  /// Drops the `n` oldest descriptors (the tree is built again over the others).
+  void forget_oldest(std::size_t n);
   [[nodiscard]] std::size_t size() const noexcept { return entries_.size(); }
 
   struct Candidate {
@@ -90,6 +96,7 @@ class PlaceIndex {
     ScanContext descriptor;
   };
   struct Tree;
+  void build();  ///< the tree over every entry
   std::vector<Entry> entries_;
   std::unique_ptr<Tree> tree_;  ///< over entries_[0, tree_size_)
   std::size_t tree_size_ = 0;
