@@ -280,7 +280,7 @@ pipeline:
     loop_min_overlap: 0.5
     # ... with a mean residual of at most this, m (real [0, 10])
     loop_max_residual_m: 0.15
-    # the RAM the kept keyframes' points may take (about 4 MB per km); beyond it the oldest are let go and no loop closes against them, MB (real [1, 1000000])
+    # the RAM the kept keyframes' points and descriptors may take (about 4.5 MB per km); beyond it the oldest are let go and no loop closes against them, MB (real [1, 1000000])
     loop_memory_mb: 128
     # added to a closure's ICP sigma (its rotation's: this over 20 m), m (real [0, 10])
     loop_sigma_m: 0.05
