@@ -252,6 +252,10 @@ pipeline:
     drift_floor_m: 0.01
     # ... and its rotation's, deg (real [1e-06, 180])
     drift_floor_deg: 0.02
+    # the map's first metres of travel, registered against a map seen from about one place ..., m (real [0, 1000])
+    young_map_m: 10
+    # ... carry this much more tilt between their edges, one sigma (0: none), deg (real [0, 90])
+    young_map_tilt_deg: 1
     # sigma of an ICP residual: a sweep's covariance is its square times the inverse normal matrix, m (real [1e-06, 10])
     icp_sigma_m: 0.03
     # a sweep's ICP covariance is capped at this (degenerate directions), m (real [0.001, 1000])

@@ -148,6 +148,8 @@ const std::vector<Entry>& table() {
     real("backend.step_sigma_pct", "%", 0.001, 100, "an edge's translation sigma as a share of its length (independent between edges)", [](PipelineConfig& c) { return &c.backend.step_sigma_pct; });
     real("backend.drift_floor_m", "m", 1e-6, 100, "an edge's translation sigma at least, even standing", [](PipelineConfig& c) { return &c.backend.drift_floor_m; });
     real("backend.drift_floor_deg", "deg", 1e-6, 180, "... and its rotation's", [](PipelineConfig& c) { return &c.backend.drift_floor_deg; });
+    real("backend.young_map_m", "m", 0, 1000, "the map's first metres of travel, registered against a map seen from about one place ...", [](PipelineConfig& c) { return &c.backend.young_map_m; });
+    real("backend.young_map_tilt_deg", "deg", 0, 90, "... carry this much more tilt between their edges, one sigma (0: none)", [](PipelineConfig& c) { return &c.backend.young_map_tilt_deg; });
     real("backend.icp_sigma_m", "m", 1e-6, 10, "sigma of an ICP residual: a sweep's covariance is its square times the inverse normal matrix", [](PipelineConfig& c) { return &c.backend.icp_sigma_m; });
     real("backend.max_icp_sigma_m", "m", 0.001, 1000, "a sweep's ICP covariance is capped at this (degenerate directions)", [](PipelineConfig& c) { return &c.backend.max_icp_sigma_m; });
     real("backend.window_s", "s", 1, 1e6, "the graph is solved over this much data time of keyframes after each fix", [](PipelineConfig& c) { return &c.backend.window_s; });

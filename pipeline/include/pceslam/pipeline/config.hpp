@@ -242,6 +242,13 @@ struct BackendConfig {
   double step_sigma_pct = 0.1;
   double drift_floor_m = 0.01;           ///< per keyframe, even when standing
   double drift_floor_deg = 0.02;
+  /// The map's first metres: registered against a map seen from about one place (the rings'
+  /// sparse circles on the ground), the odometry takes a tilt there that it then keeps (0.7-0.8
+  /// degrees at every start of the simulator's drives, BENCHMARK.md "What no closure can see").
+  /// The edges of the first young_map_m of travel carry young_map_tilt_deg more tilt between
+  /// them, one sigma, so that a closure or the fixes put that tilt where it was taken.
+  double young_map_m = 10.0;
+  double young_map_tilt_deg = 1.0;
   /// What that drift makes of a position after `d` metres of travel, one sigma (m): the
   /// heading's random walk (its sigma grows as sqrt(d), the offset across the travel as d^1.5),
   /// the same with the steps' own error, and the tilt's, up. One formula for the back end's
