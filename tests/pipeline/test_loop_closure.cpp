@@ -309,3 +309,54 @@ TEST_CASE("back end: loop closure takes a drifting lap back to its shape, and of
   CHECK(on_stats.loop_rejected[1] == 0);
   CHECK(closed < open / 3.0);
 }
+
+TEST_CASE("back end: a tilt the odometry took in the map's first metres is put back there by the closures, not spread over the lap", "[loop]") {
+  // The odometry exact but for a pitch of 0.8 degrees taken at its third metre (what the
+  // simulator's drives show as the vehicle pulls away against a map seen from one place): the
+  // rest of the lap is that much tilted about there, its far side 2.2 m out in height. The
+  // closures to the lap's first keyframe measure the tilt (a part of it: the map they are
+  // verified against holds the keyframes after it too, 0.2-0.5 degrees are left in them); with
+  // the young map's tilt sigma (backend.young_map_tilt_deg) the graph undoes it where it was
+  // taken, without it the closures bend the lap to spread it: 0.51 against 1.08 m measured, the
+  // odometry 1.31 m.
+  const std::vector<Eigen::Vector3f> world = town(5);
+  std::vector<pl::Pose> truth, odometry;
+  pl::Pose tilt = pl::Pose::Identity();
+  tilt.linear() = Eigen::AngleAxisd(-0.8 * kDeg, Vector3d::UnitY()).toRotationMatrix();
+  for (double s = 0.0; s <= kDrive_m; s += 1.0) {
+    truth.push_back(lap(s));
+    odometry.push_back(s < 3.0 ? truth.back() : truth[2] * tilt * truth[2].inverse() * truth.back());
+  }
+  auto run = [&](double young_tilt_deg, pl::BackendStats& stats) {
+    pl::PipelineConfig cfg;
+    cfg.backend.young_map_tilt_deg = young_tilt_deg;
+    pl::Backend b(cfg, false);
+    for (std::size_t i = 0; i < truth.size(); ++i) {
+      pl::SweepResult r;
+      r.index = i;
+      r.stamp_ns = kT0 + static_cast<std::int64_t>(i) * 100'000'000;
+      r.pose = odometry[i];
+      r.registered = true;
+      r.icp.converged = true;
+      r.icp.information = 1e6 * pl::Matrix6d::Identity();
+      r.cloud = seen(world, truth[i]);
+      b.add_sweep(r);
+    }
+    b.finish();
+    stats = b.stats();
+    std::vector<pl::Pose> out;
+    for (std::size_t i = 0; i < truth.size(); ++i) out.push_back(b.final_pose(kT0 + static_cast<std::int64_t>(i) * 100'000'000, odometry[i]));
+    return out;
+  };
+  pl::BackendStats young_stats, spread_stats;
+  REQUIRE(pl::PipelineConfig{}.backend.young_map_tilt_deg == 1.0);  // the default
+  const double open = rms(odometry, truth);
+  const double young = rms(run(1.0, young_stats), truth), spread = rms(run(0.0, spread_stats), truth);
+  INFO("odometry " << open << " m; closed with the young map's tilt " << young << " m (" << young_stats.loop_closures << " closures), without "
+                   << spread << " m (" << spread_stats.loop_closures << ")");
+  REQUIRE(young_stats.loop_closures >= 3);
+  REQUIRE(spread_stats.loop_closures >= 3);
+  CHECK(open > 1.0);
+  CHECK(young < 0.5 * open);
+  CHECK(young < 0.6 * spread);
+}
