@@ -40,9 +40,7 @@ using Clock = std::chrono::steady_clock;
 namespace drv = pceslam::drivers;
 namespace tr = pceslam::transport;
 
-std::int64_t realtime_ns() {
-  return std::chrono::duration_cast<std::chrono::nanoseconds>(std::chrono::system_clock::now().time_since_epoch()).count();
-}
+using drv::realtime_ns;
 
 /// Names the calling thread, pins it and raises its priority as configured; a warning (logged)
 /// when the kernel refuses, never a failure.

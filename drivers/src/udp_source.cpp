@@ -13,13 +13,28 @@
 #include <stdexcept>
 
 namespace pceslam::drivers {
-namespace {
 
 std::int64_t realtime_ns() noexcept {
   timespec ts{};
   clock_gettime(CLOCK_REALTIME, &ts);
   return static_cast<std::int64_t>(ts.tv_sec) * 1'000'000'000LL + ts.tv_nsec;
 }
+
+std::uint16_t free_udp_port() {
+  const int fd = ::socket(AF_INET, SOCK_DGRAM, 0);
+  sockaddr_in a{};
+  a.sin_family = AF_INET;
+  a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  // NOLINTNEXTLINE(cppcoreguidelines-pro-type-reinterpret-cast): the sockets API
+  ::bind(fd, reinterpret_cast<const sockaddr*>(&a), sizeof(a));
+  socklen_t len = sizeof(a);
+  // NOLINTNEXTLINE(cppcoreguidelines-pro-type-reinterpret-cast): the sockets API
+  ::getsockname(fd, reinterpret_cast<sockaddr*>(&a), &len);
+  ::close(fd);
+  return ntohs(a.sin_port);
+}
+
+namespace {
 
 [[noreturn]] void fail(const std::string& what, const std::string& address, std::uint16_t port) {
   throw std::runtime_error(what + " " + address + ":" + std::to_string(port) + ": " + std::strerror(errno));

@@ -3,9 +3,6 @@
 // chain on loopback (pceslam-replay -> pceslamd -> DDS -> pceslam-echo).
 #include <catch2/catch.hpp>
 
-#include <arpa/inet.h>
-#include <netinet/in.h>
-
 #include <array>
 #include <cmath>
 #include <fstream>
@@ -13,6 +10,7 @@
 #include <sstream>
 
 #include "notify_socket.hpp"
+#include "pceslam/drivers/udp_source.hpp"
 #include "support/child.hpp"
 #include "support/support.hpp"
 
@@ -36,20 +34,7 @@ inline fs::path capture() {
 /// A DDS domain of this test process: parallel test processes do not hear each other.
 inline std::string domain() { return std::to_string(20 + getpid() % 200); }
 
-/// A UDP port on 127.0.0.1 that was free a moment ago (bound to 0, read back, closed).
-inline std::uint16_t free_udp_port() {
-  const int fd = ::socket(AF_INET, SOCK_DGRAM, 0);
-  sockaddr_in a{};
-  a.sin_family = AF_INET;
-  a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-  // NOLINTNEXTLINE(cppcoreguidelines-pro-type-reinterpret-cast): the sockets API
-  ::bind(fd, reinterpret_cast<const sockaddr*>(&a), sizeof(a));
-  socklen_t len = sizeof(a);
-  // NOLINTNEXTLINE(cppcoreguidelines-pro-type-reinterpret-cast): the sockets API
-  ::getsockname(fd, reinterpret_cast<sockaddr*>(&a), &len);
-  ::close(fd);
-  return ntohs(a.sin_port);
-}
+using drivers::free_udp_port;  // (udp_source.hpp)
 
 inline std::vector<std::string> daemon_args(const std::vector<std::string>& sets) {
   std::vector<std::string> a{kDaemon, "--set", "dds.interface=lo", "--set", "dds.domain_id=" + domain(), "--set",

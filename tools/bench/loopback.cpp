@@ -27,25 +27,6 @@ std::optional<std::uint32_t> packet_stamp_us(const drv::Datagram& d) {
 
 }  // namespace
 
-std::int64_t realtime_ns() {
-  return std::chrono::duration_cast<std::chrono::nanoseconds>(std::chrono::system_clock::now().time_since_epoch())
-      .count();
-}
-
-std::uint16_t free_udp_port() {
-  const int fd = ::socket(AF_INET, SOCK_DGRAM, 0);
-  sockaddr_in a{};
-  a.sin_family = AF_INET;
-  a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-  // NOLINTNEXTLINE(cppcoreguidelines-pro-type-reinterpret-cast): the sockets API
-  ::bind(fd, reinterpret_cast<const sockaddr*>(&a), sizeof(a));
-  socklen_t len = sizeof(a);
-  // NOLINTNEXTLINE(cppcoreguidelines-pro-type-reinterpret-cast): the sockets API
-  ::getsockname(fd, reinterpret_cast<sockaddr*>(&a), &len);
-  ::close(fd);
-  return ntohs(a.sin_port);
-}
-
 std::vector<std::string> loopback_daemon_args(std::uint16_t data_port, std::uint16_t position_port,
                                               std::uint32_t domain) {
   return {find_program("pceslamd", "daemon").string(),

@@ -12,13 +12,12 @@
 #include <vector>
 
 #include "pceslam/drivers/packet_source.hpp"
+#include "pceslam/drivers/udp_source.hpp"
 
 namespace pceslam::bench {
 
-/// Now, ns since the Unix epoch (the clock a pose's arrival and a packet's departure are read on).
-std::int64_t realtime_ns();
-/// A UDP port on 127.0.0.1 that was free a moment ago.
-std::uint16_t free_udp_port();
+using drivers::free_udp_port;  // (udp_source.hpp)
+using drivers::realtime_ns;    ///< the clock a pose's arrival and a packet's departure are read on
 
 /// pceslamd and its --sets to receive on 127.0.0.1 at the two ports and to publish on lo in
 /// DDS domain `domain`; the caller appends its own.

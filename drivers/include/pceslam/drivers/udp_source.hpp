@@ -18,6 +18,13 @@ struct UdpConfig {
   std::size_t batch = 64;                ///< datagrams per recvmmsg call
 };
 
+/// Now, ns since the Unix epoch (CLOCK_REALTIME): the clock a datagram's kernel timestamp is on,
+/// and the one the programs stamp a pose's arrival and a packet's departure with.
+[[nodiscard]] std::int64_t realtime_ns() noexcept;
+/// A UDP port on 127.0.0.1 that was free a moment ago (bound to 0, read back, closed): for the
+/// tests and benchmarks that start a pceslamd on loopback.
+[[nodiscard]] std::uint16_t free_udp_port();
+
 /// Receives from any source address. Throws std::runtime_error naming the address, port and
 /// errno text when a socket cannot be opened or bound.
 class UdpSource final : public PacketSource {
