@@ -142,6 +142,29 @@ std::vector<pl::Pose> poses(const pl::PoseGraph& g) {
   return out;
 }
 
+/// The back end on a lap of the town, a sweep every metre (10 m/s at 10 Hz) with the town's
+/// points seen from the true pose and the odometry's pose: its final estimate of each sweep.
+std::vector<pl::Pose> closed_lap(const pl::PipelineConfig& cfg, const std::vector<Eigen::Vector3f>& world, const std::vector<pl::Pose>& truth,
+                                 const std::vector<pl::Pose>& odometry, pl::BackendStats& stats) {
+  pl::Backend b(cfg, false);
+  for (std::size_t i = 0; i < truth.size(); ++i) {
+    pl::SweepResult r;
+    r.index = i;
+    r.stamp_ns = kT0 + static_cast<std::int64_t>(i) * 100'000'000;
+    r.pose = odometry[i];
+    r.registered = true;
+    r.icp.converged = true;
+    r.icp.information = 1e6 * pl::Matrix6d::Identity();
+    r.cloud = seen(world, truth[i]);
+    b.add_sweep(r);
+  }
+  b.finish();
+  stats = b.stats();
+  std::vector<pl::Pose> out;
+  for (std::size_t i = 0; i < truth.size(); ++i) out.push_back(b.final_pose(kT0 + static_cast<std::int64_t>(i) * 100'000'000, odometry[i]));
+  return out;
+}
+
 }  // namespace
 
 TEST_CASE("pose graph: a closure takes a drifting lap back to its shape, and a wrong one does not wreck it", "[loop]") {
@@ -279,23 +302,7 @@ TEST_CASE("back end: loop closure takes a drifting lap back to its shape, and of
   auto run = [&](bool closure, pl::BackendStats& stats) {
     pl::PipelineConfig cfg;
     cfg.backend.loop_closure = closure;
-    pl::Backend b(cfg, false);
-    for (std::size_t i = 0; i < truth.size(); ++i) {
-      pl::SweepResult r;
-      r.index = i;
-      r.stamp_ns = kT0 + static_cast<std::int64_t>(i) * 100'000'000;
-      r.pose = odometry[i];
-      r.registered = true;
-      r.icp.converged = true;
-      r.icp.information = 1e6 * pl::Matrix6d::Identity();
-      r.cloud = seen(world, truth[i]);
-      b.add_sweep(r);
-    }
-    b.finish();
-    stats = b.stats();
-    std::vector<pl::Pose> out;
-    for (std::size_t i = 0; i < truth.size(); ++i) out.push_back(b.final_pose(kT0 + static_cast<std::int64_t>(i) * 100'000'000, odometry[i]));
-    return out;
+    return closed_lap(cfg, world, truth, odometry, stats);
   };
   pl::BackendStats off_stats, on_stats;
   const std::vector<pl::Pose> off = run(false, off_stats);
@@ -330,23 +337,7 @@ TEST_CASE("back end: a tilt the odometry took in the map's first metres is put b
   auto run = [&](double young_tilt_deg, pl::BackendStats& stats) {
     pl::PipelineConfig cfg;
     cfg.backend.young_map_tilt_deg = young_tilt_deg;
-    pl::Backend b(cfg, false);
-    for (std::size_t i = 0; i < truth.size(); ++i) {
-      pl::SweepResult r;
-      r.index = i;
-      r.stamp_ns = kT0 + static_cast<std::int64_t>(i) * 100'000'000;
-      r.pose = odometry[i];
-      r.registered = true;
-      r.icp.converged = true;
-      r.icp.information = 1e6 * pl::Matrix6d::Identity();
-      r.cloud = seen(world, truth[i]);
-      b.add_sweep(r);
-    }
-    b.finish();
-    stats = b.stats();
-    std::vector<pl::Pose> out;
-    for (std::size_t i = 0; i < truth.size(); ++i) out.push_back(b.final_pose(kT0 + static_cast<std::int64_t>(i) * 100'000'000, odometry[i]));
-    return out;
+    return closed_lap(cfg, world, truth, odometry, stats);
   };
   pl::BackendStats young_stats, spread_stats;
   REQUIRE(pl::PipelineConfig{}.backend.young_map_tilt_deg == 1.0);  // the default
