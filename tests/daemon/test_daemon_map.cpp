@@ -627,3 +627,53 @@ TEST_CASE("pceslamd with GPS: rt/pceslam/fix carries the vehicle's fused positio
   // The fixes are 1.5 m per axis, most of it a slow drift: the fused position a few metres off at most.
   CHECK(worst < 5.0);
 }
+
+TEST_CASE("pceslamd closes the demo's loop without GPS: the first pose after it says so, the stop log counts it, the poses stay the odometry's",
+          "[daemon][integration][loop]") {
+  // The demo drive's 60 s come back to where they began: one closure near its end (55.7 s at
+  // seed 1), as pceslam-run finds it. GPS fusion off: the back end runs for loop closure alone.
+  const auto dir = pceslam::test::scratch_dir("daemon-loop");
+  const fs::path pcap = simulated_drive(dir / "sim", 60.0, 1);
+  const auto run = pceslam::test::run_command(kRun + " --input pcap:" + pcap.string() + " --out " + (dir / "run.tum").string() +
+                                              " --set gps.fusion=false --quiet 2>&1");
+  INFO(run.out);
+  REQUIRE(run.status == 0);
+  const auto count = [](const std::string& out, const std::string& key) {
+    const auto at = out.find(key + "=");
+    return at == std::string::npos ? -1 : std::stoi(out.substr(at + key.size() + 1));
+  };
+  REQUIRE(count(run.out, "loop_closures") >= 1);
+  const auto args = daemon_args({"source.type=pcap", "source.pcap.path=" + pcap.string(), "source.pcap.rate=2", "pipeline.gps.fusion=false",
+                                 "map.trajectory_tum=" + (dir / "daemon.tum").string()});
+  NotifySocket notify(dir / "notify.sock");
+  Child d(args, {notify.env()}, dir / "pceslamd.log");
+  std::vector<std::string> seen;
+  REQUIRE(wait_ready(notify, seen, 15s));
+  // Every pose and every rt/tf sample until the capture's end (30 s at twice its rate).
+  const auto poses = pceslam::test::run_command(kEcho + " --domain " + domain() + " --interface lo --topic pose --count 100000 --timeout 40 2>/dev/null");
+  CHECK(d.wait(30s) == 0);
+  const std::string log = d.output();
+  INFO(log);
+  std::size_t lines = 0, closed = 0;
+  std::istringstream in(poses.out);
+  for (std::string l; std::getline(in, l);) {
+    const auto at = l.find("flags=");
+    if (at == std::string::npos) continue;
+    ++lines;
+    if ((std::stoul(l.substr(at + 6)) & 128U) != 0) ++closed;
+  }
+  INFO(lines << " poses, " << closed << " flagged loop_closed");
+  CHECK(lines > 300);
+  CHECK(closed == static_cast<std::size_t>(count(run.out, "loop_closures")));  // once per closure, on the pose after it
+  std::smatch m;
+  REQUIRE(std::regex_search(log, m, std::regex(R"(loops: (\d+) candidates, (\d+) closures)")));
+  CHECK(std::stoi(m[2].str()) == count(run.out, "loop_closures"));
+  // The published poses are the odometry's, closure or not: pceslam-run's --out.
+  const Tum odometry = read_tum(dir / "run.tum"), published = read_tum(dir / "daemon.tum");
+  REQUIRE(published.rows.size() == odometry.rows.size());
+  double worst = 0;
+  for (std::size_t i = 0; i < odometry.rows.size(); ++i) {
+    for (std::size_t k = 1; k < 4; ++k) worst = std::max(worst, std::abs(odometry.rows[i][k] - published.rows[i][k]));
+  }
+  CHECK(worst < 1e-5);
+}
