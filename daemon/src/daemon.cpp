@@ -73,12 +73,18 @@ FaultInjection FaultInjection::from_environment() {
   return f;
 }
 
-void block_signals() {
+/// The signals run() takes: SIGTERM and SIGINT stop, SIGHUP reopens the log file.
+sigset_t daemon_signals() {
   sigset_t set;
   sigemptyset(&set);
   sigaddset(&set, SIGTERM);
   sigaddset(&set, SIGINT);
   sigaddset(&set, SIGHUP);
+  return set;
+}
+
+void block_signals() {
+  const sigset_t set = daemon_signals();
   pthread_sigmask(SIG_BLOCK, &set, nullptr);
 }
 
@@ -804,11 +810,7 @@ int Daemon::run() {
            d.cfg.source.type == "pcap" ? ": " + d.cfg.source.pcap.path.string() : std::string());
   d.notifier.ready(d.summary());
 
-  sigset_t set;
-  sigemptyset(&set);
-  sigaddset(&set, SIGTERM);
-  sigaddset(&set, SIGINT);
-  sigaddset(&set, SIGHUP);
+  const sigset_t set = daemon_signals();
   auto next_line = Clock::now() + std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(d.cfg.logging.status_interval_s));
   auto next_status = Clock::now() + std::chrono::seconds(1);
   SilenceWatch silence(d.cfg.source.silence_warn_s, Clock::now());
