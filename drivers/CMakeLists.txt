@@ -15,6 +15,7 @@ add_library(pceslam_drivers STATIC
   src/sensor_model.cpp
   src/sweep_assembler.cpp
   src/time_resolver.cpp
+  src/tum.cpp
   src/udp_source.cpp)
 add_library(pceslam::drivers ALIAS pceslam_drivers)
 target_include_directories(pceslam_drivers PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)

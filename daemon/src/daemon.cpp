@@ -21,6 +21,7 @@
 
 #include "pceslam/drivers/pcap_source.hpp"
 #include "pceslam/drivers/sensor_driver.hpp"
+#include "pceslam/drivers/tum.hpp"
 #include "pceslam/drivers/udp_source.hpp"
 #include "pceslam/daemon/map_service.hpp"
 #include "pceslam/daemon/pose_message.hpp"
@@ -592,7 +593,6 @@ struct Daemon::Impl {
       dds_guarded(once, [&] { publisher->publish(mount, true); });
     }
     auto next_status = Clock::now();
-    char line[256];
     auto last_error_log = Clock::now() - std::chrono::seconds(2);
     const auto guarded = [&](auto&& write) { return dds_guarded(last_error_log, write); };
     for (;;) {
@@ -601,10 +601,7 @@ struct Daemon::Impl {
       if (got) {
         if (guarded([&] { publisher->publish(p); })) published.fetch_add(1);
         if (tum) {
-          std::snprintf(line, sizeof(line), "%.9f %.6f %.6f %.6f %.9f %.9f %.9f %.9f\n", static_cast<double>(p.stamp_ns) * 1e-9,
-                        p.position[0], p.position[1], p.position[2], p.orientation[0], p.orientation[1], p.orientation[2],
-                        p.orientation[3]);
-          tum << line;
+          tum << drv::tum_line(p.stamp_ns, p.position, p.orientation);
         }
       }
       for (tr::FixSample f; fixes_out.pop_wait(f, std::chrono::milliseconds(0));) guarded([&] { publisher->publish(f); });

@@ -24,17 +24,9 @@ namespace {
 
 }  // namespace
 
-std::string seconds(std::int64_t stamp_ns) {
-  // Integer split: a double holds about 16 digits, a stamp in ns has 19.
-  constexpr std::uint64_t ns_per_s = 1'000'000'000;
-  const std::uint64_t magnitude =
-      stamp_ns < 0 ? 0 - static_cast<std::uint64_t>(stamp_ns) : static_cast<std::uint64_t>(stamp_ns);
-  return printf_string("%s%" PRIu64 ".%09" PRIu64, stamp_ns < 0 ? "-" : "", magnitude / ns_per_s, magnitude % ns_per_s);
-}
-
 std::string pose_line(const transport::PoseSample& p) {
   return printf_string("sweep=%" PRIu64 " t=%s x=%.6f y=%.6f z=%.6f qx=%.9f qy=%.9f qz=%.9f qw=%.9f flags=%" PRIu32,
-                       p.sweep, seconds(p.stamp_ns).c_str(), p.position[0], p.position[1], p.position[2],
+                       p.sweep, format_seconds(p.stamp_ns).c_str(), p.position[0], p.position[1], p.position[2],
                        p.orientation[0], p.orientation[1], p.orientation[2], p.orientation[3], p.flags);
 }
 
@@ -47,13 +39,13 @@ std::string status_line(const transport::StatusSample& s) {
   return printf_string(
              "t=%s state=%s uptime_s=%.1f sweeps=%" PRIu64 " sweeps_per_s=%.2f latency_p50_ms=%.2f latency_p99_ms=%.2f "
              "rpm=%.1f sensor=%s return_mode=%s gps=%s satellites=%" PRIu32 " map=%s map_unsaved=%" PRIu64 " shm=%d drops=%s",
-             seconds(s.stamp_ns).c_str(), s.state.c_str(), s.uptime_s, s.sweeps, s.sweeps_per_s, s.latency_p50_ms,
+             format_seconds(s.stamp_ns).c_str(), s.state.c_str(), s.uptime_s, s.sweeps, s.sweeps_per_s, s.latency_p50_ms,
              s.latency_p99_ms, s.rpm, s.sensor_model.c_str(), s.return_mode.c_str(), s.gps_state.c_str(), s.satellites,
              s.map_state.empty() ? "-" : s.map_state.c_str(), s.map_unsaved_tiles, s.shared_memory ? 1 : 0, drops.empty() ? "-" : drops.c_str());
 }
 
 std::string tum_line(const transport::PoseSample& p) {
-  return printf_string("%s %.9f %.9f %.9f %.9f %.9f %.9f %.9f", seconds(p.stamp_ns).c_str(), p.position[0],
+  return printf_string("%s %.9f %.9f %.9f %.9f %.9f %.9f %.9f", format_seconds(p.stamp_ns).c_str(), p.position[0],
                        p.position[1], p.position[2], p.orientation[0], p.orientation[1], p.orientation[2],
                        p.orientation[3]);
 }
@@ -61,24 +53,24 @@ std::string tum_line(const transport::PoseSample& p) {
 std::string map_tile_line(const transport::MapTileSample& t) {
   return printf_string("tile=%" PRId32 ",%" PRId32 " version=%" PRIu64 " points=%zu bytes=%zu t=%s", t.x, t.y,
                        t.version, t.intensity.size(), transport::serialized_size_bytes(t),
-                       seconds(t.stamp_ns).c_str());
+                       format_seconds(t.stamp_ns).c_str());
 }
 
 std::string fix_line(const transport::FixSample& f) {
   return printf_string("t=%s lat=%.9f lon=%.9f alt=%.3f status=%d service=%u sigma_e=%.3f sigma_n=%.3f sigma_u=%.3f covariance_type=%u",
-                       seconds(f.stamp_ns).c_str(), f.latitude_deg, f.longitude_deg, f.altitude_m, static_cast<int>(f.status),
+                       format_seconds(f.stamp_ns).c_str(), f.latitude_deg, f.longitude_deg, f.altitude_m, static_cast<int>(f.status),
                        static_cast<unsigned>(f.service), std::sqrt(f.covariance[0]), std::sqrt(f.covariance[4]), std::sqrt(f.covariance[8]),
                        static_cast<unsigned>(f.covariance_type));
 }
 
 std::string transform_line(const transport::TransformSample& t) {
-  return printf_string("t=%s frame=%s child=%s x=%.6f y=%.6f z=%.6f qx=%.9f qy=%.9f qz=%.9f qw=%.9f", seconds(t.stamp_ns).c_str(),
+  return printf_string("t=%s frame=%s child=%s x=%.6f y=%.6f z=%.6f qx=%.9f qy=%.9f qz=%.9f qw=%.9f", format_seconds(t.stamp_ns).c_str(),
                        t.frame_id.c_str(), t.child_frame_id.c_str(), t.translation[0], t.translation[1], t.translation[2], t.rotation[0],
                        t.rotation[1], t.rotation[2], t.rotation[3]);
 }
 
 std::string map_cloud_line(const transport::MapCloudSample& c) {
-  return printf_string("t=%s frame=%s points=%zu", seconds(c.stamp_ns).c_str(), c.frame_id.c_str(), c.points.size());
+  return printf_string("t=%s frame=%s points=%zu", format_seconds(c.stamp_ns).c_str(), c.frame_id.c_str(), c.points.size());
 }
 
 }  // namespace pceslam::echo

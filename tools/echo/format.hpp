@@ -4,12 +4,13 @@
 #include <cstdint>
 #include <string>
 
+#include "pceslam/drivers/tum.hpp"
 #include "pceslam/transport/dds.hpp"
 
 namespace pceslam::echo {
 
 /// stamp_ns as seconds with 9 decimals, exact (no double rounding): "1700000000.123456789".
-std::string seconds(std::int64_t stamp_ns);
+using drivers::format_seconds;
 /// "sweep=12 t=1700000000.123456789 x=.. y=.. z=.. qx=.. qy=.. qz=.. qw=.. flags=5" (m, 6 decimals).
 std::string pose_line(const transport::PoseSample& pose);
 /// "t=.. state=running uptime_s=.. sweeps=.. sweeps_per_s=.. latency_p50_ms=.. latency_p99_ms=..

@@ -1,7 +1,7 @@
 add_library(pceslam_eval STATIC src/geojson.cpp src/trajectory.cpp)
 add_library(pceslam::eval ALIAS pceslam_eval)
 target_include_directories(pceslam_eval PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
-target_link_libraries(pceslam_eval PUBLIC Eigen3::Eigen)
+target_link_libraries(pceslam_eval PUBLIC Eigen3::Eigen PRIVATE pceslam::drivers)
 pceslam_warnings(pceslam_eval)
 
 add_executable(pceslam-eval src/main.cpp)

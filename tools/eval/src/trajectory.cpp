@@ -10,6 +10,8 @@
 #include <sstream>
 #include <stdexcept>
 
+#include "pceslam/drivers/tum.hpp"
+
 namespace pceslam::eval {
 
 Trajectory read_trajectory(const std::filesystem::path& path) {
@@ -76,12 +78,10 @@ Trajectory read_trajectory(const std::filesystem::path& path) {
 
 void write_tum(const std::filesystem::path& path, const Trajectory& t) {
   std::ofstream out(path);
-  out << std::fixed;
   for (const auto& s : t) {
     const Eigen::Quaterniond q(s.pose.linear());
-    out << std::setprecision(9) << s.t << std::setprecision(6) << ' ' << s.pose.translation().x() << ' '
-        << s.pose.translation().y() << ' ' << s.pose.translation().z() << std::setprecision(9) << ' ' << q.x() << ' '
-        << q.y() << ' ' << q.z() << ' ' << q.w() << '\n';
+    const Eigen::Vector3d p = s.pose.translation();
+    out << drivers::tum_line(std::llround(s.t * 1e9), {p.x(), p.y(), p.z()}, {q.x(), q.y(), q.z(), q.w()});
   }
   if (!out) throw std::runtime_error(path.string() + ": write failed");
 }

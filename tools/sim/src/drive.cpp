@@ -14,6 +14,7 @@
 #include "pceslam/drivers/packet_writer.hpp"
 #include "pceslam/drivers/sweep_assembler.hpp"
 #include "pceslam/drivers/time_resolver.hpp"
+#include "pceslam/drivers/tum.hpp"
 #include "pceslam/sim/random.hpp"
 #include "pceslam/pipeline/parallel.hpp"
 
@@ -552,23 +553,16 @@ RunSummary Drive::write(const std::filesystem::path& dir, const std::function<vo
   times.insert(times.end(), starts.begin(), starts.end());
   std::sort(times.begin(), times.end());
   times.erase(std::unique(times.begin(), times.end()), times.end());
-  auto seconds = [](std::int64_t ns) {
-    char b[32];
-    std::snprintf(b, sizeof b, "%lld.%09lld", static_cast<long long>(ns / 1'000'000'000), static_cast<long long>(ns % 1'000'000'000));
-    return std::string(b);
-  };
+  const auto seconds = drivers::format_seconds;
   // groundtruth.tum = groundtruth_vehicle.tum * T_vehicle_sensor (sensor.mount_*) * the roof's
   // vibration (motion.vibration_*).
   const auto write_tum = [&](const std::filesystem::path& path, const char* what, const std::function<Pose(double)>& pose) {
     std::ofstream tum(path);
     tum << "# " << what << ", world = ENU at the geodetic origin of scenario.yaml; at 100 Hz and at every sweep start\n"
            "# timestamp tx ty tz qx qy qz qw\n";
-    char line[256];
     for (std::int64_t t : times) {
       const Pose p = pose(static_cast<double>(t - start_ns_) * 1e-9);
-      std::snprintf(line, sizeof line, " %.6f %.6f %.6f %.9f %.9f %.9f %.9f\n", p.p.x(), p.p.y(), p.p.z(), p.q.x(), p.q.y(),
-                    p.q.z(), p.q.w());
-      tum << seconds(t) << line;
+      tum << drivers::tum_line(t, {p.p.x(), p.p.y(), p.p.z()}, {p.q.x(), p.q.y(), p.q.z(), p.q.w()});
     }
     if (!tum) throw std::runtime_error(path.string() + ": write failed");
   };
