@@ -58,12 +58,17 @@ class SpscQueue {
   }
 
   /// Consumer side; waits up to `timeout` for an element, asleep (not polling): the producer
-  /// wakes it. Checks `stop` at least every 10 ms.
+  /// wakes it. Checks `stop` at least every 10 ms. A timeout of 0 is pop().
   bool pop_wait(T& out, std::chrono::milliseconds timeout, std::stop_token stop = {}) {
-    // A few yields first: an element that is about to come is taken without a sleep and a wake.
-    for (int spins = 0; spins < 64; ++spins) {
-      if (pop(out)) return true;
+    if (pop(out)) return true;
+    if (timeout.count() <= 0) return false;
+    // A few yields first: an element about to come is taken without a sleep and a wake (a wake
+    // costs this VM about half a millisecond a hop: no yields put 1.4 ms on pceslamd's median
+    // pose latency). Eight, not 64: the yields were most of its kernel time at 10 Hz
+    // (BENCHMARK.md "pceslamd's CPU at 10 Hz").
+    for (int spins = 0; spins < 8; ++spins) {
       std::this_thread::yield();
+      if (pop(out)) return true;
     }
     const auto until = std::chrono::steady_clock::now() + timeout;
     std::unique_lock lock(mutex_);
