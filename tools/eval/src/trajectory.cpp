@@ -81,7 +81,10 @@ void write_tum(const std::filesystem::path& path, const Trajectory& t) {
   for (const auto& s : t) {
     const Eigen::Quaterniond q(s.pose.linear());
     const Eigen::Vector3d p = s.pose.translation();
-    out << drivers::tum_line(std::llround(s.t * 1e9), {p.x(), p.y(), p.z()}, {q.x(), q.y(), q.z(), q.w()});
+    // Whole seconds and their fraction apart: t * 1e9 would round to 256 ns at today's epoch.
+    const double whole = std::floor(s.t);
+    const std::int64_t ns = static_cast<std::int64_t>(whole) * 1'000'000'000 + std::llround((s.t - whole) * 1e9);
+    out << drivers::tum_line(ns, {p.x(), p.y(), p.z()}, {q.x(), q.y(), q.z(), q.w()});
   }
   if (!out) throw std::runtime_error(path.string() + ": write failed");
 }
