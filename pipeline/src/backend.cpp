@@ -259,11 +259,11 @@ struct Backend::Impl {
   void add_keyframe(const SweepEvent& s, const Pose& motion, double d) {
     const BackendConfig& b = cfg.backend;
     // The drift: a random walk of the rotation, a translation error in proportion to the step.
-    const double yaw = std::hypot(b.drift_floor_deg * kDeg, b.drift_deg_per_100m * kDeg * std::sqrt(d / 100.0));
+    const double yaw = std::hypot(b.drift_floor_deg * kDeg, b.heading_sigma_rad(d));
     // The map's first metres, shared by their edges as a random walk: its part of this one.
     const double young_m = std::clamp(b.young_map_m - keyframes.back().travelled_m, 0.0, d);
     const double young = b.young_map_m > 0.0 ? b.young_map_tilt_deg * kDeg * std::sqrt(young_m / b.young_map_m) : 0.0;
-    const double tilt = std::hypot(b.drift_floor_deg * kDeg, b.tilt_drift_deg_per_100m * kDeg * std::sqrt(d / 100.0), young);
+    const double tilt = std::hypot(b.drift_floor_deg * kDeg, b.tilt_sigma_rad(d), young);
     const double st = std::hypot(b.drift_floor_m, b.step_sigma_pct / 100.0 * d);
     Matrix6d cov = edge_cov;
     // The summed ICP covariances are in each sweep's frame; close enough to the keyframe's over

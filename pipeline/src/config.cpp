@@ -11,9 +11,11 @@
 
 namespace pceslam::pipeline {
 
-double BackendConfig::heading_drift_m(double d) const { return drift_deg_per_100m * std::numbers::pi / 180.0 * std::sqrt(d / 100.0) * d; }
+double BackendConfig::heading_sigma_rad(double d) const { return drift_deg_per_100m * std::numbers::pi / 180.0 * std::sqrt(d / 100.0); }
+double BackendConfig::tilt_sigma_rad(double d) const { return tilt_drift_deg_per_100m * std::numbers::pi / 180.0 * std::sqrt(d / 100.0); }
+double BackendConfig::heading_drift_m(double d) const { return heading_sigma_rad(d) * d; }
 double BackendConfig::across_drift_m(double d) const { return heading_drift_m(d) + step_sigma_pct / 100.0 * d; }
-double BackendConfig::up_drift_m(double d) const { return tilt_drift_deg_per_100m * std::numbers::pi / 180.0 * std::sqrt(d / 100.0) * d; }
+double BackendConfig::up_drift_m(double d) const { return tilt_sigma_rad(d) * d; }
 
 std::string to_string(Deskew d) {
   switch (d) {

@@ -128,7 +128,7 @@ std::pair<double, double> LoopDetector::sigma(const Keyframe& a, const Keyframe&
   double s = std::hypot(0.5, config_.across_drift_m(d), config_.up_drift_m(d));
   // Both on the Earth by the fixes: at most the two positions' own uncertainty.
   if (std::isfinite(a.sigma_m) && std::isfinite(b.sigma_m)) s = std::min(s, std::hypot(0.5, a.sigma_m, b.sigma_m));
-  const double yaw = std::max(1.0, std::hypot(config_.drift_floor_deg, config_.drift_deg_per_100m * std::sqrt(d / 100.0)));
+  const double yaw = std::max(1.0, std::hypot(config_.drift_floor_deg, config_.heading_sigma_rad(d) / kDeg));
   return {s, yaw};
 }
 

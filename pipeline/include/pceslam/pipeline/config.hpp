@@ -249,10 +249,14 @@ struct BackendConfig {
   /// them, one sigma, so that a closure or the fixes put that tilt where it was taken.
   double young_map_m = 10.0;
   double young_map_tilt_deg = 1.0;
-  /// What that drift makes of a position after `d` metres of travel, one sigma (m): the
-  /// heading's random walk (its sigma grows as sqrt(d), the offset across the travel as d^1.5),
-  /// the same with the steps' own error, and the tilt's, up. One formula for the back end's
-  /// GPS gate and published sigma and for the loop closures' search.
+  /// The heading's and the tilt's random walk after `d` metres of travel, one sigma (rad): the
+  /// back end's edges and the loop closures' heading search.
+  double heading_sigma_rad(double d) const;
+  double tilt_sigma_rad(double d) const;
+  /// What that drift makes of a position after `d` metres, one sigma (m): the heading's walk
+  /// (the offset across the travel grows as d^1.5), the same with the steps' own error, and the
+  /// tilt's, up. One formula for the back end's GPS gate and published sigma and for the loop
+  /// closures' search.
   double heading_drift_m(double d) const;
   double across_drift_m(double d) const;
   double up_drift_m(double d) const;
