@@ -1,12 +1,19 @@
 add_library(pceslam_daemon STATIC
   src/config.cpp
   src/daemon.cpp
+  src/georeference.cpp
   src/logging.cpp
   src/map_service.cpp
   src/notify.cpp
+  src/pipeline_thread.cpp
   src/pose_message.cpp
+  src/publishing.cpp
   src/silence_watch.cpp
-  src/status_window.cpp)
+  src/start_pose.cpp
+  src/startup.cpp
+  src/status.cpp
+  src/status_window.cpp
+  src/threads.cpp)
 add_library(pceslam::daemon ALIAS pceslam_daemon)
 target_include_directories(pceslam_daemon PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_link_libraries(pceslam_daemon

@@ -8,6 +8,7 @@
 #include "pceslam/daemon/daemon.hpp"
 #include "pceslam/daemon/logging.hpp"
 #include "pceslam/daemon/notify.hpp"
+#include "pceslam/daemon/threads.hpp"
 
 namespace pd = pceslam::daemon;
 

@@ -2,7 +2,9 @@
 
 #include <systemd/sd-daemon.h>
 
+#include <condition_variable>
 #include <cstdlib>
+#include <mutex>
 
 namespace pceslam::daemon {
 
@@ -40,6 +42,20 @@ void Notifier::watchdog() {
   if (!last_ping_ns_.compare_exchange_strong(last, now)) return;
   send("WATCHDOG=1");
   pings_.fetch_add(1);
+}
+
+std::optional<std::jthread> watchdog_pinger(Notifier& notifier) {
+  if (notifier.watchdog_interval().count() == 0) return std::nullopt;
+  return std::jthread([&notifier](std::stop_token st) {
+    std::mutex m;
+    std::condition_variable_any cv;
+    std::unique_lock lock(m);
+    const auto until = std::chrono::steady_clock::now() + std::chrono::minutes(1);
+    while (!st.stop_requested() && std::chrono::steady_clock::now() < until) {
+      notifier.watchdog();
+      cv.wait_for(lock, st, std::chrono::milliseconds(500), [] { return false; });  // woken by the stop
+    }
+  });
 }
 
 }  // namespace pceslam::daemon

@@ -75,4 +75,21 @@ tr::TransformSample transform_sample(std::int64_t stamp_ns, const std::string& p
   return out;
 }
 
+tr::FixSample fix_sample(std::int64_t stamp_ns, const pipeline::Placement& placement, const pipeline::Pose& T_map_vehicle, double sigma_m) {
+  const Eigen::Vector3d enu = placement.T_enu_map * T_map_vehicle.translation();
+  const pipeline::Geodetic at =
+      pipeline::to_geodetic(pipeline::GeoFrame{placement.origin.lat_deg, placement.origin.lon_deg, placement.origin.alt_m, 0.0, 0.0, std::nullopt}, enu);
+  tr::FixSample f;
+  f.stamp_ns = stamp_ns;
+  f.latitude_deg = at.lat_deg;
+  f.longitude_deg = at.lon_deg;
+  f.altitude_m = at.alt_m;
+  const double s2 = sigma_m * sigma_m;
+  f.covariance = {s2, 0, 0, 0, s2, 0, 0, 0, 4 * s2};
+  f.covariance_type = 1;
+  f.status = 0;  // FIX: the map is on the Earth (through the odometry during an outage)
+  f.service = 1;
+  return f;
+}
+
 }  // namespace pceslam::daemon

@@ -1,7 +1,8 @@
 pceslam_test(test_daemon_config test_config.cpp)
 target_link_libraries(test_daemon_config PRIVATE pceslam::daemon)
 
-pceslam_test(test_map_service test_map_service.cpp test_status_window.cpp test_silence_watch.cpp test_pose_message.cpp)
+pceslam_test(test_map_service test_map_service.cpp test_status_window.cpp test_silence_watch.cpp test_pose_message.cpp
+  test_start_pose.cpp test_status.cpp)
 target_link_libraries(test_map_service PRIVATE pceslam::daemon)
 
 pceslam_test(test_daemon test_daemon.cpp)

@@ -107,3 +107,27 @@ TEST_CASE("a transform for rt/tf: parent, child, translation and quaternion x y 
   CHECK(t.rotation[3] == Approx(std::sqrt(0.5)));
   CHECK(t.rotation[0] == Approx(0.0).margin(1e-12));
 }
+
+TEST_CASE("the fused fix: the vehicle's position on the Earth by the back end's placement, its sigma as covariance", "[daemon][pose]") {
+  pl::Placement placement;
+  placement.origin = {48.1, 11.5, 500.0};
+  // The map's x axis to the north: map (x, y) is ENU (-y, x), 2 m up.
+  placement.T_enu_map.linear() = Eigen::AngleAxisd(M_PI / 2, Eigen::Vector3d::UnitZ()).toRotationMatrix();
+  placement.T_enu_map.translation() = Eigen::Vector3d(0.0, 0.0, 2.0);
+  pl::Pose T_map_vehicle = pl::Pose::Identity();
+  T_map_vehicle.translation() = Eigen::Vector3d(100.0, 50.0, 1.0);
+  const tr::FixSample f = pceslam::daemon::fix_sample(123, placement, T_map_vehicle, 0.5);
+  CHECK(f.stamp_ns == 123);
+  // Back in the ENU frame at the origin: 50 m west, 100 m north, 3 m up.
+  const Eigen::Vector3d enu =
+      pl::to_map(pl::GeoFrame{48.1, 11.5, 500.0, 0.0, 0.0, std::nullopt}, {f.latitude_deg, f.longitude_deg, f.altitude_m});
+  CHECK(enu.x() == Approx(-50.0).margin(1e-6));
+  CHECK(enu.y() == Approx(100.0).margin(1e-6));
+  CHECK(enu.z() == Approx(3.0).margin(1e-6));
+  CHECK(f.covariance[0] == Approx(0.25));
+  CHECK(f.covariance[4] == Approx(0.25));
+  CHECK(f.covariance[8] == Approx(1.0));
+  CHECK(f.covariance[1] == 0.0);
+  CHECK(f.covariance_type == 1);
+  CHECK(f.status == 0);
+}

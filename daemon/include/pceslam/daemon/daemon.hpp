@@ -1,7 +1,6 @@
 #pragma once
 /// pceslamd's wiring: source -> grabber and assembler threads -> pipeline thread -> publisher
 /// thread -> DDS, and the main thread for signals, systemd and the status line.
-#include <csignal>
 #include <cstdint>
 #include <memory>
 #include <string>
@@ -28,10 +27,6 @@ struct FaultInjection {
   std::uint64_t slow_ms = 0;
   static FaultInjection from_environment();
 };
-
-/// Blocks SIGTERM, SIGINT and SIGHUP in the calling thread, so that every thread started after
-/// it inherits the mask and only Daemon::run's sigtimedwait sees them. Call first in main().
-void block_signals();
 
 class Daemon {
  public:

@@ -2,7 +2,9 @@
 /// The systemd notification protocol (sd_notify): READY, STATUS, WATCHDOG, STOPPING.
 #include <atomic>
 #include <chrono>
+#include <optional>
 #include <string>
+#include <thread>
 
 namespace pceslam::daemon {
 
@@ -29,5 +31,10 @@ class Notifier {
   std::atomic<std::int64_t> last_ping_ns_{0};
   std::atomic<std::uint64_t> pings_{0};
 };
+
+/// A thread that pings `notifier`'s watchdog every 500 ms, for at most a minute, until it is
+/// destroyed: for work that is long but not a stall (the first sweep's search in a stored map).
+/// None when the watchdog is off.
+[[nodiscard]] std::optional<std::jthread> watchdog_pinger(Notifier& notifier);
 
 }  // namespace pceslam::daemon

@@ -9,6 +9,7 @@
 
 #include <Eigen/Core>
 
+#include "pceslam/pipeline/backend.hpp"
 #include "pceslam/pipeline/geometry.hpp"
 #include "pceslam/pipeline/odometry.hpp"
 #include "pceslam/transport/dds.hpp"
@@ -29,6 +30,12 @@ namespace pceslam::daemon {
 /// spans) in the vehicle frame (ROS's twist convention: the child frame), and the flags the
 /// sweep alone decides (not pose_flags::gps, which is the back end's).
 [[nodiscard]] transport::PoseSample pose_message(const pipeline::SweepResult& r, const pipeline::Pose& T_sensor_vehicle, double interval_s);
+
+/// The vehicle's fused position on rt/pceslam/fix (NavSatFix): `T_map_vehicle`'s origin on the
+/// Earth by the back end's `placement`, with `sigma_m` (the back end's approximate horizontal
+/// sigma per axis) as its covariance, the height's sigma twice it as the fixes' (APPROXIMATED).
+[[nodiscard]] transport::FixSample fix_sample(std::int64_t stamp_ns, const pipeline::Placement& placement,
+                                              const pipeline::Pose& T_map_vehicle, double sigma_m);
 
 /// `T_parent_child` as one rt/tf transform.
 [[nodiscard]] transport::TransformSample transform_sample(std::int64_t stamp_ns, const std::string& parent, const std::string& child,
