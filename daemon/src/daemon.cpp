@@ -28,13 +28,6 @@
 
 namespace pceslam::daemon {
 
-namespace {
-using Clock = std::chrono::steady_clock;
-namespace drv = pceslam::drivers;
-namespace tr = pceslam::transport;
-using drv::realtime_ns;
-}  // namespace
-
 FaultInjection FaultInjection::from_environment() {
   FaultInjection f;
   if (const char* v = std::getenv("PCESLAMD_FAULT_STALL_AFTER")) f.stall_after_sweeps = std::strtoull(v, nullptr, 10);

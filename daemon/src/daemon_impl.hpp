@@ -16,11 +16,18 @@
 #include "pceslam/daemon/start_pose.hpp"
 #include "pceslam/daemon/status_window.hpp"
 #include "pceslam/drivers/sensor_driver.hpp"
+#include "pceslam/drivers/udp_source.hpp"
 #include "pceslam/pipeline/backend.hpp"
 #include "pceslam/pipeline/odometry.hpp"
 #include "pceslam/transport/dds.hpp"
 
 namespace pceslam::daemon {
+
+// The short names of both halves of Impl (this header is theirs alone).
+using Clock = std::chrono::steady_clock;
+namespace drv = pceslam::drivers;
+namespace tr = pceslam::transport;
+using drivers::realtime_ns;
 
 struct Daemon::Impl {
   DaemonConfig cfg;

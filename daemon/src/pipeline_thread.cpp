@@ -11,13 +11,6 @@
 
 namespace pceslam::daemon {
 
-namespace {
-using Clock = std::chrono::steady_clock;
-namespace drv = pceslam::drivers;
-namespace tr = pceslam::transport;
-using drv::realtime_ns;
-}  // namespace
-
 void Daemon::Impl::make_odometry(std::size_t rings, const std::optional<drv::GpsFix>& fix, std::int64_t sweep_end_ns) {
   odometry = std::make_unique<pipeline::Odometry>(cfg.pipeline, rings, map.get());
   if (!map->had_map()) return;
