@@ -44,6 +44,7 @@ find_package(GeographicLib REQUIRED)
 find_package(OpenSSL REQUIRED)
 find_package(liblzf REQUIRED)  # binary_compressed PCD
 
+add_subdirectory(settings)
 add_subdirectory(drivers)
 add_subdirectory(pipeline)
 add_subdirectory(transport)

@@ -20,7 +20,7 @@ add_library(pceslam_pipeline STATIC
   src/standstill.cpp)
 add_library(pceslam::pipeline ALIAS pceslam_pipeline)
 target_include_directories(pceslam_pipeline PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
-target_link_libraries(pceslam_pipeline PUBLIC pceslam::drivers Eigen3::Eigen TBB::tbb Threads::Threads)
+target_link_libraries(pceslam_pipeline PUBLIC pceslam::drivers pceslam::settings Eigen3::Eigen TBB::tbb Threads::Threads)
 pceslam_warnings(pceslam_pipeline)
 # Tiles on disk: PCD through PCL, checksums through OpenSSL (both private to the store).
 target_include_directories(pceslam_pipeline SYSTEM PRIVATE ${PCL_INCLUDE_DIRS})

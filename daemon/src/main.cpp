@@ -18,15 +18,20 @@ int main(int argc, char** argv) {
   CLI::App app{"pceslamd: real-time LiDAR SLAM from a Velodyne VLP-16, published over DDS."};
   std::string config_file, check_file;
   std::vector<std::string> overrides;
-  bool print = false;
+  bool print = false, print_schema = false;
   app.add_option("--config", config_file, "YAML configuration (grouped: source, sensor, pipeline, map, gps, dds, logging)");
   app.add_option("--check-config", check_file, "check this configuration file and exit (0: valid, 2: not)");
   app.add_option("--set", overrides, "KEY=VALUE, overrides a key of the file (repeatable), e.g. --set source.type=pcap");
   app.add_flag("--print-config", print, "print the full effective configuration (defaults included) and exit");
+  app.add_flag("--print-schema", print_schema, "print every key as a JSON Schema of the configuration file (for editors and deployment tools) and exit");
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
     return app.exit(e) == 0 ? 0 : pd::kExitBadConfig;
+  }
+  if (print_schema) {
+    std::fputs(pd::json_schema().c_str(), stdout);
+    return pd::kExitOk;
   }
   pd::DaemonConfig cfg;
   try {

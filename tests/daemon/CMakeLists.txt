@@ -1,5 +1,5 @@
 pceslam_test(test_daemon_config test_config.cpp)
-target_link_libraries(test_daemon_config PRIVATE pceslam::daemon)
+target_link_libraries(test_daemon_config PRIVATE pceslam::daemon nlohmann_json::nlohmann_json)
 
 pceslam_test(test_map_service test_map_service.cpp test_status_window.cpp test_silence_watch.cpp test_pose_message.cpp
   test_start_pose.cpp test_status.cpp)

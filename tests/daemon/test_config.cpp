@@ -1,7 +1,11 @@
 // pceslamd's configuration schema: defaults, every kind of bad value, where it is reported.
 #include <catch2/catch.hpp>
 
+#include <algorithm>
 #include <fstream>
+#include <sstream>
+
+#include <nlohmann/json.hpp>
 
 #include "pceslam/daemon/config.hpp"
 #include "support/support.hpp"
@@ -118,7 +122,7 @@ TEST_CASE("config: each bad value names the file, the line and the reason", "[da
       {"choice.yaml", "source:\n  type: serial\n", ":2:9: source.type: 'serial' is not one of udp|pcap"},
       {"bool.yaml", "dds:\n  shared_memory: maybe\n", ":2:18: dds.shared_memory: 'maybe' is not a boolean"},
       {"real.yaml", "source:\n  pcap:\n    rate: -1\n", ":3:11: source.pcap.rate: -1 is out of range [0, 1000]"},
-      {"pipeline.yaml", "pipeline:\n  mapping:\n    voxel_m: 500\n", ":3:14: pipeline.mapping.voxel_m: out of range"},
+      {"pipeline.yaml", "pipeline:\n  mapping:\n    voxel_m: 500\n", ":3:14: pipeline.mapping.voxel_m: 500 is out of range [0.01, 100]"},
       {"pipekey.yaml", "pipeline:\n  mapping:\n    voxel: 0.5\n", ":3:5: unknown key 'pipeline.mapping.voxel' (did you mean 'pipeline.mapping.voxel_m'?)"},
       {"map.yaml", "source: 3\n", ":1:1: source is a group of keys, not a value"},
       {"list.yaml", "dds:\n  peers: 1.2.3.4\n", ":2:10: dds.peers: must be a list"},
@@ -176,6 +180,55 @@ TEST_CASE("config: bad --set values name the override", "[daemon][config]") {
   CHECK_THAT(error_of({}, {"source.udp.data_port=x"}), Catch::StartsWith("--set source.udp.data_port=x: source.udp.data_port: 'x' is not a whole number"));
   CHECK_THAT(error_of({}, {"nokey=1"}), Catch::StartsWith("--set nokey=1: unknown key 'nokey'"));
   CHECK_THAT(error_of({}, {"source.type"}), Catch::Contains("expected KEY=VALUE"));
-  CHECK_THAT(error_of({}, {"pipeline.deskew=fast"}), Catch::Contains("must be none, batch or continuous"));
+  CHECK_THAT(error_of({}, {"pipeline.deskew=fast"}), Catch::Contains("pipeline.deskew: 'fast' is not one of none|batch|continuous"));
   CHECK(error_of({}, {"pipeline.deskew=none", "sensor.model=hdl32e"}).empty());
+}
+
+TEST_CASE("config: --print-schema is a JSON Schema of every key, its type, range, choices and default", "[daemon][config]") {
+  const auto schema = nlohmann::json::parse(pceslam::daemon::json_schema());
+  CHECK(schema["$schema"] == "https://json-schema.org/draft/2020-12/schema");
+  CHECK(schema["additionalProperties"] == false);
+  const pceslam::daemon::DaemonConfig defaults;
+  std::size_t seen = 0;
+  for (const auto& k : pceslam::daemon::schema()) {
+    INFO(k.key);
+    // Down the groups: "source.udp.data_port" is properties.source.properties.udp.properties.data_port.
+    const nlohmann::json* node = &schema;
+    std::stringstream parts(k.key);
+    for (std::string part; std::getline(parts, part, '.');) {
+      REQUIRE((*node)["type"] == "object");
+      REQUIRE((*node)["properties"].contains(part));
+      node = &(*node)["properties"][part];
+    }
+    const nlohmann::json& p = *node;
+    CHECK(p["description"].get<std::string>().rfind(k.description, 0) == 0);
+    const std::string value = pceslam::daemon::get_key(defaults, k.key);
+    switch (k.kind) {
+      case pceslam::settings::Kind::real:
+        CHECK(p["type"] == "number");
+        CHECK(p["default"].get<double>() == Approx(std::stod(value)));
+        if (p.contains("minimum")) CHECK(p["default"].get<double>() >= p["minimum"].get<double>());
+        if (p.contains("maximum")) CHECK(p["default"].get<double>() <= p["maximum"].get<double>());
+        break;
+      case pceslam::settings::Kind::integer:
+        CHECK(p["type"] == "integer");
+        CHECK(std::to_string(p["default"].get<long long>()) == value);
+        CHECK(p["default"].get<long long>() >= p["minimum"].get<long long>());
+        break;
+      case pceslam::settings::Kind::boolean: CHECK(p["default"].get<bool>() == (value == "true")); break;
+      case pceslam::settings::Kind::choice:
+        CHECK(std::find(p["enum"].begin(), p["enum"].end(), value) != p["enum"].end());
+        CHECK(p["default"] == value);
+        break;
+      default: CHECK(p.contains("default")); break;
+    }
+    ++seen;
+  }
+  CHECK(seen == pceslam::daemon::schema().size());
+  // What deployment tools check against it: the socket's address, the source's type, a range.
+  const auto& source = schema["properties"]["source"]["properties"];
+  CHECK(source["udp"]["properties"]["bind"]["format"] == "ipv4");
+  CHECK(source["type"]["enum"] == nlohmann::json::array({"udp", "pcap"}));
+  CHECK(source["udp"]["properties"]["data_port"]["maximum"] == 65535);
+  CHECK(schema["properties"]["pipeline"]["properties"]["mapping"]["properties"]["voxel_m"]["minimum"] == 0.01);
 }

@@ -41,8 +41,12 @@ target_link_options(fuzz_decoders PRIVATE -fsanitize=fuzzer)
 find_package(yaml-cpp REQUIRED)
 set(pipeline ${CMAKE_CURRENT_SOURCE_DIR}/../../pipeline)
 set(daemon ${CMAKE_CURRENT_SOURCE_DIR}/../../daemon)
-add_executable(fuzz_config fuzz_config.cpp ${daemon}/src/config.cpp ${pipeline}/src/config.cpp)
-target_include_directories(fuzz_config PRIVATE ${daemon}/include ${pipeline}/include)
+set(settings ${CMAKE_CURRENT_SOURCE_DIR}/../../settings)
+# The configuration engine's own sources (its YAML reader is what is fuzzed), with the keys of the
+# daemon and the pipeline.
+add_executable(fuzz_config fuzz_config.cpp ${daemon}/src/config.cpp ${pipeline}/src/config.cpp ${settings}/src/table.cpp
+  ${settings}/src/yaml.cpp)
+target_include_directories(fuzz_config PRIVATE ${daemon}/include ${pipeline}/include ${settings}/include)
 target_link_libraries(fuzz_config PRIVATE fuzz_drivers yaml-cpp)
 target_link_options(fuzz_config PRIVATE -fsanitize=fuzzer)
 

@@ -495,7 +495,7 @@ TEST_CASE("lost data does not lose the track: the demo drive with packets remove
 TEST_CASE("GPS fusion on urban-loop, as the road makes it: pceslam-run --out-enu against the true ENU path, no alignment", "[pipeline][sim][gps]") {
   const auto dir = pceslam::test::scratch_dir("pipeline-gps-fusion");
   auto sim = *pceslam::sim::scenario_defaults("urban-loop");
-  REQUIRE_FALSE(pceslam::sim::apply_profile(sim, "real"));
+  REQUIRE_NOTHROW(pceslam::sim::apply_profile(sim, "real"));
   pceslam::sim::Drive(sim).write(dir);
   const std::string run = PCESLAM_BINARY_DIR "/tools/run/pceslam-run --quiet --input pcap:" + (dir / "drive.pcap").string();
   // The mount and the antenna as the simulated vehicle has them; the ENU frame the simulator's.
@@ -639,7 +639,7 @@ TEST_CASE("loop closure on repeated-streets: the identical district is proposed 
   // twin of every street, and the graph, which knows it is 80 m and more away, rejects each.
   const auto dir = pceslam::test::scratch_dir("pipeline-loop-repeated");
   auto sim = *pceslam::sim::scenario_defaults("repeated-streets");
-  REQUIRE_FALSE(pceslam::sim::apply_profile(sim, "real"));
+  REQUIRE_NOTHROW(pceslam::sim::apply_profile(sim, "real"));
   pceslam::sim::Drive(sim).write(dir);
   std::ostringstream keys;
   keys << " --set sensor.mount_x_m=" << sim.sensor.mount_x_m << " --set sensor.mount_y_m=" << sim.sensor.mount_y_m

@@ -254,7 +254,7 @@ TEST_CASE("every scenario decodes without a lost packet at the simulated rate", 
         std::tuple{"city", 600.0, "last", "real"}, std::tuple{"highway", 1200.0, "strongest", "real"}}) {
     INFO(name << ", --profile " << profile);
     auto c = quiet_config(name, 1.2);
-    REQUIRE_FALSE(sim::apply_profile(c, profile));
+    REQUIRE_NOTHROW(sim::apply_profile(c, profile));
     c.sensor.rpm = rpm;
     c.sensor.return_mode = mode;
     const sim::Drive drive(c);

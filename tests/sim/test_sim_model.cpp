@@ -9,6 +9,7 @@
 #include <stdexcept>
 #include <string>
 
+#include "config_errors.hpp"
 #include "pceslam/sim/config.hpp"
 #include "pceslam/sim/path.hpp"
 #include "pceslam/sim/random.hpp"
@@ -18,6 +19,8 @@
 #include "support/support.hpp"
 
 namespace sim = pceslam::sim;
+using pceslam::test::load_error;
+using pceslam::test::set_error;
 using Eigen::Vector2d;
 using Eigen::Vector3d;
 
@@ -33,23 +36,21 @@ TEST_CASE("every scenario's defaults are valid and round-trip through YAML", "[s
     const auto path = dir / (name + ".yaml");
     std::ofstream(path) << sim::to_yaml(*c);
     const auto back = sim::load_yaml(path);
-    INFO(back.error);
-    REQUIRE(back.config);
-    CHECK(sim::to_yaml(*back.config) == sim::to_yaml(*c));
+    CHECK(sim::to_yaml(back) == sim::to_yaml(*c));
   }
   CHECK_FALSE(sim::scenario_defaults("moon"));
 }
 
 TEST_CASE("parameters are checked by type, range and choice", "[sim][config]") {
   sim::SimConfig c;
-  CHECK_FALSE(sim::set_parameter(c, "sensor.rpm", "900"));
+  CHECK(set_error(c, "sensor.rpm", "900").empty());
   CHECK(c.sensor.rpm == 900.0);
-  CHECK(sim::set_parameter(c, "sensor.rpm", "1300")->find("outside") != std::string::npos);
-  CHECK(sim::set_parameter(c, "sensor.rpm", "fast")->find("not a number") != std::string::npos);
-  CHECK(sim::set_parameter(c, "sensor.rpms", "600")->find("unknown key 'sensor.rpms'") != std::string::npos);
-  CHECK(sim::set_parameter(c, "sensor.return_mode", "first")->find("strongest, last, dual") != std::string::npos);
-  CHECK(sim::set_parameter(c, "gps.enabled", "maybe")->find("boolean") != std::string::npos);
-  CHECK(sim::set_parameter(c, "world.traffic", "2.5")->find("integer") != std::string::npos);
+  CHECK(set_error(c, "sensor.rpm", "1300").find("1300 is out of range") != std::string::npos);
+  CHECK(set_error(c, "sensor.rpm", "fast").find("not a number") != std::string::npos);
+  CHECK(set_error(c, "sensor.rpms", "600").find("unknown key 'sensor.rpms'") != std::string::npos);
+  CHECK(set_error(c, "sensor.return_mode", "first").find("strongest|last|dual") != std::string::npos);
+  CHECK(set_error(c, "gps.enabled", "maybe").find("boolean") != std::string::npos);
+  CHECK(set_error(c, "world.traffic", "2.5").find("not a whole number") != std::string::npos);
   CHECK(c.sensor.rpm == 900.0);  // failed sets change nothing
   c.gps.rate_hz = 3;
   CHECK_FALSE(sim::validate(c).empty());
@@ -128,17 +129,15 @@ TEST_CASE("YAML errors name the file and the line", "[sim][config]") {
   const auto dir = pceslam::test::scratch_dir("sim-config-bad");
   const auto f = dir / "bad.yaml";
   std::ofstream(f) << "scenario: demo\nsensor:\n  rpm: 600\n  colour: red\n";
-  auto r = sim::load_yaml(f);
-  CHECK_FALSE(r.config);
-  CHECK(r.error.find("bad.yaml:4") != std::string::npos);
-  CHECK(r.error.find("sensor.colour") != std::string::npos);
+  auto r = load_error(f);
+  CHECK(r.find("bad.yaml:4") != std::string::npos);
+  CHECK(r.find("sensor.colour") != std::string::npos);
   std::ofstream(f) << "scenario: demo\nsensor: [1, 2\n";
-  r = sim::load_yaml(f);
-  CHECK_FALSE(r.config);
-  CHECK(r.error.find("bad.yaml:") != std::string::npos);
+  r = load_error(f);
+  CHECK(r.find("bad.yaml:") != std::string::npos);
   std::ofstream(f) << "scenario: atlantis\n";
-  CHECK(sim::load_yaml(f).error.find("bad.yaml:1: scenario: unknown 'atlantis'") != std::string::npos);
-  CHECK(sim::load_yaml(dir / "missing.yaml").error.find("cannot be read") != std::string::npos);
+  CHECK(load_error(f).find("bad.yaml:1:11: scenario: 'atlantis' is not one of urban-loop|") != std::string::npos);
+  CHECK(load_error(dir / "missing.yaml").find("cannot read the file") != std::string::npos);
 }
 
 TEST_CASE("UTC times and outage lists parse exactly", "[sim][config]") {

@@ -6,10 +6,13 @@
 #include <string>
 #include <vector>
 
+#include "config_errors.hpp"
 #include "pceslam/sim/drive.hpp"
 #include "support/support.hpp"
 
 namespace sim = pceslam::sim;
+using pceslam::test::load_error;
+using pceslam::test::set_error;
 namespace fs = std::filesystem;
 using pceslam::test::run_command;
 using pceslam::test::scratch_dir;
@@ -150,30 +153,28 @@ TEST_CASE("world_seed: a parameter in scenario.yaml, --set and --world-seed", "[
   sim::SimConfig c;
   CHECK(c.world_seed == 0);
   CHECK(sim::world_seed_of(c) == c.seed);
-  CHECK_FALSE(sim::set_parameter(c, "world_seed", "18446744073709551615"));
+  CHECK(set_error(c, "world_seed", "18446744073709551615").empty());
   CHECK(sim::world_seed_of(c) == 18446744073709551615ULL);
-  CHECK(sim::set_parameter(c, "world_seed", "-1")->find("world_seed: '-1' is not an integer") != std::string::npos);
-  CHECK(sim::set_parameter(c, "world_seed", "1.5")->find("not an integer") != std::string::npos);
+  CHECK(set_error(c, "world_seed", "-1").find("world_seed: '-1' is not a whole number") != std::string::npos);
+  CHECK(set_error(c, "world_seed", "1.5").find("not a whole number") != std::string::npos);
   CHECK(c.world_seed == 18446744073709551615ULL);
   bool listed = false;
-  for (const auto& p : sim::parameters()) listed = listed || (p.key == "world_seed" && p.type == "int");
+  for (const auto& p : sim::parameter_table().keys()) listed = listed || (p.key == "world_seed" && p.type == "integer");
   CHECK(listed);
-  CHECK(sim::to_yaml(c).find("\nworld_seed: 18446744073709551615  # seed of the static world") != std::string::npos);
+  CHECK(sim::to_yaml(c).find("\n# seed of the static world (terrain, buildings, kerbs, poles, trees, parked cars), 0 to 2^64-1; 0 = seed (integer [0, 18446744073709551615])\nworld_seed: 18446744073709551615\n") != std::string::npos);
 
   const auto root = scratch_dir("sim-world-seed-cli");
   const std::string sim_bin = std::string(PCESLAM_BINARY_DIR) + "/tools/sim/pceslam-sim --quiet ";
   auto r = run_command(sim_bin + "--scenario demo --seed 3 --world-seed 9 --print-config");
   REQUIRE(r.status == 0);
-  CHECK(r.out.find("\nworld_seed: 9  #") != std::string::npos);
+  CHECK(r.out.find("\nworld_seed: 9\n") != std::string::npos);
   std::ofstream(root / "ws.yaml") << r.out;
   const auto back = sim::load_yaml(root / "ws.yaml");
-  INFO(back.error);
-  REQUIRE(back.config);
-  CHECK(back.config->seed == 3);
-  CHECK(back.config->world_seed == 9);
+  CHECK(back.seed == 3);
+  CHECK(back.world_seed == 9);
   r = run_command(sim_bin + "--scenario demo --set world_seed=4 --print-config");
   REQUIRE(r.status == 0);
-  CHECK(r.out.find("\nworld_seed: 4  #") != std::string::npos);
+  CHECK(r.out.find("\nworld_seed: 4\n") != std::string::npos);
   r = run_command(sim_bin + "--scenario demo --seed 3 --world-seed 9 --duration 0.2 --out " + (root / "run").string());
   REQUIRE(r.status == 0);
   CHECK(r.out.find("\nseed=3\nworld_seed=9\n") != std::string::npos);

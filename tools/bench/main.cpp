@@ -166,8 +166,10 @@ int bench_sim(const std::string& scenario, const std::string& profile, std::uint
     std::fprintf(stderr, "pceslam-bench: unknown scenario %s\n", scenario.c_str());
     return 2;
   }
-  if (const auto err = pceslam::sim::apply_profile(*cfg, profile)) {
-    std::fprintf(stderr, "pceslam-bench: %s\n", err->c_str());
+  try {
+    pceslam::sim::apply_profile(*cfg, profile);
+  } catch (const pceslam::settings::ConfigError& e) {
+    std::fprintf(stderr, "pceslam-bench: %s\n", e.what());
     return 2;
   }
   cfg->seed = seed;

@@ -88,9 +88,9 @@ int main(int argc, char** argv) {
 
   pl::PipelineConfig cfg;
   if (list) {
-    for (const auto& p : pl::parameters()) {
-      std::cout << p.key << '=' << pl::get_parameter(cfg, p.key) << "  (" << p.type << (p.unit.empty() ? "" : ", " + p.unit);
-      if (p.type == "real" || p.type == "count") std::cout << ", " << p.min << ".." << p.max;
+    for (const auto& p : pl::parameter_table().keys()) {
+      std::cout << p.key << '=' << pl::parameter_table().get(cfg, p.key) << "  (" << p.type << (p.unit.empty() ? "" : ", " + p.unit);
+      if (!p.min.empty()) std::cout << ", " << p.min << ".." << p.max;
       std::cout << ")  " << p.description << '\n';
     }
     return 0;
@@ -111,16 +111,12 @@ int main(int argc, char** argv) {
   }
   if (feed->compensated()) cfg.deskew = pl::Deskew::none;
   try {
-    if (!deskew.empty()) pl::set_parameter(cfg, "deskew", deskew);
+    if (!deskew.empty()) pl::parameter_table().set(cfg, "deskew", deskew, "--deskew " + deskew);
     if (s2s) cfg.sweep_to_sweep.enabled = true;
     if (sync_map) cfg.mapping.async_search = false;
-    for (const auto& kv : sets) {
-      const auto eq = kv.find('=');
-      if (eq == std::string::npos) throw std::invalid_argument(kv + ": expected KEY=VALUE");
-      pl::set_parameter(cfg, kv.substr(0, eq), kv.substr(eq + 1));
-    }
-  } catch (const std::invalid_argument& e) {
-    std::cerr << "pceslam-run: --set " << e.what() << "\n";
+    pl::parameter_table().set_all(cfg, sets);
+  } catch (const pceslam::settings::ConfigError& e) {
+    std::cerr << "pceslam-run: " << e.what() << "\n";
     return 2;
   }
 

@@ -14,8 +14,8 @@ target_include_directories(pceslam_sim PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/includ
 target_include_directories(pceslam_sim PRIVATE ${PROJECT_SOURCE_DIR}/pipeline/include)
 target_include_directories(pceslam_sim SYSTEM PRIVATE ${GeographicLib_INCLUDE_DIRS})
 target_link_libraries(pceslam_sim
-  PUBLIC pceslam::drivers Eigen3::Eigen
-  PRIVATE pceslam::plot embree TBB::tbb yaml-cpp ${GeographicLib_LIBRARIES})
+  PUBLIC pceslam::drivers pceslam::settings Eigen3::Eigen
+  PRIVATE pceslam::plot embree TBB::tbb ${GeographicLib_LIBRARIES})
 pceslam_warnings(pceslam_sim)
 
 add_executable(pceslam-sim src/main.cpp)

@@ -49,55 +49,42 @@ int main(int argc, char** argv) {
     std::cout << "\nprofiles:";
     for (const auto& n : sim::profile_names()) std::cout << " " << n;
     std::cout << "\nparameters:\n";
-    for (const auto& p : sim::parameters()) std::cout << "  " << p.key << " (" << p.type << "): " << p.doc << "\n";
+    for (const auto& p : sim::parameter_table().keys()) {
+      std::cout << "  " << p.key << " (" << p.type << (p.range().empty() ? "" : " " + p.range()) << "): " << p.description << "\n";
+    }
     return 0;
   }
   sim::SimConfig cfg;
-  if (!config_file.empty()) {
-    auto loaded = sim::load_yaml(config_file);
-    if (!loaded.config) {
-      std::cerr << "pceslam-sim: " << loaded.error << "\n";
-      return 2;
+  try {
+    if (!config_file.empty()) {
+      cfg = sim::load_yaml(config_file);
+      if (!scenario.empty() && scenario != cfg.scenario) {
+        std::cerr << "pceslam-sim: --scenario " << scenario << " contradicts " << config_file << " (" << cfg.scenario << ")\n";
+        return 2;
+      }
+    } else {
+      const auto d = sim::scenario_defaults(scenario.empty() ? "urban-loop" : scenario);
+      if (!d) {
+        std::cerr << "pceslam-sim: unknown scenario '" << scenario << "' (see --list)\n";
+        return 2;
+      }
+      cfg = *d;
     }
-    cfg = *loaded.config;
-    if (!scenario.empty() && scenario != cfg.scenario) {
-      std::cerr << "pceslam-sim: --scenario " << scenario << " contradicts " << config_file << " (" << cfg.scenario << ")\n";
-      return 2;
+    // Over the scenario's defaults; a scenario.yaml already holds the values of its run.
+    if (config_file.empty() || app.count("--profile") > 0) sim::apply_profile(cfg, profile);
+    if (app.count("--seed") > 0) cfg.seed = seed;
+    if (app.count("--world-seed") > 0) cfg.world_seed = world_seed;
+    if (noise_off) {
+      cfg.sensor.range_noise_m = 0;
+      cfg.sensor.dropout = 0;
+      cfg.gps.sigma_h_m = 0;
+      cfg.gps.sigma_v_m = 0;
     }
-  } else {
-    const auto d = sim::scenario_defaults(scenario.empty() ? "urban-loop" : scenario);
-    if (!d) {
-      std::cerr << "pceslam-sim: unknown scenario '" << scenario << "' (see --list)\n";
-      return 2;
-    }
-    cfg = *d;
-  }
-  // Over the scenario's defaults; a scenario.yaml already holds the values of its run.
-  if (config_file.empty() || app.count("--profile") > 0) {
-    if (auto err = sim::apply_profile(cfg, profile)) {
-      std::cerr << "pceslam-sim: " << *err << "\n";
-      return 2;
-    }
-  }
-  if (app.count("--seed") > 0) cfg.seed = seed;
-  if (app.count("--world-seed") > 0) cfg.world_seed = world_seed;
-  if (noise_off) {
-    cfg.sensor.range_noise_m = 0;
-    cfg.sensor.dropout = 0;
-    cfg.gps.sigma_h_m = 0;
-    cfg.gps.sigma_v_m = 0;
-  }
-  if (duration >= 0) sets.insert(sets.begin(), "duration_s=" + std::to_string(duration));
-  for (const auto& s : sets) {
-    const auto eq = s.find('=');
-    if (eq == std::string::npos) {
-      std::cerr << "pceslam-sim: --set " << s << ": expected KEY=VALUE\n";
-      return 2;
-    }
-    if (auto err = sim::set_parameter(cfg, s.substr(0, eq), s.substr(eq + 1))) {
-      std::cerr << "pceslam-sim: --set " << *err << "\n";
-      return 2;
-    }
+    if (duration >= 0) sets.insert(sets.begin(), "duration_s=" + std::to_string(duration));
+    sim::parameter_table().set_all(cfg, sets);
+  } catch (const pceslam::settings::ConfigError& e) {
+    std::cerr << "pceslam-sim: " << e.what() << "\n";
+    return 2;
   }
   if (const auto errors = sim::validate(cfg); !errors.empty()) {
     for (const auto& e : errors) std::cerr << "pceslam-sim: " << e << "\n";

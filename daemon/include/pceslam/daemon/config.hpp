@@ -17,14 +17,12 @@
 #include "pceslam/drivers/sensor_model.hpp"
 #include "pceslam/drivers/sweep_assembler.hpp"
 #include "pceslam/pipeline/config.hpp"
+#include "pceslam/settings/table.hpp"
 
 namespace pceslam::daemon {
 
 /// Where a bad value came from: "FILE:LINE:COLUMN: key: reason" or "--set key=value: reason".
-class ConfigError : public std::runtime_error {
- public:
-  using std::runtime_error::runtime_error;
-};
+using ConfigError = settings::ConfigError;
 
 /// Scheduling of one real-time thread: -1 / 0 leave it as the kernel has it.
 struct ThreadConfig {
@@ -137,12 +135,7 @@ struct DaemonConfig {
 };
 
 /// One key of the schema.
-struct KeyInfo {
-  std::string key;          ///< dotted: "source.udp.data_port"
-  std::string type;         ///< boolean, integer, real, string, path, list or one of "a|b|c"
-  std::string description;  ///< with the unit
-  std::string range;        ///< "[1, 65535]", "" when any value of the type is accepted
-};
+using KeyInfo = settings::KeyInfo;
 [[nodiscard]] const std::vector<KeyInfo>& schema();
 
 /// The defaults, then `file` (if not empty), then each "KEY=VALUE" of `overrides`, then the
@@ -154,5 +147,7 @@ void set_key(DaemonConfig& config, const std::string& key, const std::string& va
 [[nodiscard]] std::string get_key(const DaemonConfig& config, const std::string& key);
 /// The whole effective configuration as YAML, each key with its description.
 [[nodiscard]] std::string to_yaml(const DaemonConfig& config);
+/// Every key as a JSON Schema of the YAML file (pceslamd --print-schema).
+[[nodiscard]] std::string json_schema();
 
 }  // namespace pceslam::daemon

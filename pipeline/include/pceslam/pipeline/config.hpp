@@ -4,6 +4,8 @@
 #include <string>
 #include <vector>
 
+#include "pceslam/settings/table.hpp"
+
 namespace pceslam::pipeline {
 
 /// How mapping features are corrected for the motion during the sweep.
@@ -304,19 +306,8 @@ struct PipelineConfig {
 
 [[nodiscard]] std::string to_string(Deskew d);
 
-/// One parameter of PipelineConfig by name ("mapping.voxel_m"), for command lines and YAML.
-struct ParameterInfo {
-  std::string key;
-  std::string type;         ///< "real", "count", "flag" or "deskew"
-  std::string unit;         ///< "m", "deg", "" ...
-  std::string description;
-  double min = 0, max = 0;  ///< the accepted range (real and count)
-};
-[[nodiscard]] const std::vector<ParameterInfo>& parameters();
-/// Sets `key` from its text form; std::invalid_argument naming the key and the reason when the
-/// key is unknown, the value does not parse or is out of range.
-void set_parameter(PipelineConfig& config, const std::string& key, const std::string& value);
-/// The value of `key` as text.
-[[nodiscard]] std::string get_parameter(const PipelineConfig& config, const std::string& key);
+/// Every parameter of PipelineConfig by name ("mapping.voxel_m"), with its unit, range, default
+/// and description: what command lines (--set) and the daemon's YAML (under pipeline.) take.
+[[nodiscard]] const settings::Table<PipelineConfig>& parameter_table();
 
 }  // namespace pceslam::pipeline

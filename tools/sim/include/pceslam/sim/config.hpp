@@ -15,6 +15,8 @@
 #include <utility>
 #include <vector>
 
+#include "pceslam/settings/table.hpp"
+
 namespace pceslam::sim {
 
 /// Scenario names the simulator builds.
@@ -175,19 +177,12 @@ struct SimConfig {
 /// "real": the unit's calibration errors, the mount's tilt and offset and the body's roll,
 /// pitch and vibration at the magnitudes BENCHMARK.md lists with their sources (several are
 /// assumptions); "ideal": nothing changed (a scenario's own defaults). Returns an error for any
-/// other name.
-[[nodiscard]] std::optional<std::string> apply_profile(SimConfig& config, std::string_view profile);
+/// other name: throws settings::ConfigError.
+void apply_profile(SimConfig& config, std::string_view profile);
 
-/// One settable parameter: its dotted key ("sensor.rpm"), what it is, and its range.
-struct ParamInfo {
-  std::string key;
-  std::string doc;
-  std::string type;  ///< "float", "int", "bool", "string"
-};
-[[nodiscard]] std::vector<ParamInfo> parameters();
-
-/// Sets one parameter from text. Returns an error message (naming the key and the reason) or nullopt.
-[[nodiscard]] std::optional<std::string> set_parameter(SimConfig& config, std::string_view key, std::string_view value);
+/// Every settable parameter by its dotted key ("sensor.rpm"): type, range, default, what it is;
+/// what --set, --list and scenario.yaml take.
+[[nodiscard]] const settings::Table<SimConfig>& parameter_table();
 
 /// Checks ranges and combinations; returns the problems (empty when the configuration is valid).
 [[nodiscard]] std::vector<std::string> validate(const SimConfig& config);
@@ -196,12 +191,9 @@ struct ParamInfo {
 [[nodiscard]] std::string to_yaml(const SimConfig& config);
 
 /// Reads a YAML file written by to_yaml() (or by hand): the scenario's defaults first, then
-/// every key in the file. Errors name the file, the line and the reason.
-struct LoadResult {
-  std::optional<SimConfig> config;
-  std::string error;
-};
-[[nodiscard]] LoadResult load_yaml(const std::filesystem::path& path);
+/// every key in the file. Throws settings::ConfigError naming the file, the line, the column and
+/// the reason.
+[[nodiscard]] SimConfig load_yaml(const std::filesystem::path& path);
 
 /// start_time as ns since the Unix epoch; nullopt when it is not "YYYY-MM-DDThh:mm:ss[.f]Z".
 [[nodiscard]] std::optional<std::int64_t> parse_utc(std::string_view iso);

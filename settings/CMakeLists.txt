@@ -1,0 +1,10 @@
+# The one configuration engine (settings/include/pceslam/settings/table.hpp): the key tables of
+# the daemon, the pipeline and the simulator, YAML (the only user of yaml-cpp), --set, the
+# printed configuration and its JSON Schema.
+add_library(pceslam_settings STATIC
+  src/table.cpp
+  src/yaml.cpp)
+add_library(pceslam::settings ALIAS pceslam_settings)
+target_include_directories(pceslam_settings PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
+target_link_libraries(pceslam_settings PRIVATE yaml-cpp)
+pceslam_warnings(pceslam_settings)
