@@ -46,6 +46,7 @@ find_package(liblzf REQUIRED)  # binary_compressed PCD
 
 add_subdirectory(drivers)
 add_subdirectory(pipeline)
+add_subdirectory(store)
 add_subdirectory(transport)
 add_subdirectory(daemon)
 add_subdirectory(tools)

@@ -10,7 +10,7 @@ add_library(pceslam_daemon STATIC
 add_library(pceslam::daemon ALIAS pceslam_daemon)
 target_include_directories(pceslam_daemon PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_link_libraries(pceslam_daemon
-  PUBLIC pceslam::drivers pceslam::pipeline pceslam::transport spdlog::spdlog
+  PUBLIC pceslam::drivers pceslam::pipeline pceslam::store pceslam::transport spdlog::spdlog
   PRIVATE yaml-cpp PkgConfig::SYSTEMD)
 pceslam_warnings(pceslam_daemon)
 

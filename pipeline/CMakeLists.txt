@@ -7,8 +7,6 @@ add_library(pceslam_pipeline STATIC
   src/local_map.cpp
   src/loop_closure.cpp
   src/memory.cpp
-  src/tile_pcd.cpp
-  src/tile_store.cpp
   src/tiled_map.cpp
   src/tiles.cpp
   src/odometry.cpp
@@ -22,9 +20,6 @@ add_library(pceslam::pipeline ALIAS pceslam_pipeline)
 target_include_directories(pceslam_pipeline PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_link_libraries(pceslam_pipeline PUBLIC pceslam::drivers Eigen3::Eigen TBB::tbb Threads::Threads)
 pceslam_warnings(pceslam_pipeline)
-# Tiles on disk: PCD through PCL, checksums through OpenSSL (both private to the store).
-target_include_directories(pceslam_pipeline SYSTEM PRIVATE ${PCL_INCLUDE_DIRS})
-target_link_libraries(pceslam_pipeline PRIVATE ${PCL_IO_LIBRARIES} ${PCL_COMMON_LIBRARIES} OpenSSL::Crypto)
 # Map frame <-> WGS-84 (geo.cpp).
 target_include_directories(pceslam_pipeline SYSTEM PRIVATE ${GeographicLib_INCLUDE_DIRS})
 target_link_libraries(pceslam_pipeline PRIVATE ${GeographicLib_LIBRARIES})

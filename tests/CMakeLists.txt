@@ -8,7 +8,7 @@ pceslam_warnings(pceslam_test_child)
 
 add_library(pceslam_test_main STATIC support/main.cpp support/support.cpp support/small_disk.cpp)
 target_include_directories(pceslam_test_main PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
-target_link_libraries(pceslam_test_main PUBLIC Catch2::Catch2 pceslam::drivers pceslam::pipeline pceslam_test_child)
+target_link_libraries(pceslam_test_main PUBLIC Catch2::Catch2 pceslam::drivers pceslam::store pceslam_test_child)
 target_compile_definitions(pceslam_test_main PUBLIC
   PCESLAM_SHARED_DATA="${PCESLAM_SHARED_DATA}"
   PCESLAM_BINARY_DIR="${CMAKE_BINARY_DIR}"
@@ -78,7 +78,7 @@ pceslam_test(test_pipeline
   pipeline/test_loop_closure.cpp
   pipeline/test_place_descriptor.cpp
   pipeline/test_tiles.cpp)
-target_link_libraries(test_pipeline PRIVATE pceslam::pipeline pceslam::eval pceslam::sim)
+target_link_libraries(test_pipeline PRIVATE pceslam::pipeline pceslam::store pceslam::eval pceslam::sim)
 pceslam_test(test_pipeline_accuracy
   pipeline/test_pipeline_accuracy.cpp)
 target_link_libraries(test_pipeline_accuracy PRIVATE pceslam::pipeline pceslam::eval pceslam::sim pceslam::feed)
@@ -88,5 +88,5 @@ add_subdirectory(daemon)
 add_subdirectory(replay)
 
 pceslam_test(test_map_cli map/test_map_cli.cpp)
-target_link_libraries(test_map_cli PRIVATE pceslam::pipeline)
+target_link_libraries(test_map_cli PRIVATE pceslam::store)
 add_dependencies(test_map_cli pceslam-map)

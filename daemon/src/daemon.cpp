@@ -850,7 +850,7 @@ int Daemon::run() {
       // The map in RAM as one cloud, through the tile store's PCD writer (temporary file, rename).
       pipeline::Tile all;
       all.points = d.odometry->map_points();
-      pipeline::write_tile_pcd(d.cfg.map.save_pcd, all);
+      store::write_tile_pcd(d.cfg.map.save_pcd, all);
       log.info("map: {} points saved to {}", all.size(), d.cfg.map.save_pcd.string());
     } catch (const std::exception& e) {
       log.error("map: {}", e.what());

@@ -10,10 +10,10 @@ namespace pl = pceslam::pipeline;
 
 MapService::MapService(MapServiceConfig config, spdlog::logger& log) : config_(std::move(config)), log_(log) {
   if (!config_.directory.empty()) {
-    if (config_.read_only && !std::filesystem::exists(config_.directory / pl::TileStore::kIndexName)) {
-      throw std::runtime_error(config_.directory.string() + ": no map to localise in (no " + pl::TileStore::kIndexName + ")");
+    if (config_.read_only && !std::filesystem::exists(config_.directory / store::TileStore::kIndexName)) {
+      throw std::runtime_error(config_.directory.string() + ": no map to localise in (no " + store::TileStore::kIndexName + ")");
     }
-    store_ = std::make_unique<pl::TileStore>(config_.directory, config_.info, !config_.read_only);
+    store_ = std::make_unique<store::TileStore>(config_.directory, config_.info, !config_.read_only);
     config_.info = store_->info();
     had_map_ = !store_->entries().empty();
     log_.info("map: {} ({} tiles, {:.1f} MB{}{})", config_.directory.string(), store_->entries().size(),
@@ -184,7 +184,7 @@ void MapService::writer(std::stop_token stop) {
 MapService::Publication MapService::take_for_publishing(std::size_t max_again) {
   Publication out;
   std::set<pl::TileKey> unregister;
-  std::vector<pl::TileEntry> to_load;  // stored tiles to write again, read without the lock
+  std::vector<store::TileEntry> to_load;  // stored tiles to write again, read without the lock
   {
     const std::lock_guard lock(mutex_);
     unregister.swap(left_ram_);
@@ -221,7 +221,7 @@ MapService::Publication MapService::take_for_publishing(std::size_t max_again) {
   }
   // The files are read without the lock: a hundred of them take long enough to hold up the
   // pipeline's map thread, which calls has(), fetch() and changed().
-  std::vector<std::pair<pl::TileEntry, std::string>> failed;
+  std::vector<std::pair<store::TileEntry, std::string>> failed;
   for (const auto& e : to_load) {
     std::string why;
     if (auto t = store_->load(e, &why)) {

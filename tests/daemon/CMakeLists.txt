@@ -12,7 +12,7 @@ target_link_libraries(test_daemon_shm PRIVATE pceslam::transport)
 add_dependencies(test_daemon_shm pceslamd pceslam-replay pceslam-echo pceslam-run)
 
 pceslam_test(test_daemon_map test_daemon_map.cpp)
-target_link_libraries(test_daemon_map PRIVATE pceslam::pipeline pceslam::eval ${GeographicLib_LIBRARIES})
+target_link_libraries(test_daemon_map PRIVATE pceslam::store pceslam::eval ${GeographicLib_LIBRARIES})
 target_include_directories(test_daemon_map SYSTEM PRIVATE ${GeographicLib_INCLUDE_DIRS})
 add_dependencies(test_daemon_map pceslamd pceslam-sim pceslam-echo)
 

@@ -11,10 +11,11 @@
 
 #include "pceslam/drivers/capture_edit.hpp"
 #include "pceslam/pipeline/geo.hpp"
-#include "pceslam/pipeline/tile_store.hpp"
+#include "pceslam/store/tile_store.hpp"
 #include "support/small_disk.hpp"
 
 namespace pl = pceslam::pipeline;
+namespace st = pceslam::store;
 using namespace pceslam::test::daemon;
 using pceslam::test::Child;
 using pceslam::test::NotifySocket;
@@ -35,15 +36,15 @@ fs::path simulated_drive(const fs::path& dir, double seconds, int seed = 5, int 
 }
 
 /// The map as it is on disk, read-only, with the grid it was written with.
-pl::TileStore open_map(const fs::path& map_dir) {
-  pl::MapInfo any;
+st::TileStore open_map(const fs::path& map_dir) {
+  st::MapInfo any;
   any.tile_m = 0.0;
-  return pl::TileStore(map_dir, any, false);
+  return st::TileStore(map_dir, any, false);
 }
 
 /// Every tile the index names reads back (checksum, points inside their tile); the count.
 std::size_t check_consistent(const fs::path& map_dir) {
-  const pl::TileStore store = open_map(map_dir);
+  const st::TileStore store = open_map(map_dir);
   for (const auto& [key, entry] : store.entries()) {
     std::string why;
     INFO("tile " << key.x << " " << key.y);
@@ -56,7 +57,7 @@ std::size_t check_consistent(const fs::path& map_dir) {
 /// The stored tiles' versions, by key.
 std::map<std::pair<std::int32_t, std::int32_t>, std::uint64_t> stored_versions(const fs::path& map_dir) {
   std::map<std::pair<std::int32_t, std::int32_t>, std::uint64_t> out;
-  const pl::TileStore store = open_map(map_dir);
+  const st::TileStore store = open_map(map_dir);
   for (const auto& [key, entry] : store.entries()) out[{key.x, key.y}] = entry.version;
   return out;
 }
@@ -82,7 +83,7 @@ bool wait_map_settled(const fs::path& map_dir, std::chrono::milliseconds quiet, 
 
 /// Files a write in progress leaves: temporary files, and tile files the index does not name yet.
 std::size_t unfinished_files(const fs::path& map_dir) {
-  const pl::TileStore store = open_map(map_dir);
+  const st::TileStore store = open_map(map_dir);
   std::size_t n = fs::exists(map_dir / "index.txt.tmp") ? 1 : 0;
   if (!fs::exists(map_dir / "tiles")) return n;
   for (const auto& e : fs::directory_iterator(map_dir / "tiles")) {
@@ -188,7 +189,7 @@ TEST_CASE("a subscriber that joins after pceslamd has mapped receives every tile
   // The source falls silent: once the daemon has worked off its queue (a loaded machine may hold
   // it behind), within a second the last tiles are handed over, saved and published.
   REQUIRE(wait_map_settled(map_dir, 2500ms, 30s));
-  const pl::TileStore stored = open_map(map_dir);
+  const st::TileStore stored = open_map(map_dir);
   const std::size_t n = stored.entries().size();
   INFO(d.output());
   REQUIRE(n > 4);
@@ -208,7 +209,7 @@ TEST_CASE("a subscriber that joins after pceslamd has mapped receives every tile
     REQUIRE(mine);
     const fs::path f = got / ("tile_" + std::to_string(key.x) + "_" + std::to_string(key.y) + ".pcd");
     REQUIRE(fs::exists(f));
-    const pl::Tile theirs = pl::read_tile_pcd(f);
+    const pl::Tile theirs = st::read_tile_pcd(f);
     REQUIRE(theirs.size() == mine->size());
     float worst = 0;
     for (std::size_t i = 0; i < mine->size(); ++i) worst = std::max(worst, (theirs.points[i] - mine->points[i]).cwiseAbs().maxCoeff());
@@ -405,7 +406,7 @@ TEST_CASE("pceslamd localises in the map of an earlier pass without changing it"
 
   // GPS placed the map on the Earth while the first pass mapped it: the origin is where the
   // simulator's truth puts the first pass's first pose (its world is ENU at gps.origin_*).
-  const pl::MapInfo placed_info = open_map(map_dir).info();
+  const st::MapInfo placed_info = open_map(map_dir).info();
   const auto& placed = placed_info.origin;
   REQUIRE(placed);
   // Placed by the back end's pose graph (the fixes fused with the odometry), refitted as it went.

@@ -13,7 +13,7 @@
 #include <string>
 
 #include "pceslam/drivers/sweep_source.hpp"
-#include "pceslam/pipeline/tile_store.hpp"
+#include "pceslam/store/tile_store.hpp"
 
 namespace fs = std::filesystem;
 using namespace pceslam;
@@ -38,9 +38,9 @@ void write(const fs::path& path, const std::uint8_t* data, std::size_t size, con
 }
 
 void open_map(bool any_grid) {
-  pipeline::MapInfo expected;
+  store::MapInfo expected;
   if (any_grid) expected.tile_m = 0.0;
-  const pipeline::TileStore store(scratch(), expected, false);
+  const store::TileStore store(scratch(), expected, false);
   for (const auto& [key, entry] : store.entries()) {
     std::string why;
     (void)store.load(key, &why);
@@ -59,7 +59,7 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
       case 0: {  // a tile file
         const fs::path p = scratch() / "tiles" / "0_0_v1.pcd";
         write(p, data, size);
-        (void)pipeline::read_tile_pcd(p);
+        (void)store::read_tile_pcd(p);
         break;
       }
       case 1: {  // a sweep of a PCD folder
@@ -69,14 +69,14 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
         break;
       }
       case 2: {  // an index as it is on disk
-        write(scratch() / pipeline::TileStore::kIndexName, data, size);
+        write(scratch() / store::TileStore::kIndexName, data, size);
         open_map(size % 2 == 0);
         break;
       }
       case 3: {  // an index body, sealed here
-        const fs::path p = scratch() / pipeline::TileStore::kIndexName;
+        const fs::path p = scratch() / store::TileStore::kIndexName;
         write(p, data, size);
-        const std::string seal = "end " + pipeline::sha256_file(p) + "\n";
+        const std::string seal = "end " + store::sha256_file(p) + "\n";
         write(p, data, size, seal);
         open_map(size % 2 == 0);
         break;

@@ -6,11 +6,12 @@
 
 #include <nlohmann/json.hpp>
 
-#include "pceslam/pipeline/tile_store.hpp"
 #include "pceslam/pipeline/tiled_map.hpp"
+#include "pceslam/store/tile_store.hpp"
 #include "support/support.hpp"
 
 namespace pl = pceslam::pipeline;
+namespace st = pceslam::store;
 namespace fs = std::filesystem;
 
 namespace {
@@ -31,7 +32,7 @@ std::vector<std::shared_ptr<const pl::Tile>> build_map(const fs::path& dir) {
   }
   map.insert(pts, intensity);
   auto tiles = map.take_changed();
-  pl::TileStore store(dir, {}, true);
+  st::TileStore store(dir, {}, true);
   store.save(tiles);
   return tiles;
 }
@@ -66,7 +67,7 @@ TEST_CASE("pceslam-map info, check and export read what the store wrote", "[map]
                                               " --png " + (dir / "top.png").string() + " 2>&1");
   INFO(exp.out);
   REQUIRE(exp.status == 0);
-  const pl::Tile all = pl::read_tile_pcd(dir / "all.pcd");
+  const pl::Tile all = st::read_tile_pcd(dir / "all.pcd");
   REQUIRE(all.size() == points);
   std::size_t k = 0;
   for (const auto& t : [&] {
@@ -97,7 +98,7 @@ TEST_CASE("pceslam-map info, check and export read what the store wrote", "[map]
   CHECK(fs::file_size(dir / "int.png") > 1000);
 
   SECTION("a damaged tile is named; check and export say so with exit code 1") {
-    const pl::TileStore store(dir / "map", {}, false);
+    const st::TileStore store(dir / "map", {}, false);
     const auto& e = store.entries().begin()->second;
     {
       std::fstream f(dir / "map" / e.file, std::ios::in | std::ios::out | std::ios::binary);
@@ -136,7 +137,7 @@ TEST_CASE("pceslam-map export --geojson: the tiles' outlines and a trajectory on
   origin.alt_m = 520.0;
   origin.heading_deg = 90.0;  // the map's x axis points north
   {
-    pl::TileStore store(dir / "map", {}, true);
+    st::TileStore store(dir / "map", {}, true);
     store.set_origin(origin, true);
   }
   const auto out = pceslam::test::run_command(cmd);

@@ -9,13 +9,14 @@
 #include <sstream>
 
 #include "pceslam/pipeline/local_map.hpp"
-#include "pceslam/pipeline/tile_store.hpp"
 #include "pceslam/pipeline/tiled_map.hpp"
+#include "pceslam/store/tile_store.hpp"
 #include "pceslam/drivers/files.hpp"
 #include "support/small_disk.hpp"
 #include "support/support.hpp"
 
 namespace pl = pceslam::pipeline;
+namespace st = pceslam::store;
 namespace fs = std::filesystem;
 using Eigen::Vector3d;
 using Eigen::Vector3f;
@@ -40,7 +41,7 @@ bool same_tile(const pl::Tile& a, const pl::Tile& b) {
 
 /// A backend on a TileStore that saves at once, remembering every tile it was handed.
 struct StoreBackend final : pl::TileBackend {
-  explicit StoreBackend(const fs::path& dir) : store(dir, pl::MapInfo{}, true) {}
+  explicit StoreBackend(const fs::path& dir) : store(dir, st::MapInfo{}, true) {}
   bool has(pl::TileKey k) override { return store.contains(k); }
   std::optional<pl::Tile> fetch(pl::TileKey k) override {
     ++fetched;
@@ -51,7 +52,7 @@ struct StoreBackend final : pl::TileBackend {
     for (const auto& t : tiles) written[t->key] = t;
     evictions += evicted.size();
   }
-  pl::TileStore store;
+  st::TileStore store;
   std::map<pl::TileKey, std::shared_ptr<const pl::Tile>> written;
   std::size_t fetched = 0, evictions = 0;
 };
@@ -135,11 +136,11 @@ TEST_CASE("the tile store writes atomically, reads back exactly and refuses what
   map.insert(in.points, in.intensity);
   const auto tiles = map.take_changed();
   {
-    pl::TileStore store(dir, {}, true);
+    st::TileStore store(dir, {}, true);
     CHECK(store.save(tiles) == tiles.size());
     CHECK(store.save(tiles) == 0);  // nothing newer
   }
-  pl::TileStore store(dir, {}, true);
+  st::TileStore store(dir, {}, true);
   REQUIRE(store.entries().size() == tiles.size());
   for (const auto& t : tiles) {
     const auto back = store.load(t->key);
@@ -153,7 +154,7 @@ TEST_CASE("the tile store writes atomically, reads back exactly and refuses what
     const std::string old_file = store.entries().at(newer[0]->key).file;
     CHECK(store.save(newer) == 2);
     CHECK_FALSE(fs::exists(dir / old_file));
-    pl::TileStore again(dir, {}, false);
+    st::TileStore again(dir, {}, false);
     for (const auto& t : newer) CHECK(same_tile(*again.load(t->key), *t));
   }
   SECTION("a damaged tile is reported and skipped") {
@@ -172,7 +173,7 @@ TEST_CASE("the tile store writes atomically, reads back exactly and refuses what
   SECTION("a foreign tile file under the right name is refused") {
     const auto& e = store.entries().begin()->second;
     pl::Tile other = random_points(10, 1000, 9);
-    pl::write_tile_pcd(dir / e.file, other);
+    st::write_tile_pcd(dir / e.file, other);
     std::string why;
     CHECK_FALSE(store.load(e.key, &why));
   }
@@ -180,21 +181,21 @@ TEST_CASE("the tile store writes atomically, reads back exactly and refuses what
     std::ofstream(dir / "tiles" / "5_5_v3.pcd") << "half a file";
     std::ofstream(dir / "index.txt.tmp") << "half an index";
     std::ofstream(dir / "tiles" / "notes.txt") << "not ours: left alone";
-    pl::TileStore reopened(dir, {}, true);
+    st::TileStore reopened(dir, {}, true);
     CHECK(reopened.orphans_removed() == 1);
     CHECK_FALSE(fs::exists(dir / "tiles" / "5_5_v3.pcd"));
     CHECK(fs::exists(dir / "tiles" / "notes.txt"));
-    pl::MapInfo coarse;
+    st::MapInfo coarse;
     coarse.tile_m = 100;
-    CHECK_THROWS_WITH(pl::TileStore(dir, coarse, false), Catch::Contains("tile_m"));
+    CHECK_THROWS_WITH(st::TileStore(dir, coarse, false), Catch::Contains("tile_m"));
     {
       std::fstream f(dir / "index.txt", std::ios::in | std::ios::out | std::ios::binary);
       f.seekp(40);
       f.put('9');
     }
-    CHECK_THROWS_WITH(pl::TileStore(dir, {}, false), Catch::Contains("index.txt:") && Catch::Contains("damaged"));
+    CHECK_THROWS_WITH(st::TileStore(dir, {}, false), Catch::Contains("index.txt:") && Catch::Contains("damaged"));
     std::ofstream(dir / "index.txt") << "# some other program's index\n";
-    CHECK_THROWS_WITH(pl::TileStore(dir, {}, false), Catch::Contains("not a complete pceslam map index"));
+    CHECK_THROWS_WITH(st::TileStore(dir, {}, false), Catch::Contains("not a complete pceslam map index"));
   }
 }
 
@@ -258,7 +259,7 @@ TEST_CASE("points beyond the RAM radius are not mapped, and a stored tile is loa
     stored.intensity.push_back(7);
   }
   {
-    pl::TileStore store(dir, pl::MapInfo{}, true);
+    st::TileStore store(dir, st::MapInfo{}, true);
     store.save({std::make_shared<const pl::Tile>(stored)});
   }
   StoreBackend backend(dir);
@@ -289,11 +290,11 @@ TEST_CASE("the index keeps where GPS placed the map, to the last digit", "[tiles
   g.heading_deg = -123.456789;
   g.sigma_m = 1.25;
   {
-    pl::TileStore store(dir, pl::MapInfo{}, true);
+    st::TileStore store(dir, st::MapInfo{}, true);
     CHECK_FALSE(store.info().origin);
     store.set_origin(g, true);
   }
-  pl::TileStore again(dir, pl::MapInfo{}, false);
+  st::TileStore again(dir, st::MapInfo{}, false);
   REQUIRE(again.info().origin);
   const pl::GeoFrame& r = *again.info().origin;
   CHECK(r.lat_deg == g.lat_deg);
@@ -306,11 +307,11 @@ TEST_CASE("the index keeps where GPS placed the map, to the last digit", "[tiles
   CHECK(again.info().origin_source == "fixes");
   {
     // Refined (by the pose graph): the next revision of the origin.
-    pl::TileStore store(dir, pl::MapInfo{}, true);
+    st::TileStore store(dir, st::MapInfo{}, true);
     g.course_to_sensor_yaw_deg = 91.5;
     store.set_origin(g, true, "pose_graph");
   }
-  pl::TileStore third(dir, pl::MapInfo{}, false);
+  st::TileStore third(dir, st::MapInfo{}, false);
   REQUIRE(third.info().origin);
   REQUIRE(third.info().origin->course_to_sensor_yaw_deg);
   CHECK(*third.info().origin->course_to_sensor_yaw_deg == 91.5);
@@ -352,7 +353,7 @@ TEST_CASE("a full disk is an error from the tile store, never a signal; what fit
   // Ten tiles of 40 kB into 512 kB, with room for about six once 250 kB are taken.
   std::vector<std::shared_ptr<const pl::Tile>> tiles;
   for (std::int32_t x = 0; x < 10; ++x) tiles.push_back(tile_at(x, 1, 2500));
-  pl::TileStore store(map_dir, {}, true);
+  st::TileStore store(map_dir, {}, true);
   disk.fill(260 * 1024);
   INFO("free before: " << disk.free_bytes());
 
@@ -377,7 +378,7 @@ TEST_CASE("a full disk is an error from the tile store, never a signal; what fit
     store.commit(written);
     CHECK(files_in(map_dir / "tiles") == written.size());  // no torn file beside them
     {
-      const pl::TileStore back(map_dir, {}, false);
+      const st::TileStore back(map_dir, {}, false);
       REQUIRE(back.entries().size() == written.size());
       for (const auto& e : written) {
         const auto t = back.load(e.key);
@@ -387,7 +388,7 @@ TEST_CASE("a full disk is an error from the tile store, never a signal; what fit
     }
     disk.unfill();
     CHECK(store.save(tiles) == tiles.size() - written.size());
-    const pl::TileStore back(map_dir, {}, false);
+    const st::TileStore back(map_dir, {}, false);
     CHECK(back.entries().size() == tiles.size());
     for (const auto& t : tiles) CHECK(back.load(t->key));
   }
@@ -402,7 +403,7 @@ TEST_CASE("a full disk is an error from the tile store, never a signal; what fit
     CHECK(store.entries().at({0, 0}).file == before.at({0, 0}).file);
     CHECK(files_in(map_dir / "tiles") == 1);
     disk.unfill();
-    const pl::TileStore back(map_dir, {}, false);
+    const st::TileStore back(map_dir, {}, false);
     REQUIRE(back.entries().size() == 1);
     CHECK(same_tile(*back.load(pl::TileKey{0, 0}), *tiles[0]));
   }
@@ -411,7 +412,7 @@ TEST_CASE("a full disk is an error from the tile store, never a signal; what fit
 TEST_CASE("an index that names a file outside its tile's own name is refused, however well sealed", "[tiles][store]") {
   const fs::path dir = pceslam::test::scratch_dir("tile-store-path");
   {
-    pl::TileStore store(dir / "map", {}, true);
+    st::TileStore store(dir / "map", {}, true);
     CHECK(store.save({tile_at(0, 1, 10)}) == 1);
   }
   std::ofstream(dir / "precious.txt") << "not the map's";
@@ -425,7 +426,7 @@ TEST_CASE("an index that names a file outside its tile's own name is refused, ho
   body.replace(at, std::string("tiles/0_0_v1.pcd").size(), "../../precious.txt");
   std::ofstream(dir / "body.txt", std::ios::binary) << body;
   std::ofstream(dir / "map" / "index.txt", std::ios::binary) << body << "end " << pceslam::test::sha256_file(dir / "body.txt") << "\n";
-  CHECK_THROWS_WITH(pl::TileStore(dir / "map", {}, true),
+  CHECK_THROWS_WITH(st::TileStore(dir / "map", {}, true),
                     Catch::Contains("index.txt:6:") && Catch::Contains("\"../../precious.txt\" is not tiles/0_0_v1.pcd"));
   CHECK(fs::exists(dir / "precious.txt"));
 }

@@ -16,7 +16,7 @@
 
 #include "pceslam/drivers/packet_writer.hpp"
 #include "pceslam/drivers/pcap_source.hpp"
-#include "pceslam/pipeline/tile_store.hpp"
+#include "pceslam/store/tile_store.hpp"
 
 namespace pceslam::test {
 
@@ -26,7 +26,7 @@ std::filesystem::path shared_data(const std::string& rel) { return std::filesyst
 
 std::string sha256_file(const std::filesystem::path& path) {
   try {
-    return pceslam::pipeline::sha256_file(path);
+    return pceslam::store::sha256_file(path);
   } catch (const std::runtime_error&) {
     return "missing";
   }

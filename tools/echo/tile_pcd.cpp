@@ -4,8 +4,8 @@
 #include <stdexcept>
 #include <string>
 
-#include "pceslam/pipeline/tile_store.hpp"
 #include "pceslam/pipeline/tiles.hpp"
+#include "pceslam/store/tile_store.hpp"
 
 namespace pceslam::echo {
 namespace fs = std::filesystem;
@@ -19,7 +19,7 @@ fs::path write_tile_pcd(const fs::path& dir, const transport::MapTileSample& til
     throw std::runtime_error("tile (" + std::to_string(tile.x) + ", " + std::to_string(tile.y) + "): quantum " +
                              std::to_string(tile.quantum_m) + " m, this build reads " + std::to_string(pipeline::kTileQuantum_m) + " m");
   }
-  // The pipeline's own reading of its quantised tiles, and its PCD writer (temporary file, rename).
+  // The pipeline's own reading of its quantised tiles, and the store's PCD writer (temporary file, rename).
   pipeline::QuantisedTile q;
   q.key = {tile.x, tile.y};
   q.version = tile.version;
@@ -28,7 +28,7 @@ fs::path write_tile_pcd(const fs::path& dir, const transport::MapTileSample& til
   q.xyz = tile.xyz;
   q.intensity = tile.intensity;
   const fs::path path = tile_pcd_path(dir, tile);
-  pipeline::write_tile_pcd(path, pipeline::dequantise(q));
+  store::write_tile_pcd(path, pipeline::dequantise(q));
   return path;
 }
 

@@ -1,5 +1,5 @@
 add_executable(pceslam-map main.cpp render.cpp)
-target_link_libraries(pceslam-map PRIVATE pceslam::pipeline pceslam::plot pceslam::eval CLI11::CLI11)
+target_link_libraries(pceslam-map PRIVATE pceslam::store pceslam::plot pceslam::eval CLI11::CLI11)
 target_include_directories(pceslam-map SYSTEM PRIVATE ${PCL_INCLUDE_DIRS})
 target_link_libraries(pceslam-map PRIVATE ${PCL_IO_LIBRARIES} ${PCL_COMMON_LIBRARIES})
 pceslam_warnings(pceslam-map)

@@ -10,27 +10,28 @@
 #include "pceslam/eval/geojson.hpp"
 #include "pceslam/eval/trajectory.hpp"
 #include "pceslam/pipeline/geo.hpp"
-#include "pceslam/pipeline/tile_store.hpp"
+#include "pceslam/store/tile_store.hpp"
 #include "render.hpp"
 
 namespace fs = std::filesystem;
 namespace pl = pceslam::pipeline;
+namespace st = pceslam::store;
 using Clock = std::chrono::steady_clock;
 
 namespace {
 
 /// The map directory: DIR itself, or DIR/map (pceslamd's default under a state directory).
 fs::path map_directory(const fs::path& dir) {
-  if (!fs::exists(dir / pl::TileStore::kIndexName) && fs::exists(dir / "map" / pl::TileStore::kIndexName)) return dir / "map";
-  if (!fs::exists(dir / pl::TileStore::kIndexName)) throw std::runtime_error(dir.string() + ": no map here (no index.txt)");
+  if (!fs::exists(dir / st::TileStore::kIndexName) && fs::exists(dir / "map" / st::TileStore::kIndexName)) return dir / "map";
+  if (!fs::exists(dir / st::TileStore::kIndexName)) throw std::runtime_error(dir.string() + ": no map here (no index.txt)");
   return dir;
 }
 
 /// The store, opened read-only with the grid it was written with.
-pl::TileStore open_store(const fs::path& dir) {
-  pl::MapInfo any;
+st::TileStore open_store(const fs::path& dir) {
+  st::MapInfo any;
   any.tile_m = 0.0;
-  return pl::TileStore(dir, any, false);
+  return st::TileStore(dir, any, false);
 }
 
 struct Loaded {
@@ -40,7 +41,7 @@ struct Loaded {
 };
 
 /// Every tile, with a progress line (rate and ETA) on a terminal; damaged ones reported, skipped.
-Loaded load_all(const pl::TileStore& store, bool quiet) {
+Loaded load_all(const st::TileStore& store, bool quiet) {
   Loaded out;
   const bool tty = isatty(STDERR_FILENO) != 0;
   const auto t0 = Clock::now();
@@ -66,7 +67,7 @@ Loaded load_all(const pl::TileStore& store, bool quiet) {
   return out;
 }
 
-void print_info(const pl::TileStore& store, const Loaded& l) {
+void print_info(const st::TileStore& store, const Loaded& l) {
   const auto& info = store.info();
   std::printf("directory=%s\ntile_m=%g\nvoxel_m=%g\nframe=%s\n", store.directory().c_str(), info.tile_m, info.voxel_m, info.frame.c_str());
   if (const auto& g = info.origin) {
@@ -93,7 +94,7 @@ void print_info(const pl::TileStore& store, const Loaded& l) {
 
 /// The tiles' outlines (and `trajectory`, map frame, when given) on the Earth as GeoJSON, through
 /// the map's origin. Throws std::runtime_error when GPS never placed the map.
-void write_map_geojson(const fs::path& path, const pl::TileStore& store, const std::string& trajectory) {
+void write_map_geojson(const fs::path& path, const st::TileStore& store, const std::string& trajectory) {
   const auto& origin = store.info().origin;
   if (!origin) throw std::runtime_error("--geojson " + path.string() + ": the map has no origin on the Earth (GPS never placed it: index \"origin none\")");
   const double m = store.info().tile_m;
@@ -151,7 +152,7 @@ int main(int argc, char** argv) {
     return 2;
   }
   try {
-    const pl::TileStore store = open_store(map_directory(dir));
+    const st::TileStore store = open_store(map_directory(dir));
     const Loaded all = load_all(store, quiet);
     if (info->parsed() || check->parsed()) print_info(store, all);
     if (check->parsed()) return all.damaged == 0 ? 0 : 1;
@@ -159,7 +160,7 @@ int main(int argc, char** argv) {
       pl::Tile cloud;
       cloud.points = all.points;
       cloud.intensity = all.intensity;
-      pl::write_tile_pcd(pcd, cloud);
+      st::write_tile_pcd(pcd, cloud);
       std::printf("pcd=%s\npoints=%zu\n", pcd.c_str(), cloud.size());
     }
     if (!png.empty()) {

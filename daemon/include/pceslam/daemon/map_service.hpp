@@ -19,8 +19,8 @@
 #include <spdlog/logger.h>
 
 #include "pceslam/pipeline/geo.hpp"
-#include "pceslam/pipeline/tile_store.hpp"
 #include "pceslam/pipeline/tiled_map.hpp"
+#include "pceslam/store/tile_store.hpp"
 
 namespace pceslam::daemon {
 
@@ -29,7 +29,7 @@ struct MapServiceConfig {
   bool read_only = false;           ///< localise: the map is read, never written
   double save_period_s = 10.0;      ///< changed tiles are written this often
   bool publish = true;              ///< keep what take_for_publishing() returns
-  pipeline::MapInfo info;           ///< the grid (tile and voxel size) the pipeline uses
+  store::MapInfo info;              ///< the grid (tile and voxel size) the pipeline uses
 };
 
 class MapService final : public pipeline::TileBackend {
@@ -80,7 +80,7 @@ class MapService final : public pipeline::TileBackend {
   bool set_origin(const pipeline::GeoFrame& origin, std::string_view source = "fixes");
   [[nodiscard]] bool persistent() const noexcept { return store_ != nullptr; }
   [[nodiscard]] bool read_only() const noexcept { return config_.read_only; }
-  [[nodiscard]] const pipeline::MapInfo& info() const noexcept { return config_.info; }
+  [[nodiscard]] const store::MapInfo& info() const noexcept { return config_.info; }
 
   struct Stats {
     std::size_t tiles_stored = 0;    ///< named by the index
@@ -112,7 +112,7 @@ class MapService final : public pipeline::TileBackend {
 
   MapServiceConfig config_;
   spdlog::logger& log_;
-  std::unique_ptr<pipeline::TileStore> store_;
+  std::unique_ptr<store::TileStore> store_;
   bool had_map_ = false;
 
   mutable std::mutex mutex_;  ///< everything below, and store_'s reads and commits

@@ -17,23 +17,23 @@
 #include "pceslam/pipeline/geo.hpp"
 #include "pceslam/pipeline/tiles.hpp"
 
-namespace pceslam::pipeline {
+namespace pceslam::store {
 
 /// A tile as a binary PCD file's bytes (fields x y z intensity, float32).
-[[nodiscard]] std::string tile_pcd_bytes(const Tile& tile);
+[[nodiscard]] std::string tile_pcd_bytes(const pipeline::Tile& tile);
 /// Writes them atomically (drivers::write_file_atomic). Throws std::system_error naming the path;
 /// a full disk is ENOSPC, never a signal.
-void write_tile_pcd(const std::filesystem::path& path, const Tile& tile);
+void write_tile_pcd(const std::filesystem::path& path, const pipeline::Tile& tile);
 /// Reads a PCD with at least x, y, z (intensity optional) into `tile.points`/`intensity`.
 /// Throws std::runtime_error naming the path and what is wrong.
-[[nodiscard]] Tile read_tile_pcd(const std::filesystem::path& path);
+[[nodiscard]] pipeline::Tile read_tile_pcd(const std::filesystem::path& path);
 
 /// What the map is: its grid and where its frame is on the Earth when known.
 struct MapInfo {
   double tile_m = 50.0;
   double voxel_m = 0.5;
   std::string frame = "map";
-  std::optional<GeoFrame> origin;  ///< the map frame on the Earth, when GPS placed it
+  std::optional<pipeline::GeoFrame> origin;  ///< the map frame on the Earth, when GPS placed it
   /// How often the origin was stored (each refit while mapping is one more), and from what:
   /// "fixes" (the raw GPS fixes fitted to the odometry) or "pose_graph" (the back end's graph).
   std::uint64_t origin_revision = 0;
@@ -42,7 +42,7 @@ struct MapInfo {
 
 /// The index's record of one tile.
 struct TileEntry {
-  TileKey key;
+  pipeline::TileKey key;
   std::uint64_t version = 0;
   std::uint64_t points = 0;
   std::uint64_t bytes = 0;  ///< the file's size (not in the index: read from the file system)
@@ -62,19 +62,19 @@ class TileStore {
 
   [[nodiscard]] const std::filesystem::path& directory() const noexcept { return dir_; }
   [[nodiscard]] const MapInfo& info() const noexcept { return info_; }
-  [[nodiscard]] const std::map<TileKey, TileEntry>& entries() const noexcept { return entries_; }
-  [[nodiscard]] bool contains(TileKey key) const { return entries_.count(key) != 0; }
+  [[nodiscard]] const std::map<pipeline::TileKey, TileEntry>& entries() const noexcept { return entries_; }
+  [[nodiscard]] bool contains(pipeline::TileKey key) const { return entries_.count(key) != 0; }
 
   /// The tile as stored; nullopt (and a reason in `error`) when its file is missing, damaged
   /// (checksum), foreign (not a tile of this map) or holds points outside the tile.
-  [[nodiscard]] std::optional<Tile> load(TileKey key, std::string* error = nullptr) const;
+  [[nodiscard]] std::optional<pipeline::Tile> load(pipeline::TileKey key, std::string* error = nullptr) const;
   /// The same for an entry copied from entries() earlier: it reads only that file, so it may run
   /// while another thread commits (the entry's file may be gone by then: a newer version replaced it).
-  [[nodiscard]] std::optional<Tile> load(const TileEntry& entry, std::string* error = nullptr) const;
+  [[nodiscard]] std::optional<pipeline::Tile> load(const TileEntry& entry, std::string* error = nullptr) const;
 
   /// Writes the tiles newer than those stored and then the index, once; removes the files of the
   /// versions replaced. Returns how many tiles were written. Throws std::runtime_error.
-  std::size_t save(const std::vector<std::shared_ptr<const Tile>>& tiles);
+  std::size_t save(const std::vector<std::shared_ptr<const pipeline::Tile>>& tiles);
   /// save() in two steps, so that loads can go on while the files are written: write_files()
   /// writes (and syncs) the files of the tiles newer than those stored and changes nothing the
   /// store reads; commit() then names them in the index and removes the versions they replace.
@@ -82,7 +82,7 @@ class TileStore {
   /// wrote and is thrown; or, when `failure` is given, stops the writing there, is kept in
   /// `*failure`, and the files written before it are returned for commit() (a disk with room for
   /// some tiles keeps those, and the versions they replace make room for the next try).
-  [[nodiscard]] std::vector<TileEntry> write_files(const std::vector<std::shared_ptr<const Tile>>& tiles,
+  [[nodiscard]] std::vector<TileEntry> write_files(const std::vector<std::shared_ptr<const pipeline::Tile>>& tiles,
                                                    std::exception_ptr* failure = nullptr) const;
   /// All or nothing: when the index cannot be written, the store is as before, the new files
   /// are removed, and the error is thrown.
@@ -91,7 +91,7 @@ class TileStore {
   [[nodiscard]] std::uint64_t disk_bytes() const noexcept { return disk_bytes_; }
   /// Sets where the map is on the Earth (written with the next save, or now when `write_now`):
   /// the origin's revision counts up, `source` says what placed it (MapInfo::origin_source).
-  void set_origin(const GeoFrame& origin, bool write_now = false, std::string_view source = "fixes");
+  void set_origin(const pipeline::GeoFrame& origin, bool write_now = false, std::string_view source = "fixes");
 
   /// Files in the tile directory that the index does not name (left by a crash between a
   /// tile's write and the index's); removed at open unless the map is opened read-only.
@@ -105,7 +105,7 @@ class TileStore {
   std::filesystem::path dir_;
   MapInfo info_;
   bool writable_ = false;
-  std::map<TileKey, TileEntry> entries_;
+  std::map<pipeline::TileKey, TileEntry> entries_;
   std::size_t orphans_removed_ = 0;
   std::uint64_t disk_bytes_ = 0;
 };
@@ -113,4 +113,4 @@ class TileStore {
 /// SHA-256 of a file's bytes as lowercase hex; throws std::runtime_error when unreadable.
 [[nodiscard]] std::string sha256_file(const std::filesystem::path& path);
 
-}  // namespace pceslam::pipeline
+}  // namespace pceslam::store

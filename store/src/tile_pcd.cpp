@@ -9,11 +9,12 @@
 
 #include "pceslam/drivers/files.hpp"
 #include "pceslam/drivers/pcd.hpp"
-#include "pceslam/pipeline/tile_store.hpp"
+#include "pceslam/store/tile_store.hpp"
 
-namespace pceslam::pipeline {
+namespace pceslam::store {
 namespace fs = std::filesystem;
 using drivers::find_pcd_field;
+using pipeline::Tile;
 
 std::string tile_pcd_bytes(const Tile& tile) {
   pcl::PCLPointCloud2 cloud;
@@ -73,4 +74,4 @@ Tile read_tile_pcd(const fs::path& path) {
   return t;
 }
 
-}  // namespace pceslam::pipeline
+}  // namespace pceslam::store

@@ -1,4 +1,4 @@
-#include "pceslam/pipeline/tile_store.hpp"
+#include "pceslam/store/tile_store.hpp"
 
 #include "pceslam/drivers/files.hpp"
 
@@ -14,8 +14,12 @@
 #include <stdexcept>
 #include <unordered_set>
 
-namespace pceslam::pipeline {
+namespace pceslam::store {
 namespace fs = std::filesystem;
+using pipeline::GeoFrame;
+using pipeline::Tile;
+using pipeline::TileKey;
+using pipeline::tile_distance;
 namespace {
 
 constexpr const char* kMagic = "pceslam-map 1";
@@ -312,4 +316,4 @@ void TileStore::write_index() {
   disk_bytes_ = disk_bytes_ - std::min<std::uint64_t>(disk_bytes_, before) + bytes.size();
 }
 
-}  // namespace pceslam::pipeline
+}  // namespace pceslam::store
