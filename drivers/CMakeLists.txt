@@ -11,6 +11,7 @@ add_library(pceslam_drivers STATIC
   src/pcd.cpp
   src/pcd_io.cpp
   src/position_packet.cpp
+  src/process.cpp
   src/sensor_driver.cpp
   src/sensor_model.cpp
   src/sweep_assembler.cpp

@@ -6,7 +6,6 @@ add_library(pceslam_pipeline STATIC
   src/geometry.cpp
   src/local_map.cpp
   src/loop_closure.cpp
-  src/memory.cpp
   src/tiled_map.cpp
   src/tiles.cpp
   src/odometry.cpp

@@ -20,6 +20,7 @@
 #include <Eigen/Dense>
 
 #include "pceslam/drivers/pcap_source.hpp"
+#include "pceslam/drivers/process.hpp"
 #include "pceslam/drivers/sensor_driver.hpp"
 #include "pceslam/drivers/tum.hpp"
 #include "pceslam/drivers/udp_source.hpp"
@@ -29,7 +30,6 @@
 #include "pceslam/daemon/status_window.hpp"
 #include "pceslam/pipeline/backend.hpp"
 #include "pceslam/pipeline/geo.hpp"
-#include "pceslam/pipeline/memory.hpp"
 #include "pceslam/pipeline/odometry.hpp"
 #include "pceslam/transport/dds.hpp"
 
@@ -726,7 +726,7 @@ Daemon::~Daemon() = default;
 int Daemon::run() {
   Impl& d = *impl_;
   auto& log = d.log.logger();
-  pipeline::retain_freed_memory();
+  drv::retain_freed_memory();
   if (d.faults.stall_after_sweeps > 0) log.warn("fault injection on: PCESLAMD_FAULT_STALL_AFTER={}", d.faults.stall_after_sweeps);
   if (d.faults.slow_ms > 0) log.warn("fault injection on: PCESLAMD_FAULT_SLOW_MS={}", d.faults.slow_ms);
 

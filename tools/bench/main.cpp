@@ -20,7 +20,7 @@
 #include "soak.hpp"
 #include "pceslam/drivers/capture_edit.hpp"
 #include "pceslam/drivers/packet_writer.hpp"
-#include "pceslam/pipeline/memory.hpp"
+#include "pceslam/drivers/process.hpp"
 #include "pceslam/pipeline/odometry.hpp"
 #include "pceslam/run/feed.hpp"
 #include "pceslam/run/stage_log.hpp"
@@ -236,7 +236,7 @@ pceslam::run::StageLog run_slam(const std::string& input, bool async, bool sweep
 }
 
 int bench_slam(std::vector<std::string> inputs, bool release_memory) {
-  if (!release_memory && !pceslam::pipeline::retain_freed_memory()) std::fprintf(stderr, "pceslam-bench: mallopt refused\n");
+  if (!release_memory && !pceslam::drivers::retain_freed_memory()) std::fprintf(stderr, "pceslam-bench: mallopt refused\n");
   std::printf("retain_freed_memory=%d\n", release_memory ? 0 : 1);
   std::filesystem::path tmp;
   if (inputs.empty()) {

@@ -5,6 +5,6 @@ target_link_libraries(pceslam_feed PUBLIC pceslam::drivers pceslam::pipeline pce
 pceslam_warnings(pceslam_feed)
 
 add_executable(pceslam-run main.cpp)
-target_link_libraries(pceslam-run PRIVATE pceslam::pipeline pceslam::eval pceslam::feed CLI11::CLI11)
+target_link_libraries(pceslam-run PRIVATE pceslam::drivers pceslam::pipeline pceslam::eval pceslam::feed CLI11::CLI11)
 pceslam_warnings(pceslam-run)
 install(TARGETS pceslam-run RUNTIME DESTINATION bin)

@@ -16,11 +16,11 @@
 #include <thread>
 
 #include "pceslam/drivers/pcap_source.hpp"
+#include "pceslam/drivers/process.hpp"
 #include "pceslam/drivers/sweep_assembler.hpp"
 #include "pceslam/drivers/sweep_source.hpp"
 #include "pceslam/eval/trajectory.hpp"
 #include "pceslam/pipeline/backend.hpp"
-#include "pceslam/pipeline/memory.hpp"
 #include "pceslam/pipeline/odometry.hpp"
 #include "pceslam/run/feed.hpp"
 #include "pceslam/run/geo_outputs.hpp"
@@ -84,7 +84,7 @@ int main(int argc, char** argv) {
   app.add_flag("--quiet", quiet, "no progress line");
   app.footer("The input's own compensation decides the default deskew (kitti: none); --set deskew=... overrides it.");
   CLI11_PARSE(app, argc, argv);
-  pceslam::pipeline::retain_freed_memory();  // before the pipeline starts its threads
+  drv::retain_freed_memory();  // before the pipeline starts its threads
 
   pl::PipelineConfig cfg;
   if (list) {

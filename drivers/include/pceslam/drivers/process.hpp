@@ -1,7 +1,8 @@
 #pragma once
-/// Process memory policy for a program that runs the pipeline.
+/// Process-wide policy of a program that runs the pipeline (pceslamd, pceslam-run, pceslam-bench):
+/// the program's choice, made once at its start, not the algorithm's.
 
-namespace pceslam::pipeline {
+namespace pceslam::drivers {
 
 /// Keep the memory a sweep frees for the next sweep instead of returning it to the kernel.
 ///
@@ -15,4 +16,4 @@ namespace pceslam::pipeline {
 /// starts. False if the C library refused (then nothing changed and the program still works).
 bool retain_freed_memory() noexcept;
 
-}  // namespace pceslam::pipeline
+}  // namespace pceslam::drivers

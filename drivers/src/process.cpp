@@ -1,8 +1,8 @@
-#include "pceslam/pipeline/memory.hpp"
+#include "pceslam/drivers/process.hpp"
 
 #include <malloc.h>
 
-namespace pceslam::pipeline {
+namespace pceslam::drivers {
 
 bool retain_freed_memory() noexcept {
   constexpr int mmap_threshold = 32 * 1024 * 1024;  // DEFAULT_MMAP_THRESHOLD_MAX on 64-bit glibc
@@ -12,4 +12,4 @@ bool retain_freed_memory() noexcept {
   return mmap_ok && trim_ok;
 }
 
-}  // namespace pceslam::pipeline
+}  // namespace pceslam::drivers
