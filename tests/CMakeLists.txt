@@ -76,13 +76,15 @@ pceslam_test(test_pipeline
   pipeline/test_eval.cpp
   pipeline/test_geo.cpp
   pipeline/test_loop_closure.cpp
-  pipeline/test_place_descriptor.cpp
-  pipeline/test_tiles.cpp)
-target_link_libraries(test_pipeline PRIVATE pceslam::pipeline pceslam::store pceslam::eval pceslam::sim)
+  pipeline/test_place_descriptor.cpp)
+target_link_libraries(test_pipeline PRIVATE pceslam::pipeline pceslam::eval pceslam::sim)
 pceslam_test(test_pipeline_accuracy
   pipeline/test_pipeline_accuracy.cpp)
 target_link_libraries(test_pipeline_accuracy PRIVATE pceslam::pipeline pceslam::eval pceslam::sim pceslam::feed)
 add_dependencies(test_pipeline_accuracy pceslam-run)
+# The map on disk, and drives through the local map with the store behind it.
+pceslam_test(test_store store/test_tiles.cpp)
+target_link_libraries(test_store PRIVATE pceslam::store)
 add_subdirectory(transport)
 add_subdirectory(daemon)
 add_subdirectory(replay)

@@ -1,9 +1,10 @@
 #!/usr/bin/env bash
 # The test suite under the sanitizers, each stage failing on any report:
 #   units    AddressSanitizer + UndefinedBehaviorSanitizer + LeakSanitizer on the tests of the
-#            drivers and the pipeline: decoders, assembler, pcap, PCD, the real captures, the
-#            odometry on simulated drives, the tile store. tools/test.sh (so CI) runs this one;
-#            the configuration and the map files are fuzzed under the same sanitizers there.
+#            drivers, the pipeline and the store: decoders, assembler, pcap, PCD, the real
+#            captures, the odometry on simulated drives, the tile store. tools/test.sh (so CI)
+#            runs this one; the configuration and the map files are fuzzed under the same
+#            sanitizers there.
 #            Two of the back end's tests are left to the Release suite here: the tilt rate's
 #            estimate and its gate (3 and 4 back ends over a 300 s drive; 184 and 283 s under
 #            the sanitizers, a third of the stage's test time, at stop 34). The rate in every edge
@@ -36,7 +37,7 @@ configure() {  # DIR SANITIZERS
 # Set before the build too: it runs each test binary to list its test cases.
 export ASAN_OPTIONS="detect_leaks=1:halt_on_error=1:strict_string_checks=1"
 export UBSAN_OPTIONS="print_stacktrace=1:halt_on_error=1"
-units=(test_drivers_unit test_drivers_regression test_pipeline)
+units=(test_drivers_unit test_drivers_regression test_pipeline test_store)
 
 for stage in "${stages[@]}"; do
   case "$stage" in
@@ -55,10 +56,10 @@ for stage in "${stages[@]}"; do
       export TSAN_OPTIONS="halt_on_error=1 second_deadlock_stack=1 suppressions=$root/tests/tsan.supp"
       configure "$root/build-tsan" thread
       targets=(test_drivers_unit test_drivers_integration test_map_service test_transport test_daemon test_pipeline
-               pceslamd pceslam-echo pceslam-replay pceslam-run)
+               test_store pceslamd pceslam-echo pceslam-replay pceslam-run)
       cmake --build "$root/build-tsan" --target "${targets[@]}"
       (cd "$root/build-tsan" && ctest --output-on-failure -j "$jobs" \
-        -R '^(test_drivers_unit:|test_drivers_integration:|test_map_service:|test_transport:|test_daemon:|test_pipeline:.*(follows a simulated drive|local map|RAM radius|tile|back end))')
+        -R '^(test_drivers_unit:|test_drivers_integration:|test_map_service:|test_transport:|test_daemon:|test_pipeline:.*(follows a simulated drive|local map|RAM radius|tile|back end)|test_store:.*(RAM radius|tile))')
       ;;
     *) echo "tools/sanitize.sh: unknown stage '$stage' (units, address or thread)" >&2; exit 2 ;;
   esac

@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # The README's second command (and all that .ci/run does): installs what is needed, builds
 # with warnings as errors, and runs the whole test suite, the 60 s fuzz run included, then the
-# drivers' and the pipeline's tests again under ASan + UBSan + LSan (tools/sanitize.sh units).
+# drivers', the pipeline's and the store's tests again under ASan + UBSan + LSan
+# (tools/sanitize.sh units).
 set -euo pipefail
 root=$(cd "$(dirname "$0")/.." && pwd)
 build="$root/build-test"
