@@ -76,7 +76,8 @@ pceslam_test(test_pipeline
   pipeline/test_eval.cpp
   pipeline/test_geo.cpp
   pipeline/test_loop_closure.cpp
-  pipeline/test_place_descriptor.cpp)
+  pipeline/test_place_descriptor.cpp
+  pipeline/test_tiles.cpp)
 target_link_libraries(test_pipeline PRIVATE pceslam::pipeline pceslam::eval pceslam::sim)
 pceslam_test(test_pipeline_accuracy
   pipeline/test_pipeline_accuracy.cpp)

@@ -1,5 +1,6 @@
-// The map's tiles: the grid, quantisation, the tiled map in RAM, the store on disk, and a drive
-// out of the RAM radius and back through the local map.
+// The map on disk: the store (atomic writes, exact read-back, damaged and foreign files and
+// indexes, the origin, a full disk), and drives out of the RAM radius and back through the local
+// map with the store behind it. The tiles in RAM themselves: tests/pipeline/test_tiles.cpp.
 #include <catch2/catch.hpp>
 
 #include <filesystem>
@@ -58,76 +59,6 @@ struct StoreBackend final : pl::TileBackend {
 };
 
 }  // namespace
-
-TEST_CASE("tile keys cover the plane on both sides of the origin", "[tiles]") {
-  CHECK(pl::tile_of(0.0, 0.0, 50) == pl::TileKey{0, 0});
-  CHECK(pl::tile_of(49.999, 0.001, 50) == pl::TileKey{0, 0});
-  CHECK(pl::tile_of(50.0, -0.001, 50) == pl::TileKey{1, -1});
-  CHECK(pl::tile_of(-50.0, -50.001, 50) == pl::TileKey{-1, -2});
-  CHECK(pl::tile_of(-1e9, 1e9, 1) == pl::TileKey{-1000000000, 1000000000});
-  CHECK(pl::tile_distance({0, 0}, 50, 25, 25) == 0.0);
-  CHECK(pl::tile_distance({1, 0}, 50, 25, 25) == Approx(25.0));
-  CHECK(pl::tile_distance({-1, -1}, 50, 3, 4) == Approx(5.0));
-  const auto near = pl::tiles_within(0, 0, 60, 50);
-  // The 4 tiles around the origin, their 8 edge neighbours within 60 m; not the corners (70.7 m).
-  CHECK(near.size() == 12);
-  for (const auto& k : near) CHECK(pl::tile_distance(k, 50, 0, 0) <= 60.0);
-}
-
-TEST_CASE("quantised tiles give back their points to within half a centimetre", "[tiles]") {
-  pl::TiledMap map(0.05, 50.0);
-  const pl::Tile in = random_points(20000, 140, 3);
-  map.insert(in.points, in.intensity);
-  const auto tiles = map.take_changed();
-  REQUIRE(tiles.size() >= 30);  // keys -3..2 on both axes
-  std::size_t negative = 0, total = 0;
-  for (const auto& t : tiles) {
-    negative += t->key.x < 0 && t->key.y < 0;
-    const pl::QuantisedTile q = pl::quantise(*t, 50.0);
-    CHECK(q.clamped == 0);
-    const pl::Tile out = pl::dequantise(q);
-    REQUIRE(out.size() == t->size());
-    for (std::size_t i = 0; i < out.size(); ++i) {
-      CHECK((out.points[i] - t->points[i]).cwiseAbs().maxCoeff() <= 0.005F + 1e-4F);
-      // In its tile, or on its far edge for a point within half a centimetre of it.
-      CHECK(pl::tile_distance(t->key, 50.0, out.points[i].x(), out.points[i].y()) <= 1e-6);
-    }
-    CHECK(out.intensity == t->intensity);
-    CHECK(out.key == t->key);
-    CHECK(out.version == t->version);
-    // Quantising what came out gives the same integers: points in equal points out.
-    const pl::QuantisedTile again = pl::quantise(out, 50.0);
-    CHECK(again.xyz == q.xyz);
-    CHECK(again.z_base == q.z_base);
-    total += out.size();
-  }
-  CHECK(negative > 0);
-  CHECK(total == map.size());
-  pl::QuantisedTile bad = pl::quantise(*tiles.front(), 50.0);
-  bad.xyz.pop_back();
-  CHECK_THROWS_WITH(pl::dequantise(bad), Catch::Contains("coordinates for"));
-}
-
-TEST_CASE("the tiled map keeps one point per voxel, versions its tiles and evicts far tiles", "[tiles]") {
-  pl::TiledMap map(0.5, 50.0);
-  const std::vector<Vector3f> pts{{1, 1, 0}, {1.1F, 1.1F, 0.1F}, {-1, 1, 0}, {60, 0, 0}};
-  CHECK(map.insert(pts, {10, 20, 30, 40}) == 3);  // the second shares the first's voxel
-  CHECK(map.tiles() == 3);
-  REQUIRE(map.find({0, 0}) != nullptr);
-  CHECK(map.find({0, 0})->intensity == std::vector<std::uint8_t>{10});
-  CHECK(map.find({0, 0})->version == 1);
-  CHECK(map.take_changed().size() == 3);
-  CHECK(map.take_changed().empty());
-  map.insert({{2, 2, 0}});
-  CHECK(map.find({0, 0})->version == 2);
-  const auto gone = map.evict(Vector3d(0, 0, 0), 5.0);  // (1, 0) is 50 m away
-  REQUIRE(gone.size() == 1);
-  CHECK(gone[0].tile->key == pl::TileKey{1, 0});
-  CHECK_FALSE(gone[0].changed);
-  CHECK(map.size() == 3);
-  // Its voxel is free again: the same point goes back in.
-  CHECK(map.insert({{60, 0, 0}}) == 1);
-}
 
 TEST_CASE("the tile store writes atomically, reads back exactly and refuses what is not its map", "[tiles][store]") {
   const fs::path dir = pceslam::test::scratch_dir("tile-store");
