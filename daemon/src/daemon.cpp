@@ -18,12 +18,12 @@
 #include "pceslam/daemon/status.hpp"
 #include "pceslam/daemon/status_window.hpp"
 #include "pceslam/daemon/threads.hpp"
+#include "pceslam/drivers/process.hpp"
 #include "pceslam/drivers/sensor_driver.hpp"
 #include "pceslam/drivers/udp_source.hpp"
 #include "pceslam/pipeline/backend.hpp"
-#include "pceslam/pipeline/memory.hpp"
 #include "pceslam/pipeline/odometry.hpp"
-#include "pceslam/pipeline/tile_store.hpp"
+#include "pceslam/store/tile_store.hpp"
 #include "pceslam/transport/dds.hpp"
 
 namespace pceslam::daemon {
@@ -148,7 +148,7 @@ Daemon::~Daemon() = default;
 int Daemon::run() {
   Impl& d = *impl_;
   auto& log = d.log.logger();
-  pipeline::retain_freed_memory();
+  drv::retain_freed_memory();
   if (d.faults.stall_after_sweeps > 0) log.warn("fault injection on: PCESLAMD_FAULT_STALL_AFTER={}", d.faults.stall_after_sweeps);
   if (d.faults.slow_ms > 0) log.warn("fault injection on: PCESLAMD_FAULT_SLOW_MS={}", d.faults.slow_ms);
   if (!d.open()) return kExitStartFailed;
@@ -219,7 +219,7 @@ int Daemon::run() {
       // The map in RAM as one cloud, through the tile store's PCD writer (temporary file, rename).
       pipeline::Tile all;
       all.points = d.odometry->map_points();
-      pipeline::write_tile_pcd(d.cfg.map.save_pcd, all);
+      store::write_tile_pcd(d.cfg.map.save_pcd, all);
       log.info("map: {} points saved to {}", all.size(), d.cfg.map.save_pcd.string());
     } catch (const std::exception& e) {
       log.error("map: {}", e.what());

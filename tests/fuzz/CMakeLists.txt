@@ -47,6 +47,7 @@ set(settings ${CMAKE_CURRENT_SOURCE_DIR}/../../settings)
 add_executable(fuzz_config fuzz_config.cpp ${daemon}/src/config.cpp ${pipeline}/src/config.cpp ${settings}/src/table.cpp
   ${settings}/src/yaml.cpp)
 target_include_directories(fuzz_config PRIVATE ${daemon}/include ${pipeline}/include ${settings}/include)
+set(store ${CMAKE_CURRENT_SOURCE_DIR}/../../store)
 target_link_libraries(fuzz_config PRIVATE fuzz_drivers yaml-cpp)
 target_link_options(fuzz_config PRIVATE -fsanitize=fuzzer)
 
@@ -55,9 +56,9 @@ find_package(PCL 1.13 REQUIRED COMPONENTS common io)
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)
 find_package(OpenSSL REQUIRED)
 find_package(liblzf REQUIRED)
-add_executable(fuzz_map fuzz_map.cpp ${pipeline}/src/tile_store.cpp ${pipeline}/src/tile_pcd.cpp ${pipeline}/src/tiles.cpp
+add_executable(fuzz_map fuzz_map.cpp ${store}/src/tile_store.cpp ${store}/src/tile_pcd.cpp ${pipeline}/src/tiles.cpp
   ${drivers}/src/files.cpp ${drivers}/src/pcd.cpp ${drivers}/src/pcd_io.cpp ${drivers}/src/kitti_source.cpp)
-target_include_directories(fuzz_map PRIVATE ${pipeline}/include)
+target_include_directories(fuzz_map PRIVATE ${store}/include ${pipeline}/include)
 target_include_directories(fuzz_map SYSTEM PRIVATE ${PCL_INCLUDE_DIRS})
 target_link_libraries(fuzz_map PRIVATE fuzz_drivers Eigen3::Eigen ${PCL_IO_LIBRARIES} ${PCL_COMMON_LIBRARIES} OpenSSL::Crypto liblzf::liblzf)
 target_link_options(fuzz_map PRIVATE -fsanitize=fuzzer)
