@@ -29,7 +29,8 @@ function(pceslam_test name)
   if(T_RESOURCE_LOCK)
     list(APPEND props RESOURCE_LOCK ${T_RESOURCE_LOCK})
   endif()
-  catch_discover_tests(${name} TEST_PREFIX "${name}:" PROPERTIES ${props})
+  # -w NoTests: an entry that matches no case fails (a name with a ";" splits in two that match none).
+  catch_discover_tests(${name} TEST_PREFIX "${name}:" EXTRA_ARGS -w NoTests PROPERTIES ${props})
 endfunction()
 
 pceslam_test(test_drivers_unit

@@ -57,7 +57,7 @@ TEST_CASE("ATE after alignment is zero for a moved copy and the offset for a shi
   CHECK(r.ate_max_m == Approx(1.0).epsilon(1e-6));
 }
 
-TEST_CASE("TUM and KITTI files read back what was written; bad lines are named", "[eval]") {
+TEST_CASE("TUM and KITTI files read back what was written, and bad lines are named", "[eval]") {
   const auto dir = pceslam::test::scratch_dir("eval-files");
   const auto t = circle(20, 5.0);
   ev::write_tum(dir / "a.tum", t);

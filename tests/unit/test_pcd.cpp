@@ -196,7 +196,7 @@ TEST_CASE("The header that crashed PCL's reader (found by fuzz_map) is refused",
   CHECK_THROWS_WITH(read_pcd(scratch("missing.pcd")), Contains("missing.pcd: cannot read"));
 }
 
-TEST_CASE("A sweep PCD with NaN intensity and ring reads; a point with no valid time is refused", "[files][pcd][bad-input]") {
+TEST_CASE("A sweep PCD with NaN intensity and ring reads, and a point with no valid time is refused", "[files][pcd][bad-input]") {
   // Found by fuzz_map: a NaN cast to an integer (undefined behaviour) in read_sweep_pcd.
   const fs::path p = scratch("nan-fields.pcd");
   const auto write = [&p](const std::string& rows) {

@@ -64,7 +64,7 @@ TEST_CASE("The cut azimuth is configurable", "[sweep]") {
   CHECK((az > 179.0 || az < -179.0));
 }
 
-TEST_CASE("Lost packets are counted as gaps; the sweep is still cut right", "[sweep][loss]") {
+TEST_CASE("Lost packets are counted as gaps, and the sweep is still cut right", "[sweep][loss]") {
   auto s = stream();
   // Lose 3 packets in the middle of the second rotation and 1 in the fourth.
   s.erase(s.begin() + 120, s.begin() + 123);
