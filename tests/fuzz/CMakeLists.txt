@@ -58,7 +58,7 @@ find_package(OpenSSL REQUIRED)
 find_package(liblzf REQUIRED)
 add_executable(fuzz_map fuzz_map.cpp ${store}/src/tile_store.cpp ${store}/src/tile_pcd.cpp ${pipeline}/src/tiles.cpp
   ${drivers}/src/files.cpp ${drivers}/src/pcd.cpp ${drivers}/src/pcd_io.cpp ${drivers}/src/kitti_source.cpp)
-target_include_directories(fuzz_map PRIVATE ${store}/include ${pipeline}/include)
+target_include_directories(fuzz_map PRIVATE ${store}/include ${pipeline}/include ${settings}/include)
 target_include_directories(fuzz_map SYSTEM PRIVATE ${PCL_INCLUDE_DIRS})
 target_link_libraries(fuzz_map PRIVATE fuzz_drivers Eigen3::Eigen ${PCL_IO_LIBRARIES} ${PCL_COMMON_LIBRARIES} OpenSSL::Crypto liblzf::liblzf)
 target_link_options(fuzz_map PRIVATE -fsanitize=fuzzer)

@@ -78,7 +78,7 @@ TEST_CASE("pceslam-sim: bad parameters stop it with exit code 2 and say what is 
   CHECK(r.out.find("unknown scenario 'moon'") != std::string::npos);
   r = run_command(kSim + "--set sensor.rpm=2000" + out);
   CHECK(r.status == 2);
-  CHECK(r.out.find("sensor.rpm: 2000 is outside [300.0, 1200.0]") != std::string::npos);
+  CHECK(r.out.find("sensor.rpm: 2000 is out of range [300, 1200]") != std::string::npos);
   r = run_command(kSim + "--set sensor.spin=2" + out);
   CHECK(r.status == 2);
   CHECK(r.out.find("unknown key 'sensor.spin'") != std::string::npos);
@@ -87,7 +87,7 @@ TEST_CASE("pceslam-sim: bad parameters stop it with exit code 2 and say what is 
   std::ofstream(root / "bad.yaml") << "scenario: parking\nroute:\n  max_speed_mps: -3\n";
   r = run_command(kSim + "--config " + (root / "bad.yaml").string() + out);
   CHECK(r.status == 2);
-  CHECK(r.out.find("bad.yaml:3: route.max_speed_mps") != std::string::npos);
+  CHECK(r.out.find("bad.yaml:3:18: route.max_speed_mps: -3 is out of range [0, 40]") != std::string::npos);
   r = run_command(kSim + "--scenario demo");
   CHECK(r.status == 2);
   CHECK(r.out.find("--out") != std::string::npos);
