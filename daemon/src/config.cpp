@@ -37,7 +37,7 @@ const Table& table() {
   static const Table entries = [] {
     Table t;
     // source
-    t.choice("source.type", {"udp", "pcap"}, "udp: live from the sensor; pcap: replay a capture file",
+    t.choice("source.type", std::vector<std::pair<std::string, SourceType>>{{"udp", SourceType::udp}, {"pcap", SourceType::pcap}}, "udp: live from the sensor; pcap: replay a capture file",
            [](auto& c) -> auto& { return c.source.type; });
     t.real("source.silence_warn_s", "", 0.1, 3600.0,
          "seconds without a data packet before the sensor is said to be silent (a warning, the status state no_data)",
@@ -84,7 +84,7 @@ const Table& table() {
     // map
     t.string("map.directory", "the tiled map's directory (created); empty: $STATE_DIRECTORY/map under systemd, else RAM only",
          [](auto& c) -> auto& { return c.map.directory; });
-    t.choice("map.mode", {"map", "localize"}, "map: load the stored map and extend it; localize: localise in it, never change it",
+    t.choice("map.mode", std::vector<std::pair<std::string, MapMode>>{{"map", MapMode::map}, {"localize", MapMode::localize}}, "map: load the stored map and extend it; localize: localise in it, never change it",
            [](auto& c) -> auto& { return c.map.mode; });
     t.real("map.save_period_s", "", 0.05, 3600.0, "changed tiles are written to map.directory this often, s",
          [](auto& c) -> auto& { return c.map.save_period_s; });
@@ -104,7 +104,7 @@ const Table& table() {
          [](auto& c) -> auto& { return c.map.initial_search_radius_m; });
     t.real("map.initial_search_yaw_deg", "", 0.0, 180.0, "> 0: ... and this far either way around the initial heading, degrees (15 degree steps; 180: all)",
          [](auto& c) -> auto& { return c.map.initial_search_yaw_deg; });
-    t.choice("map.initial_pose", {"config", "gps"},
+    t.choice("map.initial_pose", std::vector<std::pair<std::string, InitialPose>>{{"config", InitialPose::config}, {"gps", InitialPose::gps}},
            "config: start at map.initial_*; gps: at a GPS fix, in a map that GPS placed on the Earth (the heading from "
            "the course when moving, else all searched; the config pose if no fix comes)",
            [](auto& c) -> auto& { return c.map.initial_pose; });
@@ -163,8 +163,8 @@ const Table& table() {
 
 void check_whole(const DaemonConfig& c, const std::string& origin) {
   auto fail = [&origin](const std::string& why) { throw ConfigError(origin + ": " + why); };
-  if (c.source.type == "pcap" && c.source.pcap.path.empty()) fail("source.type is pcap but source.pcap.path is empty");
-  if (c.source.type == "udp" && c.source.udp.data_port != 0 && c.source.udp.data_port == c.source.udp.position_port) {
+  if (c.source.type == SourceType::pcap && c.source.pcap.path.empty()) fail("source.type is pcap but source.pcap.path is empty");
+  if (c.source.type == SourceType::udp && c.source.udp.data_port != 0 && c.source.udp.data_port == c.source.udp.position_port) {
     fail("source.udp.data_port and source.udp.position_port are both " + std::to_string(c.source.udp.data_port));
   }
   if (c.sensor.min_range_m >= c.sensor.max_range_m) fail("sensor.min_range_m must be below sensor.max_range_m");
@@ -187,6 +187,8 @@ drivers::AssemblerConfig DaemonConfig::assembler() const {
   a.reorder_window = sensor.reorder_window;
   return a;
 }
+
+const char* to_string(SourceType t) { return t == SourceType::pcap ? "pcap" : "udp"; }
 
 const std::vector<KeyInfo>& schema() { return table().keys(); }
 

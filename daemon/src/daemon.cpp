@@ -91,18 +91,17 @@ std::string Daemon::Impl::summary() {
   return status_line(status_sample(), silent_s.load(), source_name, roudi_gone.load(), map ? std::optional(map->stats()) : std::nullopt);
 }
 
-bool Daemon::Impl::open() {
+void Daemon::Impl::open() {
   auto& l = log.logger();
   try {
     drv::SensorDriverConfig dc;
     dc.assembler = cfg.assembler();
-    dc.policy = cfg.source.type == "pcap" ? drv::OverflowPolicy::block : drv::OverflowPolicy::drop_newest;
+    dc.policy = cfg.source.type == SourceType::pcap ? drv::OverflowPolicy::block : drv::OverflowPolicy::drop_newest;
     dc.on_grabber_start = [this] { setup_thread("pceslam-grab", cfg.source.grabber, log.logger()); };
     dc.on_assembler_start = [this] { setup_thread("pceslam-asm", ThreadConfig{}, log.logger()); };
     driver = std::make_unique<drv::SensorDriver>(open_source(cfg.source, l, source_name), dc);
   } catch (const std::exception& e) {
-    l.error("cannot open the {} source: {}", cfg.source.type, e.what());
-    return false;
+    throw std::runtime_error(std::string("cannot open the ") + to_string(cfg.source.type) + " source: " + e.what());
   }
   const tr::DdsConfig dds = dds_config(cfg.dds);
   try {
@@ -111,9 +110,7 @@ bool Daemon::Impl::open() {
     l.info("dds: domain {}{}, shared memory {}", dds.domain_id, dds.partition.empty() ? "" : ", partition " + dds.partition,
            publisher->shared_memory() ? "in use" : "off");
   } catch (const std::exception& e) {
-    l.error("cannot start DDS: {}", e.what());
-    driver->stop();
-    return false;
+    throw std::runtime_error(std::string("cannot start DDS: ") + e.what());
   }
   // The map: a damaged index stops the start (the map is never overwritten by a new one).
   try {
@@ -122,22 +119,19 @@ bool Daemon::Impl::open() {
     map = std::make_unique<MapService>(mc, l);
     if (mc.read_only && !map->had_map()) throw std::runtime_error(mc.directory.string() + ": the map is empty, nothing to localise in");
     cfg.pipeline.mapping.update_map = !mc.read_only;
-    if (cfg.map.initial_pose == "gps" && map->had_map() && !map->origin()) {
+    if (cfg.map.initial_pose == InitialPose::gps && map->had_map() && !map->origin()) {
       throw std::runtime_error(mc.directory.string() + ": map.initial_pose is gps, but GPS never placed this map on the Earth "
                                "(its index has \"origin none\": mapped without fixes)");
     }
     if (cfg.map.publish_tiles || cfg.map.cloud_period_s > 0) map_publisher = std::make_unique<tr::MapPublisher>(dds);
   } catch (const std::exception& e) {
-    l.error("cannot open the map: {}", e.what());
-    driver->stop();
-    return false;
+    throw std::runtime_error(std::string("cannot open the map: ") + e.what());
   }
   T_sensor_vehicle = pipeline::mount_pose(cfg.pipeline.mount).inverse();
   if (cfg.pipeline.gps.fusion || cfg.pipeline.backend.loop_closure) backend = std::make_unique<pipeline::Backend>(cfg.pipeline, true);
   if (!map->read_only() && map->persistent() && !map->origin() && cfg.gps.georeference) {
     georeference = std::make_unique<MapGeoreference>(*map, backend.get(), l);
   }
-  return true;
 }
 
 Daemon::Daemon(DaemonConfig config, Log& log, Notifier& notifier)
@@ -151,7 +145,13 @@ int Daemon::run() {
   drv::retain_freed_memory();
   if (d.faults.stall_after_sweeps > 0) log.warn("fault injection on: PCESLAMD_FAULT_STALL_AFTER={}", d.faults.stall_after_sweeps);
   if (d.faults.slow_ms > 0) log.warn("fault injection on: PCESLAMD_FAULT_SLOW_MS={}", d.faults.slow_ms);
-  if (!d.open()) return kExitStartFailed;
+  try {
+    d.open();
+  } catch (const std::exception& e) {
+    log.error("{}", e.what());
+    if (d.driver) d.driver->stop();
+    return kExitStartFailed;
+  }
 
   std::jthread pipeline([&d] { d.pipeline_thread(); });
   std::jthread map_publisher;
@@ -172,7 +172,7 @@ int Daemon::run() {
                   d.log.logger());
   });
   // The line before the notification: whoever waits for READY=1 finds it written.
-  log.info("ready ({} source{})", d.cfg.source.type, d.cfg.source.type == "pcap" ? ": " + d.cfg.source.pcap.path.string() : std::string());
+  log.info("ready ({} source{})", to_string(d.cfg.source.type), d.cfg.source.type == SourceType::pcap ? ": " + d.cfg.source.pcap.path.string() : std::string());
   d.notifier.ready(d.summary());
 
   const sigset_t set = daemon_signals();

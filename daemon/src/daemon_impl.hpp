@@ -76,7 +76,7 @@ struct Daemon::Impl {
   Impl(DaemonConfig c, Log& l, Notifier& n) : cfg(std::move(c)), log(l), notifier(n) {}
 
   /// Whether the first sweep must wait for a GPS fix (map.initial_pose gps in a placed map).
-  [[nodiscard]] bool start_from_gps() const { return cfg.map.initial_pose == "gps" && map->had_map() && map->origin().has_value(); }
+  [[nodiscard]] bool start_from_gps() const { return cfg.map.initial_pose == InitialPose::gps && map->had_map() && map->origin().has_value(); }
 
   /// The odometry for the sensor's ring count; in a stored map it starts at the configured pose,
   /// or with `fix` at the fix's place in the map (GPS placed the map on the Earth).
@@ -101,8 +101,8 @@ struct Daemon::Impl {
   [[nodiscard]] transport::StatusSample status_sample();
   [[nodiscard]] std::string summary();
   /// The source (a port in use or an unreadable capture is the common start failure), DDS and
-  /// the map; false (logged) when one cannot be opened.
-  bool open();
+  /// the map; std::runtime_error saying which could not be opened and why.
+  void open();
 };
 
 }  // namespace pceslam::daemon

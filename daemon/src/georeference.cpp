@@ -48,7 +48,10 @@ void MapGeoreference::place(bool last) {
   }
   const bool first = fitted_pairs_ == 0;
   fitted_pairs_ = fit_->pairs();
-  if (!map_.set_origin(*g, graph ? "pose_graph" : "fixes")) return;
+  if (const auto stored = map_.set_origin(*g, graph ? "pose_graph" : "fixes"); !stored) {
+    log_.error("map: placing the map on the Earth failed (kept for the next save): {}", stored.error().what);
+    return;
+  }
   log_.log(first ? spdlog::level::info : spdlog::level::debug,
            "map: placed on the Earth from {} GPS fixes over {:.0f} m{}: origin {:.7f}, {:.7f}, {:.2f} m, x axis {:.2f} deg from east, "
            "residual {:.2f} m{}",

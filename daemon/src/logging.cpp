@@ -60,17 +60,15 @@ Log::Log(const LoggingConfig& config) : config_(config), file_(std::make_shared<
   }
 }
 
-bool Log::reopen() {
-  if (config_.file.empty()) return true;
+void Log::reopen() {
+  if (config_.file.empty()) return;
   try {
     auto f = std::make_shared<spdlog::sinks::rotating_file_sink_mt>(config_.file.string(), config_.file_max_bytes, config_.file_count);
     f->set_pattern("%Y-%m-%d %H:%M:%S.%e %-5l %v");
     file_->dist->set_sinks({f});
     logger_->info("log file {} reopened", config_.file.string());
-    return true;
   } catch (const spdlog::spdlog_ex& e) {
     logger_->error("cannot reopen the log file {}: {}", config_.file.string(), e.what());
-    return false;
   }
 }
 

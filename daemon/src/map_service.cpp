@@ -51,13 +51,12 @@ std::optional<pl::Tile> MapService::fetch(pl::TileKey key) {
   if (const auto it = pending_.find(key); it != pending_.end()) {
     tile = it->second;  // left RAM and not written yet: the latest version is here
   } else if (store_ && damaged_.count(key) == 0) {
-    std::string why;
-    auto t = store_->load(key, &why);
+    auto t = store_->load(key);
     if (!t) {
-      mark_damaged(key, why);
+      mark_damaged(key, t.error().what);
       return std::nullopt;
     }
-    tile = std::make_shared<const pl::Tile>(std::move(*t));
+    tile = std::make_shared<const pl::Tile>(std::move(t).value());
   }
   if (!tile) return std::nullopt;
   ram_[key] = tile;
@@ -94,7 +93,7 @@ std::string free_space(const std::filesystem::path& dir) {
 
 }  // namespace
 
-bool MapService::save_pending() {
+void MapService::save_pending() {
   const std::lock_guard one(save_mutex_);
   std::vector<std::shared_ptr<const pl::Tile>> batch;
   {
@@ -137,7 +136,7 @@ bool MapService::save_pending() {
     }
     stats_.not_saving = why;
     next_save_ = std::chrono::steady_clock::now() + next_wait();
-    return false;
+    return;
   }
   const std::lock_guard lock(mutex_);
   if (!batch.empty()) ++stats_.saves;
@@ -150,7 +149,6 @@ bool MapService::save_pending() {
   failed_in_row_ = 0;
   stats_.not_saving.clear();
   next_save_ = std::chrono::steady_clock::now() + next_wait();
-  return true;
 }
 
 std::chrono::milliseconds MapService::next_wait() const {
@@ -181,95 +179,10 @@ void MapService::writer(std::stop_token stop) {
   }
 }
 
-MapService::Publication MapService::take_for_publishing(std::size_t max_again) {
-  Publication out;
-  std::set<pl::TileKey> unregister;
-  std::vector<store::TileEntry> to_load;  // stored tiles to write again, read without the lock
-  {
-    const std::lock_guard lock(mutex_);
-    unregister.swap(left_ram_);
-    for (auto& [k, t] : publish_) {
-      // Changed, or back in RAM: written. One that left RAM since is unregistered right after.
-      if (ram_.count(k) != 0) {
-        unregister.erase(k);
-      } else {
-        unregister.insert(k);
-      }
-      out.write.push_back(std::move(t));
-    }
-    publish_.clear();
-    if (std::chrono::steady_clock::now() < joined_at_ + kJoinSettle) {
-      // A subscriber has just joined: what is unregistered now is written again for it later.
-      again_.insert(unregister.begin(), unregister.end());
-      out.unregister.assign(unregister.begin(), unregister.end());
-      out.again_left = again_.size();
-      return out;
-    }
-    for (auto it = again_.begin(); it != again_.end() && max_again > 0;) {
-      const pl::TileKey k = *it;
-      it = again_.erase(it);
-      if (ram_.count(k) != 0 || damaged_.count(k) != 0) continue;  // registered, or unreadable
-      --max_again;
-      if (const auto p = pending_.find(k); p != pending_.end()) {
-        out.write.push_back(p->second);
-        unregister.insert(k);
-      } else if (store_ && store_->contains(k)) {
-        to_load.push_back(store_->entries().at(k));
-      }
-    }
-    out.again_left = again_.size();
-  }
-  // The files are read without the lock: a hundred of them take long enough to hold up the
-  // pipeline's map thread, which calls has(), fetch() and changed().
-  std::vector<std::pair<store::TileEntry, std::string>> failed;
-  for (const auto& e : to_load) {
-    std::string why;
-    if (auto t = store_->load(e, &why)) {
-      out.write.push_back(std::make_shared<const pl::Tile>(std::move(*t)));
-      unregister.insert(e.key);
-    } else {
-      failed.emplace_back(e, why);
-    }
-  }
-  if (!failed.empty()) {
-    const std::lock_guard lock(mutex_);
-    for (const auto& [e, why] : failed) {
-      const auto now = store_->entries().find(e.key);
-      if (now != store_->entries().end() && now->second.file != e.file) {
-        again_.insert(e.key);  // a newer version replaced that file meanwhile: the next call reads it
-      } else {
-        mark_damaged(e.key, why);
-      }
-    }
-    out.again_left = again_.size();
-  }
-  out.unregister.assign(unregister.begin(), unregister.end());
-  return out;
-}
-
 void MapService::mark_damaged(pl::TileKey key, const std::string& why) {
   damaged_.insert(key);
   ++stats_.tiles_damaged;
   log_.error("map: tile ({}, {}) skipped: {}", key.x, key.y, why);
-}
-
-std::size_t MapService::republish() {
-  const std::lock_guard lock(mutex_);
-  again_.clear();
-  for (const auto& [k, t] : pending_) again_.insert(k);
-  if (store_) {
-    for (const auto& [k, e] : store_->entries()) again_.insert(k);
-  }
-  for (const auto& [k, t] : ram_) again_.erase(k);
-  joined_at_ = std::chrono::steady_clock::now();
-  return again_.size();
-}
-
-std::vector<std::shared_ptr<const pl::Tile>> MapService::in_ram() const {
-  const std::lock_guard lock(mutex_);
-  std::vector<std::shared_ptr<const pl::Tile>> out;
-  for (const auto& [k, t] : ram_) out.push_back(t);
-  return out;
 }
 
 std::optional<pl::GeoFrame> MapService::origin() const {
@@ -277,17 +190,16 @@ std::optional<pl::GeoFrame> MapService::origin() const {
   return store_ ? store_->info().origin : std::nullopt;
 }
 
-bool MapService::set_origin(const pl::GeoFrame& origin, std::string_view source) {
-  if (!store_ || config_.read_only) return false;
+drivers::Result<std::uint64_t, drivers::Error> MapService::set_origin(const pl::GeoFrame& origin, std::string_view source) {
+  if (!store_ || config_.read_only) return drivers::Error{store_ ? "the map is read-only" : "the map is in RAM only"};
   const std::lock_guard one(save_mutex_);
   const std::lock_guard lock(mutex_);
   try {
     store_->set_origin(origin, true, source);
-    return true;
+    return store_->info().origin_revision;
   } catch (const std::exception& e) {
     ++stats_.save_errors;
-    log_.error("map: placing the map on the Earth failed (kept for the next save): {}", e.what());
-    return false;
+    return drivers::Error{e.what()};
   }
 }
 

@@ -21,7 +21,7 @@ void Daemon::Impl::make_odometry(std::size_t rings, const std::optional<drv::Gps
   odometry->start_at(start.pose, start.search);
   const Eigen::Vector3d at = start.pose.translation();
   const double yaw_deg = std::atan2(start.pose.linear()(1, 0), start.pose.linear()(0, 0)) * 180.0 / M_PI;
-  log.logger().info("map: {} from {}, ({:.2f}, {:.2f}, {:.2f}) m, heading {:.1f} deg{}", cfg.map.mode == "localize" ? "localising" : "continuing",
+  log.logger().info("map: {} from {}, ({:.2f}, {:.2f}, {:.2f}) m, heading {:.1f} deg{}", cfg.map.mode == MapMode::localize ? "localising" : "continuing",
                     start.from, at.x(), at.y(), at.z(), yaw_deg,
                     start.search ? fmt::format(", searching {:.1f} m and {:.0f} deg around it", start.search->radius_m, start.search->yaw_range_deg)
                                  : "");
@@ -55,7 +55,7 @@ void Daemon::Impl::take_fixes() {
 }
 
 void Daemon::Impl::process(const drv::Sweep& s, bool behind, std::size_t& loops_seen) {
-  const bool live = cfg.source.type == "udp";
+  const bool live = cfg.source.type == SourceType::udp;
   const auto t0 = Clock::now();
   if (faults.slow_ms > 0) std::this_thread::sleep_for(std::chrono::milliseconds(faults.slow_ms));
   std::optional<std::jthread> pinger;
@@ -126,7 +126,7 @@ void Daemon::Impl::pipeline_thread() {
     }
     // Live, behind: the newest sweep, the older ones dropped (a replay loses nothing: it blocks).
     bool behind = false;
-    if (cfg.source.type == "udp") {
+    if (cfg.source.type == SourceType::udp) {
       while (driver->queued_sweeps() > cfg.source.udp.max_waiting_sweeps && driver->next_sweep(s, std::chrono::milliseconds(0))) {
         behind_sweeps.fetch_add(1);
         behind = true;

@@ -12,7 +12,7 @@ namespace drv = pceslam::drivers;
 namespace pl = pceslam::pipeline;
 
 std::unique_ptr<drv::PacketSource> open_source(const SourceConfig& source, spdlog::logger& log, std::string& name) {
-  if (source.type == "pcap") {
+  if (source.type == SourceType::pcap) {
     drv::PcapConfig pc;
     pc.path = source.pcap.path.string();
     pc.ports = {source.udp.data_port, source.udp.position_port};
@@ -56,7 +56,7 @@ MapServiceConfig map_service_config(const DaemonConfig& cfg) {
       mc.directory = std::filesystem::path(first) / "map";
     }
   }
-  mc.read_only = cfg.map.mode == "localize";
+  mc.read_only = cfg.map.mode == MapMode::localize;
   mc.save_period_s = cfg.map.save_period_s;
   mc.publish = cfg.map.publish_tiles;
   mc.info.tile_m = cfg.pipeline.mapping.tile_m;

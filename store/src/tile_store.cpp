@@ -182,20 +182,14 @@ TileStore::TileStore(fs::path dir, const MapInfo& expected, bool create) : dir_(
   orphans_removed_ = stale.size();
 }
 
-std::optional<Tile> TileStore::load(TileKey key, std::string* error) const {
+drivers::Result<Tile, drivers::Error> TileStore::load(TileKey key) const {
   const auto it = entries_.find(key);
-  if (it == entries_.end()) {
-    if (error) *error = "not in the map";
-    return std::nullopt;
-  }
-  return load(it->second, error);
+  if (it == entries_.end()) return drivers::Error{"not in the map"};
+  return load(it->second);
 }
 
-std::optional<Tile> TileStore::load(const TileEntry& e, std::string* error) const {
-  auto fail = [&](const std::string& why) -> std::optional<Tile> {
-    if (error) *error = why;
-    return std::nullopt;
-  };
+drivers::Result<Tile, drivers::Error> TileStore::load(const TileEntry& e) const {
+  const auto fail = [](std::string why) { return drivers::Error{std::move(why)}; };
   const TileKey key = e.key;
   const fs::path path = dir_ / e.file;
   try {

@@ -36,7 +36,7 @@ std::string error_of(const fs::path& file, const std::vector<std::string>& overr
 
 TEST_CASE("config: defaults, and the keys deployment scripts rely on", "[daemon][config]") {
   const DaemonConfig c = load_config({}, {});
-  CHECK(c.source.type == "udp");
+  CHECK(c.source.type == pceslam::daemon::SourceType::udp);
   CHECK(c.source.udp.bind == "0.0.0.0");
   CHECK(c.source.udp.data_port == 2368);
   CHECK(c.source.udp.position_port == 8308);
@@ -80,7 +80,7 @@ logging:
   file:
 )");
   DaemonConfig c = load_config(f, {"source.pcap.rate=4", "dds.peers=127.0.0.1", "pipeline.cpu=1"});
-  CHECK(c.source.type == "pcap");
+  CHECK(c.source.type == pceslam::daemon::SourceType::pcap);
   CHECK(c.source.pcap.path == "/tmp/x.pcap");
   CHECK(c.source.pcap.rate == 4.0);
   CHECK(c.source.udp.data_port == 3000);

@@ -46,10 +46,10 @@ st::TileStore open_map(const fs::path& map_dir) {
 std::size_t check_consistent(const fs::path& map_dir) {
   const st::TileStore store = open_map(map_dir);
   for (const auto& [key, entry] : store.entries()) {
-    std::string why;
     INFO("tile " << key.x << " " << key.y);
-    CHECK(store.load(key, &why));
-    CHECK(why.empty());
+    const auto t = store.load(key);
+    CHECK(t);
+    CHECK((t ? std::string() : t.error().what) == "");
   }
   return store.entries().size();
 }

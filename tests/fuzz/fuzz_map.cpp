@@ -42,8 +42,7 @@ void open_map(bool any_grid) {
   if (any_grid) expected.tile_m = 0.0;
   const store::TileStore store(scratch(), expected, false);
   for (const auto& [key, entry] : store.entries()) {
-    std::string why;
-    (void)store.load(key, &why);
+    (void)store.load(key);
     (void)pipeline::tiles_within(0.0, 0.0, 100.0, store.info().tile_m);
   }
 }

@@ -46,7 +46,9 @@ struct StoreBackend final : pl::TileBackend {
   bool has(pl::TileKey k) override { return store.contains(k); }
   std::optional<pl::Tile> fetch(pl::TileKey k) override {
     ++fetched;
-    return store.load(k);
+    auto t = store.load(k);
+    if (!t) return std::nullopt;
+    return std::move(t).value();
   }
   void changed(std::vector<std::shared_ptr<const pl::Tile>> tiles, std::vector<pl::TileKey> evicted) override {
     store.save(tiles);
@@ -95,18 +97,17 @@ TEST_CASE("the tile store writes atomically, reads back exactly and refuses what
       f.seekp(-3, std::ios::end);
       f.put('\x7f');
     }
-    std::string why;
-    CHECK_FALSE(store.load(e.key, &why));
-    CHECK_THAT(why, Catch::Contains("checksum"));
+    const auto damaged = store.load(e.key);
+    CHECK_FALSE(damaged);
+    CHECK_THAT(damaged.error().what, Catch::Contains("checksum"));
     fs::remove(dir / e.file);
-    CHECK_FALSE(store.load(e.key, &why));
+    CHECK_FALSE(store.load(e.key));
   }
   SECTION("a foreign tile file under the right name is refused") {
     const auto& e = store.entries().begin()->second;
     pl::Tile other = random_points(10, 1000, 9);
     st::write_tile_pcd(dir / e.file, other);
-    std::string why;
-    CHECK_FALSE(store.load(e.key, &why));
+    CHECK_FALSE(store.load(e.key));
   }
   SECTION("files a crash left behind are removed; a damaged or foreign index stops the open") {
     std::ofstream(dir / "tiles" / "5_5_v3.pcd") << "half a file";
@@ -272,7 +273,7 @@ std::size_t files_in(const fs::path& dir) {
 
 }  // namespace
 
-TEST_CASE("a full disk is an error from the tile store, never a signal; what fits is kept and the map stays whole",
+TEST_CASE("a full disk is an error from the tile store, never a signal: what fits is kept and the map stays whole",
           "[tiles][store][disk]") {
   const fs::path dir = pceslam::test::scratch_dir("tile-store-full");
   pceslam::test::SmallDisk disk(dir / "disk", 512 * 1024);

@@ -47,14 +47,13 @@ Loaded load_all(const st::TileStore& store, bool quiet) {
   const auto t0 = Clock::now();
   const std::size_t total = store.entries().size();
   for (const auto& [key, entry] : store.entries()) {
-    std::string why;
-    if (auto t = store.load(key, &why)) {
+    if (auto t = store.load(key)) {
       out.points.insert(out.points.end(), t->points.begin(), t->points.end());
       out.intensity.insert(out.intensity.end(), t->intensity.begin(), t->intensity.end());
       ++out.tiles;
     } else {
       ++out.damaged;
-      std::fprintf(stderr, "%spceslam-map: tile (%d, %d) skipped: %s\n", tty ? "\r" : "", key.x, key.y, why.c_str());
+      std::fprintf(stderr, "%spceslam-map: tile (%d, %d) skipped: %s\n", tty ? "\r" : "", key.x, key.y, t.error().what.c_str());
     }
     const std::size_t done = out.tiles + out.damaged;
     if (!quiet && tty && (done % 20 == 0 || done == total)) {

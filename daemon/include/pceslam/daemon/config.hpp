@@ -24,6 +24,23 @@ namespace pceslam::daemon {
 /// Where a bad value came from: "FILE:LINE:COLUMN: key: reason" or "--set key=value: reason".
 using ConfigError = settings::ConfigError;
 
+/// Where the data comes from.
+enum class SourceType : std::uint8_t {
+  udp,   ///< live from the sensor
+  pcap,  ///< a capture replayed
+};
+/// What pceslamd does with a stored map.
+enum class MapMode : std::uint8_t {
+  map,       ///< load it and extend it
+  localize,  ///< localise in it, never change it
+};
+/// Where the vehicle starts in a stored map.
+enum class InitialPose : std::uint8_t {
+  config,  ///< at map.initial_*
+  gps,     ///< at a GPS fix, in a map that GPS placed on the Earth
+};
+[[nodiscard]] const char* to_string(SourceType t);
+
 /// Scheduling of one real-time thread: -1 / 0 leave it as the kernel has it.
 struct ThreadConfig {
   int cpu = -1;       ///< pin to this CPU (0-based); -1: any
@@ -31,7 +48,7 @@ struct ThreadConfig {
 };
 
 struct SourceConfig {
-  std::string type = "udp";  ///< udp (live) or pcap (replay)
+  SourceType type = SourceType::udp;
   /// Seconds without a data packet before the sensor is said to be silent (a warning, the status
   /// state no_data); a VLP-16 sends 754 a second, so one second is ten sweeps.
   double silence_warn_s = 1.0;
@@ -74,7 +91,7 @@ struct SensorConfig {
 struct MapConfig {
   /// The tiled map's directory; empty: systemd's $STATE_DIRECTORY/map when set, else RAM only.
   std::filesystem::path directory;
-  std::string mode = "map";               ///< map: load the map and extend it; localize: only localise in it
+  MapMode mode = MapMode::map;
   double save_period_s = 10.0;            ///< changed tiles are written this often
   bool publish_tiles = true;              ///< pceslam/map_tile
   double publish_period_s = 2.0;          ///< changed tiles are published at most this often
@@ -84,7 +101,7 @@ struct MapConfig {
   double initial_search_radius_m = 0.0;  ///< > 0: the first sweep searches this far around the initial position
   double initial_search_yaw_deg = 0.0;   ///< > 0: ... and this far either way around the initial heading (180: all)
   /// config: the initial_* keys; gps: from the first GPS fix in a map that GPS placed on the Earth
-  std::string initial_pose = "config";
+  InitialPose initial_pose = InitialPose::config;
   double gps_wait_s = 30.0;               ///< initial_pose gps: how long to wait for a fix while moving (then any fix, else the config pose)
   double gps_sigma_m = 1.5;               ///< horizontal error of a fix per axis (1 sigma): the search covers 3 sigma of two such errors
   std::filesystem::path save_pcd;         ///< written at shutdown (empty: not saved)

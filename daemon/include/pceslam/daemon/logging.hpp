@@ -16,9 +16,9 @@ class Log {
   explicit Log(const LoggingConfig& config);
   [[nodiscard]] spdlog::logger& logger() noexcept { return *logger_; }
   [[nodiscard]] std::shared_ptr<spdlog::logger> shared() const { return logger_; }
-  /// Closes and opens the log file again (after logrotate moved it); false with a message
-  /// logged when it cannot.
-  bool reopen();
+  /// Closes and opens the log file again (after logrotate moved it); when it cannot, says so on
+  /// the sinks still open and goes on with them.
+  void reopen();
   [[nodiscard]] bool journal() const noexcept { return journal_; }
 
  private:

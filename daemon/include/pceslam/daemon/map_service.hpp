@@ -75,9 +75,10 @@ class MapService final : public pipeline::TileBackend {
   [[nodiscard]] bool had_map() const noexcept { return had_map_; }
   /// Where the map is on the Earth, when GPS has placed it.
   [[nodiscard]] std::optional<pipeline::GeoFrame> origin() const;
-  /// Places the map on the Earth; written to the index at once. Ignored when read-only or in
-  /// RAM only. False (logged) when the write failed.
-  bool set_origin(const pipeline::GeoFrame& origin, std::string_view source = "fixes");
+  /// Places the map on the Earth; written to the index at once (kept for the next save when the
+  /// write fails). The index's new origin revision, or why it was not written (read-only or in
+  /// RAM only, or the write failed: counted as a save error).
+  [[nodiscard]] drivers::Result<std::uint64_t, drivers::Error> set_origin(const pipeline::GeoFrame& origin, std::string_view source = "fixes");
   [[nodiscard]] bool persistent() const noexcept { return store_ != nullptr; }
   [[nodiscard]] bool read_only() const noexcept { return config_.read_only; }
   [[nodiscard]] const store::MapInfo& info() const noexcept { return config_.info; }
@@ -100,9 +101,9 @@ class MapService final : public pipeline::TileBackend {
  private:
   void writer(std::stop_token stop);
   /// One save of every pending tile; a write that fails stops it and what was written before is
-  /// committed (a disk with room for some tiles keeps those). False when it failed: logged once
-  /// until a save succeeds again (or fails for another reason), tried again after a back-off.
-  bool save_pending();
+  /// committed (a disk with room for some tiles keeps those). A failure is logged once until a
+  /// save succeeds again (or fails for another reason), and tried again after a back-off.
+  void save_pending();
   /// How long the writer waits before the next save: the save period, doubled for each save that
   /// failed in a row up to kMaxBackoff or 16 periods.
   [[nodiscard]] std::chrono::milliseconds next_wait() const;

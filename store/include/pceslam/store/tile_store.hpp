@@ -14,6 +14,7 @@
 #include <string_view>
 #include <vector>
 
+#include "pceslam/drivers/result.hpp"
 #include "pceslam/pipeline/geo.hpp"
 #include "pceslam/pipeline/tiles.hpp"
 
@@ -67,10 +68,10 @@ class TileStore {
 
   /// The tile as stored; nullopt (and a reason in `error`) when its file is missing, damaged
   /// (checksum), foreign (not a tile of this map) or holds points outside the tile.
-  [[nodiscard]] std::optional<pipeline::Tile> load(pipeline::TileKey key, std::string* error = nullptr) const;
+  [[nodiscard]] drivers::Result<pipeline::Tile, drivers::Error> load(pipeline::TileKey key) const;
   /// The same for an entry copied from entries() earlier: it reads only that file, so it may run
   /// while another thread commits (the entry's file may be gone by then: a newer version replaced it).
-  [[nodiscard]] std::optional<pipeline::Tile> load(const TileEntry& entry, std::string* error = nullptr) const;
+  [[nodiscard]] drivers::Result<pipeline::Tile, drivers::Error> load(const TileEntry& entry) const;
 
   /// Writes the tiles newer than those stored and then the index, once; removes the files of the
   /// versions replaced. Returns how many tiles were written. Throws std::runtime_error.
