@@ -1,6 +1,7 @@
 # The one configuration engine (settings/include/pceslam/settings/table.hpp): the key tables of
 # the daemon, the pipeline and the simulator, YAML (the only user of yaml-cpp), --set, the
 # printed configuration and its JSON Schema.
+find_package(yaml-cpp REQUIRED)
 add_library(pceslam_settings STATIC
   src/table.cpp
   src/yaml.cpp)

@@ -69,9 +69,9 @@ const Table& table() {
     t.real("sensor.cut_azimuth_deg", "", 0.0, 360.0, "a sweep starts where the azimuth crosses this, degrees (sensor convention)",
          [](auto& c) -> auto& { return c.sensor.cut_azimuth_deg; });
     t.real("sensor.min_range_m", "", 0.0, 1000.0, "returns closer than this are dropped, m",
-         [](auto& c) -> auto& { return c.sensor.min_range_m; });
+         [](auto& c) -> auto& { return c.sensor.decoder.min_range_m; });
     t.real("sensor.max_range_m", "", 0.0, 1000.0, "returns farther than this are dropped, m",
-         [](auto& c) -> auto& { return c.sensor.max_range_m; });
+         [](auto& c) -> auto& { return c.sensor.decoder.max_range_m; });
 
     t.integer("sensor.reorder_window", "", 0, 64,
             "packets held back to put reordered ones in place (each 1.33 ms of latency on a VLP-16; 0: none)",
@@ -138,9 +138,9 @@ const Table& table() {
     t.string("dds.config_file", "extra Cyclone DDS XML applied after the settings above; empty: none",
            [](auto& c) -> auto& { return c.dds.config_file; });
     t.string("dds.frame_id", "the fused frame, the GPS-corrected map (rt/tf: its child is dds.odom_frame_id, the back end's correction)",
-           [](auto& c) -> auto& { return c.dds.frame_id; });
+           [](auto& c) -> auto& { return c.dds.map_frame_id; });
     t.string("dds.odom_frame_id", "the odometry's frame (header.frame_id of pceslam/pose, rt/pceslam/odometry and rt/pceslam/map)",
-           [](auto& c) -> auto& { return c.dds.odom_frame_id; });
+           [](auto& c) -> auto& { return c.dds.frame_id; });
     t.string("dds.child_frame_id", "the vehicle's frame (the poses' child_frame_id, rt/pceslam/fix's header.frame_id)",
            [](auto& c) -> auto& { return c.dds.child_frame_id; });
     t.string("dds.sensor_frame_id", "the sensor's frame (rt/tf_static: the vehicle's child, by pipeline.sensor.mount_*)",
@@ -167,7 +167,7 @@ void check_whole(const DaemonConfig& c, const std::string& origin) {
   if (c.source.type == SourceType::udp && c.source.udp.data_port != 0 && c.source.udp.data_port == c.source.udp.position_port) {
     fail("source.udp.data_port and source.udp.position_port are both " + std::to_string(c.source.udp.data_port));
   }
-  if (c.sensor.min_range_m >= c.sensor.max_range_m) fail("sensor.min_range_m must be below sensor.max_range_m");
+  if (c.sensor.decoder.min_range_m >= c.sensor.decoder.max_range_m) fail("sensor.min_range_m must be below sensor.max_range_m");
   if (c.pipeline.features.min_range_m >= c.pipeline.features.max_range_m) {
     fail("pipeline.features.min_range_m must be below pipeline.features.max_range_m");
   }
@@ -177,16 +177,6 @@ void check_whole(const DaemonConfig& c, const std::string& origin) {
 }
 
 }  // namespace
-
-drivers::AssemblerConfig DaemonConfig::assembler() const {
-  drivers::AssemblerConfig a;
-  a.model = sensor.model;
-  a.cut_azimuth_deg = sensor.cut_azimuth_deg;
-  a.decoder.min_range_m = sensor.min_range_m;
-  a.decoder.max_range_m = sensor.max_range_m;
-  a.reorder_window = sensor.reorder_window;
-  return a;
-}
 
 const char* to_string(SourceType t) { return t == SourceType::pcap ? "pcap" : "udp"; }
 

@@ -95,7 +95,7 @@ void Daemon::Impl::open() {
   auto& l = log.logger();
   try {
     drv::SensorDriverConfig dc;
-    dc.assembler = cfg.assembler();
+    dc.assembler = cfg.sensor;
     dc.policy = cfg.source.type == SourceType::pcap ? drv::OverflowPolicy::block : drv::OverflowPolicy::drop_newest;
     dc.on_grabber_start = [this] { setup_thread("pceslam-grab", cfg.source.grabber, log.logger()); };
     dc.on_assembler_start = [this] { setup_thread("pceslam-asm", ThreadConfig{}, log.logger()); };
@@ -103,7 +103,7 @@ void Daemon::Impl::open() {
   } catch (const std::exception& e) {
     throw std::runtime_error(std::string("cannot open the ") + to_string(cfg.source.type) + " source: " + e.what());
   }
-  const tr::DdsConfig dds = dds_config(cfg.dds);
+  const tr::DdsConfig& dds = cfg.dds;
   try {
     publisher = std::make_unique<tr::Publisher>(dds);
     if (!publisher->warning().empty()) l.warn("dds: {}", publisher->warning());
@@ -160,7 +160,7 @@ int Daemon::run() {
       setup_thread("pceslam-map", ThreadConfig{}, d.log.logger());
       DdsGuard guarded(d.log.logger(), d.publish_errors);
       // The tiles are built from the odometry's poses: the cloud is in its frame.
-      publish_map(d.cfg.map, d.cfg.dds.odom_frame_id, *d.map, *d.map_publisher, d.map_flushed, guarded, d.log.logger());
+      publish_map(d.cfg.map, d.cfg.dds.frame_id, *d.map, *d.map_publisher, d.map_flushed, guarded, d.log.logger());
     });
   }
   std::jthread publisher([&d] {

@@ -29,8 +29,8 @@ void Daemon::Impl::make_odometry(std::size_t rings, const std::optional<drv::Gps
 
 void Daemon::Impl::publish_frames(const pipeline::SweepResult& r, const pipeline::Correction& c) {
   const pipeline::Pose T_odom_vehicle = r.pose * T_sensor_vehicle;
-  out.tf.push(transform_sample(r.stamp_ns, cfg.dds.frame_id, cfg.dds.odom_frame_id, c.T_fused_odometry));
-  out.tf.push(transform_sample(r.stamp_ns, cfg.dds.odom_frame_id, cfg.dds.child_frame_id, T_odom_vehicle));
+  out.tf.push(transform_sample(r.stamp_ns, cfg.dds.map_frame_id, cfg.dds.frame_id, c.T_fused_odometry));
+  out.tf.push(transform_sample(r.stamp_ns, cfg.dds.frame_id, cfg.dds.child_frame_id, T_odom_vehicle));
   if (!c.placement) return;
   if (!placed_said) {
     placed_said = true;

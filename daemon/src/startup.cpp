@@ -32,19 +32,6 @@ std::unique_ptr<drv::PacketSource> open_source(const SourceConfig& source, spdlo
   return udp;
 }
 
-transport::DdsConfig dds_config(const DdsSettings& d) {
-  transport::DdsConfig dds;
-  dds.domain_id = d.domain_id;
-  dds.partition = d.partition;
-  dds.network_interface = d.network_interface;
-  dds.peers = d.peers;
-  dds.shared_memory = d.shared_memory;
-  dds.config_file = d.config_file;
-  dds.frame_id = d.odom_frame_id;
-  dds.child_frame_id = d.child_frame_id;
-  return dds;
-}
-
 MapServiceConfig map_service_config(const DaemonConfig& cfg) {
   MapServiceConfig mc;
   mc.directory = cfg.map.directory;
@@ -61,7 +48,7 @@ MapServiceConfig map_service_config(const DaemonConfig& cfg) {
   mc.publish = cfg.map.publish_tiles;
   mc.info.tile_m = cfg.pipeline.mapping.tile_m;
   mc.info.voxel_m = cfg.pipeline.mapping.voxel_m;
-  mc.info.frame = cfg.dds.frame_id;
+  mc.info.frame = cfg.dds.map_frame_id;
   return mc;
 }
 

@@ -104,6 +104,7 @@ TEST_CASE("Reordered packets within the window are put back in order", "[sweep][
   // Shuffle within groups of 4: each packet moves at most 3 places.
   for (std::size_t i = 0; i + 4 <= s.size(); i += 4) std::shuffle(s.begin() + static_cast<std::ptrdiff_t>(i), s.begin() + static_cast<std::ptrdiff_t>(i + 4), rng);
   AssemblerConfig cfg;
+  cfg.reorder_window = 8;  // behind a switch that reorders
   const auto d = decode_datagrams(s, cfg);
   const auto clean = decode_datagrams(stream(), cfg);
   CHECK(d.stats.out_of_order > 50);
@@ -123,6 +124,7 @@ TEST_CASE("A packet later than the window is dropped as late", "[sweep][reorder]
   s.erase(s.begin() + 50);
   s.insert(s.begin() + 80, moved);  // 30 places late, window 8
   AssemblerConfig cfg;
+  cfg.reorder_window = 8;
   const auto d = decode_datagrams(s, cfg);
   CHECK(d.stats.late == 1);
   CHECK(d.stats.drops[DropReason::late] == 1);
@@ -218,6 +220,7 @@ TEST_CASE("A corrupt stamp far from the stream is dropped, a confirmed clock jum
 
 TEST_CASE("flush_pending hands on the packets held for reordering and the sweep they complete", "[sweep][reorder]") {
   AssemblerConfig cfg;
+  cfg.reorder_window = 8;
   // 2 rotations and 4 packets from 10 degrees: the second cut falls among the last 8 packets,
   // which the reorder window still holds when the stream goes quiet.
   const auto packets = synthetic_vlp16(155, 600.0, 1'000'000'000U);

@@ -94,8 +94,11 @@ int bench_decode(const std::string& path, double seconds, std::size_t pcl_copies
   std::uint64_t a_packets = 0, a_points = 0, a_sweeps = 0;
   const auto t1 = clock::now();
   elapsed = 0.0;
+  // With the window a switch that reorders needs (8 packets), as BENCHMARK.md's figure was taken.
+  drv::AssemblerConfig assembler;
+  assembler.reorder_window = 8;
   while (elapsed < seconds) {
-    drv::SweepAssembler a(drv::AssemblerConfig{}, [&](drv::Sweep&& s) {
+    drv::SweepAssembler a(assembler, [&](drv::Sweep&& s) {
       a_points += s.points.size();
       ++a_sweeps;
     });

@@ -18,6 +18,7 @@
 #include "pceslam/drivers/sweep_assembler.hpp"
 #include "pceslam/pipeline/config.hpp"
 #include "pceslam/settings/table.hpp"
+#include "pceslam/transport/dds.hpp"
 
 namespace pceslam::daemon {
 
@@ -76,18 +77,6 @@ struct SourceConfig {
   ThreadConfig grabber;  ///< the thread that reads the socket or the file
 };
 
-struct SensorConfig {
-  std::optional<drivers::SensorModel> model;  ///< nullopt: from the packets ("auto")
-  double cut_azimuth_deg = 0.0;
-  double min_range_m = 0.4;
-  double max_range_m = 130.0;
-  /// Packets held back to put reordered ones in place; each costs 1.33 ms of latency on a VLP-16.
-  /// 0: a sensor wired to the PC does not reorder its packets, and one that arrives late anyway
-  /// is dropped and counted (drops "late"). Set 2 or more behind switches that reorder; the
-  /// assembler alone defaults to 8, for captures.
-  std::size_t reorder_window = 0;
-};
-
 struct MapConfig {
   /// The tiled map's directory; empty: systemd's $STATE_DIRECTORY/map when set, else RAM only.
   std::filesystem::path directory;
@@ -114,18 +103,12 @@ struct GpsConfig {
   bool georeference = true;
 };
 
-struct DdsSettings {
-  std::uint32_t domain_id = 0;
-  std::string partition;
-  std::string network_interface;
-  std::vector<std::string> peers;
-  bool shared_memory = false;
-  std::string config_file;
-  // The frames as in ROS REP 105: map -> odom (the back end's correction) -> base_link (the
-  // odometry's vehicle pose) -> velodyne (the sensor's mount).
-  std::string frame_id = "map";             ///< the fused, GPS-corrected frame: rt/tf's root
-  std::string odom_frame_id = "odom";       ///< the odometry's frame: the poses' header.frame_id, the map cloud's
-  std::string child_frame_id = "base_link"; ///< the vehicle: the poses' child_frame_id, rt/pceslam/fix's header.frame_id
+/// DDS: the transport's own settings (domain, partition, interface, peers, shared memory, the
+/// Cyclone XML; its frame_id is the odometry's frame, child_frame_id the vehicle's), and the
+/// frames the daemon adds, as in ROS REP 105: map -> odom (the back end's correction) ->
+/// base_link (the odometry's vehicle pose) -> velodyne (the sensor's mount).
+struct DdsSettings : transport::DdsConfig {
+  std::string map_frame_id = "map";         ///< the fused, GPS-corrected frame: rt/tf's root
   std::string sensor_frame_id = "velodyne"; ///< the sensor, on the vehicle by pipeline.sensor.mount_* (rt/tf_static)
 };
 
@@ -139,7 +122,7 @@ struct LoggingConfig {
 
 struct DaemonConfig {
   SourceConfig source;
-  SensorConfig sensor;
+  drivers::AssemblerConfig sensor;  ///< the sensor's keys: the assembler's and its decoder's own config
   pipeline::PipelineConfig pipeline;
   ThreadConfig pipeline_thread;  ///< pipeline.cpu, pipeline.priority
   MapConfig map;
@@ -147,8 +130,6 @@ struct DaemonConfig {
   DdsSettings dds;
   LoggingConfig logging;
 
-  /// What the sweep assembler is configured with.
-  [[nodiscard]] drivers::AssemblerConfig assembler() const;
 };
 
 /// One key of the schema.

@@ -1,6 +1,6 @@
 #pragma once
 /// What Daemon::run opens from the configuration, and what it says of each sweep and at the
-/// end: the packet source, DDS's settings, the map's, the per-sweep log lines and the back end's
+/// end: the packet source, the map's settings, the per-sweep log lines and the back end's
 /// last counts.
 #include <cstddef>
 #include <memory>
@@ -20,9 +20,6 @@ namespace pceslam::daemon {
 /// The capture or the UDP sockets (logged with their ports); `name` says which, for the log.
 /// Throws what the source throws (a port in use, an unreadable capture).
 [[nodiscard]] std::unique_ptr<drivers::PacketSource> open_source(const SourceConfig& source, spdlog::logger& log, std::string& name);
-
-/// DDS as configured: the poses' header in the odometry's frame (REP 105).
-[[nodiscard]] transport::DdsConfig dds_config(const DdsSettings& dds);
 
 /// The map service's settings: map.directory, or systemd's $STATE_DIRECTORY/map (the first
 /// directory it names) when that is empty; read-only when localising; the pipeline's grid.

@@ -21,7 +21,11 @@ struct AssemblerConfig {
   std::optional<SensorModel> model;
   DecoderConfig decoder;
   double cut_azimuth_deg = 0.0;      ///< a sweep starts where the block azimuth crosses this (sensor convention: clockwise from forward)
-  std::size_t reorder_window = 8;    ///< packets held back to put reordered ones in place (8 = 10.6 ms at 754/s; 0: none, the cut packet completes its sweep at once)
+  /// Packets held back to put reordered ones in place; each costs 1.33 ms of latency on a
+  /// VLP-16. 0: a sensor wired to the PC (or a capture of one) does not reorder its packets, and
+  /// one that arrives late anyway is dropped and counted (drops "late"), the cut packet completes
+  /// its sweep at once. Set 2 or more behind switches that reorder (8 = 10.6 ms at 754/s).
+  std::size_t reorder_window = 0;
   bool emit_partial = false;         ///< also hand on the partial first and trailing sweeps (flagged partial)
   double max_time_jump_s = 1.0;      ///< a stamp this far from the stream is dropped ...
   std::size_t jump_confirmations = 8;///< ... unless this many consecutive packets agree with it (sensor restart)
