@@ -7,5 +7,6 @@ add_library(pceslam_settings STATIC
   src/yaml.cpp)
 add_library(pceslam::settings ALIAS pceslam_settings)
 target_include_directories(pceslam_settings PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
-target_link_libraries(pceslam_settings PRIVATE yaml-cpp)
+# drivers: json.hpp only (header).
+target_link_libraries(pceslam_settings PRIVATE pceslam::drivers yaml-cpp)
 pceslam_warnings(pceslam_settings)

@@ -1,5 +1,7 @@
 #include "pceslam/settings/table.hpp"
 
+#include "pceslam/drivers/json.hpp"
+
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
@@ -8,6 +10,8 @@
 #include <sstream>
 
 namespace pceslam::settings {
+
+using drivers::json_string;
 
 std::string KeyInfo::range() const {
   if (min.empty() || (min == "-inf" && max == "inf")) return "";
@@ -75,23 +79,6 @@ std::vector<std::string> parts_of(const std::string& key) {
   std::stringstream in(key);
   for (std::string p; std::getline(in, p, '.');) parts.push_back(p);
   return parts;
-}
-
-std::string json_string(const std::string& s) {
-  std::string out = "\"";
-  for (const char c : s) {
-    if (c == '"' || c == '\\') {
-      out += '\\';
-      out += c;
-    } else if (static_cast<unsigned char>(c) < 0x20) {
-      char buf[8];
-      std::snprintf(buf, sizeof(buf), "\\u%04x", static_cast<unsigned>(static_cast<unsigned char>(c)));
-      out += buf;
-    } else {
-      out += c;
-    }
-  }
-  return out + "\"";
 }
 
 /// The key's default as a JSON value.

@@ -46,7 +46,8 @@ set(settings ${CMAKE_CURRENT_SOURCE_DIR}/../../settings)
 # daemon and the pipeline.
 add_executable(fuzz_config fuzz_config.cpp ${daemon}/src/config.cpp ${pipeline}/src/config.cpp ${settings}/src/table.cpp
   ${settings}/src/yaml.cpp)
-target_include_directories(fuzz_config PRIVATE ${daemon}/include ${pipeline}/include ${settings}/include)
+target_include_directories(fuzz_config PRIVATE ${daemon}/include ${pipeline}/include ${settings}/include
+  ${CMAKE_CURRENT_SOURCE_DIR}/../../transport/include)
 set(store ${CMAKE_CURRENT_SOURCE_DIR}/../../store)
 target_link_libraries(fuzz_config PRIVATE fuzz_drivers yaml-cpp)
 target_link_options(fuzz_config PRIVATE -fsanitize=fuzzer)

@@ -9,24 +9,15 @@
 
 #include "pceslam/pipeline/tiled_map.hpp"
 #include "pceslam/pipeline/tiles.hpp"
+#include "support/support.hpp"
 
 namespace pl = pceslam::pipeline;
 using Eigen::Vector3d;
+using pceslam::test::random_points;
 using Eigen::Vector3f;
 
 namespace {
 
-/// Random points with intensity spread over [-span, span]^2 (both signs of every key).
-pl::Tile random_points(std::size_t n, float span, std::uint32_t seed) {
-  std::mt19937 rng(seed);
-  std::uniform_real_distribution<float> u(-span, span), z(-3, 25);
-  pl::Tile t;
-  for (std::size_t i = 0; i < n; ++i) {
-    t.points.emplace_back(u(rng), u(rng), z(rng));
-    t.intensity.push_back(static_cast<std::uint8_t>(rng() % 256));
-  }
-  return t;
-}
 
 }  // namespace
 

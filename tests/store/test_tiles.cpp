@@ -20,21 +20,11 @@ namespace pl = pceslam::pipeline;
 namespace st = pceslam::store;
 namespace fs = std::filesystem;
 using Eigen::Vector3d;
+using pceslam::test::random_points;
 using Eigen::Vector3f;
 
 namespace {
 
-/// Random points with intensity spread over [-span, span]^2 (both signs of every key).
-pl::Tile random_points(std::size_t n, float span, std::uint32_t seed) {
-  std::mt19937 rng(seed);
-  std::uniform_real_distribution<float> u(-span, span), z(-3, 25);
-  pl::Tile t;
-  for (std::size_t i = 0; i < n; ++i) {
-    t.points.emplace_back(u(rng), u(rng), z(rng));
-    t.intensity.push_back(static_cast<std::uint8_t>(rng() % 256));
-  }
-  return t;
-}
 
 bool same_tile(const pl::Tile& a, const pl::Tile& b) {
   return a.key == b.key && a.version == b.version && a.points == b.points && a.intensity == b.intensity;

@@ -1,5 +1,6 @@
 #include "support/support.hpp"
 
+#include <random>
 #include <catch2/catch.hpp>
 #include <arpa/inet.h>
 #include <netinet/in.h>
@@ -19,6 +20,17 @@
 #include "pceslam/store/tile_store.hpp"
 
 namespace pceslam::test {
+
+pipeline::Tile random_points(std::size_t n, float span, std::uint32_t seed) {
+  std::mt19937 rng(seed);
+  std::uniform_real_distribution<float> u(-span, span), z(-3, 25);
+  pipeline::Tile t;
+  for (std::size_t i = 0; i < n; ++i) {
+    t.points.emplace_back(u(rng), u(rng), z(rng));
+    t.intensity.push_back(static_cast<std::uint8_t>(rng() % 256));
+  }
+  return t;
+}
 
 namespace drv = pceslam::drivers;
 

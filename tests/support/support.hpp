@@ -9,6 +9,7 @@
 #include "pceslam/drivers/packet_source.hpp"
 #include "pceslam/drivers/sweep.hpp"
 #include "pceslam/drivers/sweep_assembler.hpp"
+#include "pceslam/pipeline/tiles.hpp"
 
 namespace pceslam::test {
 
@@ -18,6 +19,10 @@ std::filesystem::path shared_data(const std::string& rel);
 std::string sha256_file(const std::filesystem::path& path);
 /// Fails the current test unless `path` exists and hashes to `sha256`.
 void require_pinned(const std::filesystem::path& path, const std::string& sha256);
+
+/// `n` random points of a tile with intensity, spread over [-span, span]^2 (both signs of every
+/// key) and heights -3 to 25 m.
+pipeline::Tile random_points(std::size_t n, float span, std::uint32_t seed);
 
 /// All datagrams of a capture, read as fast as possible; the source's counters in `stats`.
 std::vector<drivers::Datagram> read_capture(const std::filesystem::path& path, drivers::SourceStats* stats = nullptr);

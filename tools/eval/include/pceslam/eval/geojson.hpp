@@ -7,6 +7,8 @@
 #include <utility>
 #include <vector>
 
+#include "pceslam/drivers/json.hpp"
+
 namespace pceslam::eval {
 
 struct GeoJsonFeature {
@@ -18,8 +20,7 @@ struct GeoJsonFeature {
   std::vector<std::pair<std::string, std::string>> properties;
 };
 
-/// A quoted JSON string (quotes, backslashes and control characters escaped).
-[[nodiscard]] std::string json_string(const std::string& s);
+using drivers::json_string;
 
 /// Writes a FeatureCollection (through a temporary file, renamed into place). Throws
 /// std::runtime_error naming the file.
