@@ -94,3 +94,7 @@ add_subdirectory(replay)
 pceslam_test(test_map_cli map/test_map_cli.cpp)
 target_link_libraries(test_map_cli PRIVATE pceslam::store)
 add_dependencies(test_map_cli pceslam-map)
+
+# The configuration engine on a config of its own.
+pceslam_test(test_settings settings/test_table.cpp)
+target_link_libraries(test_settings PRIVATE pceslam::settings)

@@ -142,7 +142,6 @@ Daemon::~Daemon() = default;
 int Daemon::run() {
   Impl& d = *impl_;
   auto& log = d.log.logger();
-  drv::retain_freed_memory();
   if (d.faults.stall_after_sweeps > 0) log.warn("fault injection on: PCESLAMD_FAULT_STALL_AFTER={}", d.faults.stall_after_sweeps);
   if (d.faults.slow_ms > 0) log.warn("fault injection on: PCESLAMD_FAULT_SLOW_MS={}", d.faults.slow_ms);
   try {

@@ -9,6 +9,7 @@
 #include "pceslam/daemon/logging.hpp"
 #include "pceslam/daemon/notify.hpp"
 #include "pceslam/daemon/threads.hpp"
+#include "pceslam/drivers/process.hpp"
 
 namespace pd = pceslam::daemon;
 
@@ -59,6 +60,7 @@ int main(int argc, char** argv) {
                                                                  ? std::to_string(notifier.watchdog_interval().count() / 1000) + " ms"
                                                                  : std::string("off"));
     }
+    pceslam::drivers::retain_freed_memory();  // the program's allocator policy, before the threads start
     pd::Daemon daemon(cfg, log, notifier);
     return daemon.run();
   } catch (const std::exception& e) {

@@ -20,9 +20,8 @@ void Daemon::Impl::make_odometry(std::size_t rings, const std::optional<drv::Gps
   const StartPose start = start_pose(cfg.map, map->origin(), fix, sweep_end_ns);
   odometry->start_at(start.pose, start.search);
   const Eigen::Vector3d at = start.pose.translation();
-  const double yaw_deg = std::atan2(start.pose.linear()(1, 0), start.pose.linear()(0, 0)) * 180.0 / M_PI;
   log.logger().info("map: {} from {}, ({:.2f}, {:.2f}, {:.2f}) m, heading {:.1f} deg{}", cfg.map.mode == MapMode::localize ? "localising" : "continuing",
-                    start.from, at.x(), at.y(), at.z(), yaw_deg,
+                    start.from, at.x(), at.y(), at.z(), start.yaw_deg,
                     start.search ? fmt::format(", searching {:.1f} m and {:.0f} deg around it", start.search->radius_m, start.search->yaw_range_deg)
                                  : "");
 }

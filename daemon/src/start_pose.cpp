@@ -42,6 +42,7 @@ StartPose start_pose(const MapConfig& map, const std::optional<pipeline::GeoFram
     x = at.x();
     y = at.y();
   }
+  out.yaw_deg = yaw_deg;
   out.pose.linear() = Eigen::AngleAxisd(yaw_deg * M_PI / 180.0, Eigen::Vector3d::UnitZ()).toRotationMatrix();
   out.pose.translation() = Eigen::Vector3d(x, y, map.initial_z_m);
   return out;

@@ -166,10 +166,28 @@ bool is_group(const std::vector<KeyInfo>& keys, const std::string& prefix) {
 }
 
 std::string to_yaml(const std::vector<KeyInfo>& keys, const std::vector<std::string>& values) {
-  // Nested maps in the table's order: a group opens where its first key comes.
+  // Nested maps in the table's order, each group's keys together where its first key comes (a
+  // group written twice would be a key given twice).
+  std::map<std::string, std::size_t> first;  // each group's first key
+  for (std::size_t i = 0; i < keys.size(); ++i) {
+    for (auto dot = keys[i].key.find('.'); dot != std::string::npos; dot = keys[i].key.find('.', dot + 1)) {
+      first.emplace(keys[i].key.substr(0, dot), i);
+    }
+  }
+  const auto rank = [&](std::size_t i) {
+    std::vector<std::size_t> r;
+    for (auto dot = keys[i].key.find('.'); dot != std::string::npos; dot = keys[i].key.find('.', dot + 1)) {
+      r.push_back(first.at(keys[i].key.substr(0, dot)));
+    }
+    r.push_back(i);
+    return r;
+  };
+  std::vector<std::size_t> order(keys.size());
+  for (std::size_t i = 0; i < order.size(); ++i) order[i] = i;
+  std::stable_sort(order.begin(), order.end(), [&](std::size_t a, std::size_t b) { return rank(a) < rank(b); });
   std::ostringstream out;
   std::vector<std::string> open;  // the groups of the previous key
-  for (std::size_t i = 0; i < keys.size(); ++i) {
+  for (const std::size_t i : order) {
     const KeyInfo& k = keys[i];
     const std::vector<std::string> parts = parts_of(k.key);
     std::size_t common = 0;

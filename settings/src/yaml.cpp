@@ -145,7 +145,8 @@ void read_node(std::vector<FileValue>& out, const std::vector<KeyInfo>& keys, co
       throw ConfigError(at + ": " + unknown_key_message(keys, key));
     }
     const KeyInfo& e = *it;
-    FileValue fv{static_cast<std::size_t>(it - keys.begin()), "", where(file, v.Mark())};
+    // A null's mark is where the next token starts: the key's says where it was left empty.
+    FileValue fv{static_cast<std::size_t>(it - keys.begin()), "", where(file, v.IsNull() ? k.Mark() : v.Mark())};
     const auto bad = [&](const std::string& why) { return ConfigError(fv.where + ": " + key + ": " + why); };
     if (e.kind == Kind::list) {
       if (v.IsSequence()) {
@@ -159,7 +160,8 @@ void read_node(std::vector<FileValue>& out, const std::vector<KeyInfo>& keys, co
         throw bad("must be a list, e.g. [\"192.168.1.20\"]");
       }
     } else if (v.IsNull()) {
-      if (e.kind != Kind::string && e.kind != Kind::path) throw bad("has no value");
+      // Free text and paths may be left empty; a validated string (an address) may not.
+      if (e.type != "string" && e.kind != Kind::path) throw bad("has no value");
     } else if (!v.IsScalar()) {
       throw bad(std::string("must be a single ") + e.type + " value, not a " + (v.IsMap() ? "map" : "list"));
     } else {

@@ -155,7 +155,7 @@ TEST_CASE("world_seed: a parameter in scenario.yaml, --set and --world-seed", "[
   CHECK(sim::world_seed_of(c) == c.seed);
   CHECK(set_error(c, "world_seed", "18446744073709551615").empty());
   CHECK(sim::world_seed_of(c) == 18446744073709551615ULL);
-  CHECK(set_error(c, "world_seed", "-1").find("world_seed: '-1' is not a whole number") != std::string::npos);
+  CHECK(set_error(c, "world_seed", "-1").find("world_seed: -1 is out of range [0, 18446744073709551615]") != std::string::npos);
   CHECK(set_error(c, "world_seed", "1.5").find("not a whole number") != std::string::npos);
   CHECK(c.world_seed == 18446744073709551615ULL);
   bool listed = false;

@@ -399,12 +399,7 @@ std::vector<std::string> validate(const SimConfig& c) {
     errors.push_back("motion.vibration_low_hz: must be below motion.vibration_high_hz");
   }
   // Ranges again: a config built in code bypasses the parser.
-  try {
-    parameter_table().check(c, "configuration");
-  } catch (const settings::ConfigError& e) {
-    const std::string what = e.what();
-    errors.push_back(what.substr(what.find(": ") + 2));
-  }
+  for (auto& p : parameter_table().problems(c)) errors.push_back(std::move(p));
   // What the scenario's layout allows (route length, corner radius, traffic).
   for (auto& p : scenario_problems(c)) errors.push_back(std::move(p));
   return errors;

@@ -17,6 +17,7 @@ namespace pceslam::daemon {
 
 struct StartPose {
   pipeline::Pose pose = pipeline::Pose::Identity();  ///< T_map_sensor
+  double yaw_deg = 0.0;                              ///< its heading as given (for the log: 270 stays 270)
   std::optional<pipeline::PoseSearch> search;        ///< none: ICP from the pose alone
   std::string from = "the configured pose";          ///< for the log: "the GPS fix", "the GPS fix and course"
 };

@@ -30,7 +30,8 @@ class Result {
   [[nodiscard]] T* operator->() { return &std::get<T>(v_); }
   [[nodiscard]] const T& operator*() const& { return std::get<T>(v_); }
   [[nodiscard]] T& operator*() & { return std::get<T>(v_); }
-  [[nodiscard]] const E& error() const { return std::get<E>(v_); }
+  [[nodiscard]] const E& error() const& { return std::get<E>(v_); }
+  [[nodiscard]] E error() && { return std::get<E>(std::move(v_)); }
 
  private:
   std::variant<T, E> v_;

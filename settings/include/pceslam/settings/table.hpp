@@ -9,6 +9,7 @@
 /// A key is declared with an accessor that works on the config whether it is const or not:
 ///   table.real("mapping.voxel_m", "m", 0.01, 100, "map voxel", [](auto& c) -> auto& { return c.mapping.voxel_m; });
 #include <charconv>
+#include <cmath>
 #include <cstddef>
 #include <filesystem>
 #include <functional>
@@ -54,15 +55,27 @@ struct KeyInfo {
 /// with `empty` as the reason.
 [[nodiscard]] std::vector<std::string> split_list(const std::string& text, const std::string& empty);
 
+/// An integer of type T in [lo, hi]. A whole number written as a real ("5.0", "1e2") is taken
+/// too, as YAML and JSON Schema take it.
 template <class T>
 [[nodiscard]] T parse_integer(const std::string& text, T lo, T hi) {
+  const auto out_of_range = [&] { return std::invalid_argument(text + " is out of range [" + std::to_string(lo) + ", " + std::to_string(hi) + "]"); };
   T v{};
   const auto [end, ec] = std::from_chars(text.data(), text.data() + text.size(), v);
-  if (ec == std::errc::result_out_of_range || (ec == std::errc() && end == text.data() + text.size() && (v < lo || v > hi))) {
-    throw std::invalid_argument(text + " is out of range [" + std::to_string(lo) + ", " + std::to_string(hi) + "]");
+  if (ec == std::errc() && end == text.data() + text.size()) {
+    if (v < lo || v > hi) throw out_of_range();
+    return v;
   }
-  if (ec != std::errc() || end != text.data() + text.size()) throw std::invalid_argument("'" + text + "' is not a whole number");
-  return v;
+  if (ec == std::errc::result_out_of_range) throw out_of_range();
+  // A real: whole, and in range (checked in double, where lo and hi are exact enough at a
+  // whole number's rounding: a real beyond 2^53 is no whole number to take anyway).
+  double d = 0;
+  const auto [dend, dec] = std::from_chars(text.data(), text.data() + text.size(), d);
+  if (dec != std::errc() || dend != text.data() + text.size() || !std::isfinite(d) || d != std::floor(d)) {
+    throw std::invalid_argument("'" + text + "' is not a whole number");
+  }
+  if (d < static_cast<double>(lo) || d > static_cast<double>(hi) || std::fabs(d) > 9007199254740992.0) throw out_of_range();
+  return static_cast<T>(d);
 }
 
 /// The message for a key the table does not have, with the nearest name when one is close.
@@ -162,7 +175,9 @@ class Table {
           for (const auto& [n, v] : names) {
             if (field(c) == v) return n;
           }
-          return "?";
+          // Set in code to a value that has no name: a string says itself, anything else "?".
+          if constexpr (std::is_convertible_v<V, std::string>) return field(c);
+          else return "?";
         });
   }
   /// A std::string field that takes one of `options`.
@@ -184,14 +199,15 @@ class Table {
           return out;
         });
   }
-  /// Every key of `sub` under `prefix`, on the part of C that `part` gives.
+  /// Every key of `sub` under `prefix`, on the part of C that `part` gives (the keys are
+  /// copied: `sub` may go away).
   template <class S, class F>
   void embed(const std::string& prefix, const Table<S>& sub, F part) {
     for (std::size_t i = 0; i < sub.keys().size(); ++i) {
       KeyInfo k = sub.keys()[i];
       k.key = prefix + "." + k.key;
-      add(std::move(k), [=, &sub](C& c, const std::string& v) { sub.entry(i).set(part(c), v); },
-          [=, &sub](const C& c) { return sub.entry(i).get(part(c)); });
+      const auto e = sub.entry(i);
+      add(std::move(k), [=](C& c, const std::string& v) { e.set(part(c), v); }, [=](const C& c) { return e.get(part(c)); });
     }
   }
 
@@ -230,11 +246,19 @@ class Table {
   }
   /// Reads a YAML file (read_yaml) into `config`.
   void read(C& config, const std::filesystem::path& file) const { apply(config, read_yaml(file, keys_)); }
-  /// Each value set again from its own text: ConfigError for the first out of its range (a
-  /// config built in code bypasses the parsers).
-  void check(const C& config, const std::string& where) const {
+  /// Each value set again from its own text: one message per key out of its range or choices
+  /// ("key: reason"; a config built in code bypasses the parsers).
+  [[nodiscard]] std::vector<std::string> problems(const C& config) const {
+    std::vector<std::string> out;
     C probe = config;
-    for (std::size_t i = 0; i < keys_.size(); ++i) apply(probe, i, entries_[i].get(config), where);
+    for (std::size_t i = 0; i < keys_.size(); ++i) {
+      try {
+        entries_[i].set(probe, entries_[i].get(config));
+      } catch (const std::invalid_argument& e) {
+        out.push_back(keys_[i].key + ": " + e.what());
+      }
+    }
+    return out;
   }
   [[nodiscard]] std::string to_yaml(const C& config) const {
     std::vector<std::string> values;

@@ -66,7 +66,7 @@ class TileStore {
   [[nodiscard]] const std::map<pipeline::TileKey, TileEntry>& entries() const noexcept { return entries_; }
   [[nodiscard]] bool contains(pipeline::TileKey key) const { return entries_.count(key) != 0; }
 
-  /// The tile as stored; nullopt (and a reason in `error`) when its file is missing, damaged
+  /// The tile as stored, or an Error saying why not: its file is missing, damaged
   /// (checksum), foreign (not a tile of this map) or holds points outside the tile.
   [[nodiscard]] drivers::Result<pipeline::Tile, drivers::Error> load(pipeline::TileKey key) const;
   /// The same for an entry copied from entries() earlier: it reads only that file, so it may run
