@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # The test suite under the sanitizers, each stage failing on any report:
 #   units    AddressSanitizer + UndefinedBehaviorSanitizer + LeakSanitizer on the tests of the
-#            drivers, the pipeline and the store: decoders, assembler, pcap, PCD, the real
+#            drivers, the pipeline, the store and the configuration engine: decoders, assembler, pcap, PCD, the real
 #            captures, the odometry on simulated drives, the tile store. tools/test.sh (so CI)
 #            runs this one; the configuration and the map files are fuzzed under the same
 #            sanitizers there.
@@ -37,7 +37,7 @@ configure() {  # DIR SANITIZERS
 # Set before the build too: it runs each test binary to list its test cases.
 export ASAN_OPTIONS="detect_leaks=1:halt_on_error=1:strict_string_checks=1"
 export UBSAN_OPTIONS="print_stacktrace=1:halt_on_error=1"
-units=(test_drivers_unit test_drivers_regression test_pipeline test_store)
+units=(test_drivers_unit test_drivers_regression test_pipeline test_store test_settings)
 
 for stage in "${stages[@]}"; do
   case "$stage" in

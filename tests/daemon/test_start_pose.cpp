@@ -53,9 +53,13 @@ TEST_CASE("the configured start pose, with and without its search", "[daemon][st
   auto s = start_pose(m, origin(), std::nullopt, 0);
   CHECK(s.pose.translation().isApprox(Eigen::Vector3d(3.0, -4.0, 1.5)));
   CHECK(yaw_deg(s.pose) == Approx(90.0));
+  CHECK(s.yaw_deg == 90.0);
   CHECK_FALSE(s.search.has_value());
   CHECK(s.from == "the configured pose");
 
+  // The heading as given, for the log: 270 stays 270 (the pose's own is -90).
+  m.initial_yaw_deg = 270.0;
+  CHECK(start_pose(m, std::nullopt, std::nullopt, 0).yaw_deg == 270.0);
   m.initial_search_radius_m = 5.0;
   s = start_pose(m, std::nullopt, std::nullopt, 0);
   REQUIRE(s.search.has_value());
