@@ -1,30 +1,14 @@
 #include "daemon_impl.hpp"
 
-#include <atomic>
 #include <chrono>
-#include <cmath>
 #include <cstdlib>
-#include <mutex>
-#include <optional>
 #include <thread>
 
-#include "pceslam/daemon/georeference.hpp"
-#include "pceslam/daemon/map_service.hpp"
 #include "pceslam/daemon/pose_message.hpp"
-#include "pceslam/daemon/publishing.hpp"
-#include "pceslam/daemon/silence_watch.hpp"
-#include "pceslam/daemon/start_pose.hpp"
 #include "pceslam/daemon/startup.hpp"
 #include "pceslam/daemon/status.hpp"
-#include "pceslam/daemon/status_window.hpp"
 #include "pceslam/daemon/threads.hpp"
-#include "pceslam/drivers/process.hpp"
-#include "pceslam/drivers/sensor_driver.hpp"
-#include "pceslam/drivers/udp_source.hpp"
-#include "pceslam/pipeline/backend.hpp"
-#include "pceslam/pipeline/odometry.hpp"
 #include "pceslam/store/tile_store.hpp"
-#include "pceslam/transport/dds.hpp"
 
 namespace pceslam::daemon {
 

@@ -107,6 +107,8 @@ struct GpsConfig {
 /// Cyclone XML; its frame_id is the odometry's frame, child_frame_id the vehicle's), and the
 /// frames the daemon adds, as in ROS REP 105: map -> odom (the back end's correction) ->
 /// base_link (the odometry's vehicle pose) -> velodyne (the sensor's mount).
+/// Mind the names: the inherited frame_id is the odometry's frame (key dds.odom_frame_id), and
+/// map_frame_id is key dds.frame_id, the names deployment files already use.
 struct DdsSettings : transport::DdsConfig {
   std::string map_frame_id = "map";         ///< the fused, GPS-corrected frame: rt/tf's root
   std::string sensor_frame_id = "velodyne"; ///< the sensor, on the vehicle by pipeline.sensor.mount_* (rt/tf_static)
@@ -129,7 +131,6 @@ struct DaemonConfig {
   GpsConfig gps;
   DdsSettings dds;
   LoggingConfig logging;
-
 };
 
 /// One key of the schema.
