@@ -300,6 +300,8 @@ map:
   mode: map
   # changed tiles are written to map.directory this often, s (real [0.05, 3600])
   save_period_s: 10
+  # when a run that began the map stops, move the stored map to the back end's estimate (loops closed, GPS fused): the map localisation uses (boolean)
+  correct_at_stop: true
   # publish the tiles on pceslam/map_tile (keyed, transient-local: late joiners get them all) (boolean)
   publish_tiles: true
   # changed tiles are published at most this often, s (real [0.05, 3600])

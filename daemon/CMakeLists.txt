@@ -3,6 +3,7 @@ add_library(pceslam_daemon STATIC
   src/daemon.cpp
   src/georeference.cpp
   src/logging.cpp
+  src/map_correction.cpp
   src/map_publication.cpp
   src/map_service.cpp
   src/notify.cpp

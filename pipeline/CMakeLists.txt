@@ -4,6 +4,7 @@ add_library(pceslam_pipeline STATIC
   src/features.cpp
   src/geo.cpp
   src/geometry.cpp
+  src/voxels.cpp
   src/local_map.cpp
   src/loop_closure.cpp
   src/tiled_map.cpp

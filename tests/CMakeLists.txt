@@ -85,7 +85,7 @@ pceslam_test(test_pipeline_accuracy
 target_link_libraries(test_pipeline_accuracy PRIVATE pceslam::pipeline pceslam::eval pceslam::sim pceslam::feed)
 add_dependencies(test_pipeline_accuracy pceslam-run)
 # The map on disk, and drives through the local map with the store behind it.
-pceslam_test(test_store store/test_tiles.cpp)
+pceslam_test(test_store store/test_tiles.cpp store/test_correct.cpp)
 target_link_libraries(test_store PRIVATE pceslam::store)
 add_subdirectory(transport)
 add_subdirectory(daemon)

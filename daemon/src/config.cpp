@@ -88,6 +88,8 @@ const Table& table() {
            [](auto& c) -> auto& { return c.map.mode; });
     t.real("map.save_period_s", "", 0.05, 3600.0, "changed tiles are written to map.directory this often, s",
          [](auto& c) -> auto& { return c.map.save_period_s; });
+    t.boolean("map.correct_at_stop", "when a run that began the map stops, move the stored map to the back end's estimate (loops closed, GPS fused): the map localisation uses",
+            [](auto& c) -> auto& { return c.map.correct_at_stop; });
     t.boolean("map.publish_tiles", "publish the tiles on pceslam/map_tile (keyed, transient-local: late joiners get them all)",
             [](auto& c) -> auto& { return c.map.publish_tiles; });
     t.real("map.publish_period_s", "", 0.05, 3600.0, "changed tiles are published at most this often, s",

@@ -212,6 +212,7 @@ int Daemon::run() {
     d.backend->stop();
     log_backend(log, d.backend->stats());
   }
+  d.correct_map();
   log.info("stopped: {}", d.summary());
   d.odometry.reset();
   d.map.reset();

@@ -48,6 +48,11 @@ struct Daemon::Impl {
   std::unique_ptr<pipeline::Odometry> odometry;  // owned by the pipeline thread until it ends
   std::unique_ptr<MapGeoreference> georeference;  // pipeline thread: a new map placed on the Earth while mapping
   StartFixes start_fixes{cfg.map.gps_wait_s};    // pipeline thread, until the odometry starts
+  /// The end stamp of each sweep this run numbered, from the map's MapInfo::sweeps on
+  /// (SweepResult::map_sweep): the back end's correction of each is looked up by it when the map
+  /// is moved to its estimate at the stop (correct_map()). Pipeline thread, then run().
+  std::vector<std::int64_t> sweep_stamps;
+  std::uint32_t first_sweep = 0;
 
   std::atomic<bool> stop{false};
   std::atomic<bool> signalled{false};  // SIGTERM or SIGINT (else the capture ended)
@@ -91,6 +96,11 @@ struct Daemon::Impl {
   /// map's placement, the log and the status's counters.
   void process(const drivers::Sweep& s, bool behind, std::size_t& loops_seen);
   void pipeline_thread();
+  /// After a clean stop, with every tile saved: a map this run began (map.correct_at_stop) is
+  /// moved sweep by sweep to the back end's estimate, so that the map on disk has its loops
+  /// closed (and, with GPS, lies where the fused poses do). Logged; a failure leaves the map as
+  /// the odometry built it.
+  void correct_map();
   /// Once a second while shared memory is in use: a RouDi that died is said once. The poses go
   /// on over the network (Cyclone falls back by itself); iceoryx 2.0 cannot register with a new
   /// RouDi in a running process, so shared memory comes back only with a restart.

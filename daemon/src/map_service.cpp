@@ -108,6 +108,7 @@ void MapService::save_pending() {
     const auto files = store_->write_files(batch, &failure);
     {
       const std::lock_guard lock(mutex_);
+      store_->note_sweeps(sweeps_);
       store_->commit(files);
       for (const auto& f : files) {
         const auto it = pending_.find(f.key);
@@ -197,6 +198,26 @@ drivers::Result<std::uint64_t, drivers::Error> MapService::set_origin(const pl::
   try {
     store_->set_origin(origin, true, source);
     return store_->info().origin_revision;
+  } catch (const std::exception& e) {
+    ++stats_.save_errors;
+    return drivers::Error{e.what()};
+  }
+}
+
+void MapService::note_sweeps(std::uint32_t count) {
+  const std::lock_guard lock(mutex_);
+  sweeps_ = std::max(sweeps_, count);
+}
+
+drivers::Result<store::CorrectionReport, drivers::Error> MapService::correct(const store::SweepCorrections& target,
+                                                                              const std::function<void(std::size_t, std::size_t)>& progress) {
+  if (!store_ || config_.read_only) return drivers::Error{store_ ? "the map is read-only" : "the map is in RAM only"};
+  const std::lock_guard one(save_mutex_);
+  const std::lock_guard lock(mutex_);
+  if (!pending_.empty()) return drivers::Error{std::to_string(pending_.size()) + " changed tiles are not saved yet"};
+  try {
+    store_->note_sweeps(sweeps_);
+    return store_->correct(target, progress);
   } catch (const std::exception& e) {
     ++stats_.save_errors;
     return drivers::Error{e.what()};

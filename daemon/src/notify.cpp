@@ -32,6 +32,8 @@ void Notifier::status(const std::string& status) { send("STATUS=" + status); }
 
 void Notifier::stopping() { send("STOPPING=1"); }
 
+void Notifier::extend_timeout(std::chrono::microseconds more) { send("EXTEND_TIMEOUT_USEC=" + std::to_string(more.count())); }
+
 void Notifier::watchdog() {
   if (!enabled_ || watchdog_.count() == 0) return;
   const std::int64_t now = steady_ns();

@@ -13,6 +13,8 @@ namespace pceslam::daemon {
 
 void Daemon::Impl::make_odometry(std::size_t rings, const std::optional<drv::GpsFix>& fix, std::int64_t sweep_end_ns) {
   odometry = std::make_unique<pipeline::Odometry>(cfg.pipeline, rings, map.get());
+  first_sweep = map->info().sweeps;
+  odometry->number_sweeps_from(first_sweep);
   if (!map->had_map()) return;
   if (!fix && start_from_gps()) {
     log.logger().warn("map: no GPS fix within map.gps_wait_s ({:.0f} s): starting from the configured pose", cfg.map.gps_wait_s);
@@ -90,6 +92,10 @@ void Daemon::Impl::process(const drv::Sweep& s, bool behind, std::size_t& loops_
   odometry->set_behind(behind);
   const pipeline::SweepResult r = odometry->process(s, publish);
   pinger.reset();
+  if (r.map_sweep != pipeline::kNoSweep && r.map_sweep - first_sweep == sweep_stamps.size()) {
+    sweep_stamps.push_back(r.stamp_ns);
+    map->note_sweeps(r.map_sweep + 1);
+  }
   if (backend) backend->add_sweep(r);
   if (georeference) georeference->add_sweep(r);
   const double took_ms = std::chrono::duration<double, std::milli>(Clock::now() - t0).count();

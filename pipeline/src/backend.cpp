@@ -750,6 +750,8 @@ Pose Backend::final_pose(std::int64_t stamp_ns, const Pose& odometry) const {
   return interpolate(correction(i), correction(i + 1), a) * odometry;
 }
 
+bool Backend::corrects() const { return impl_->graph.fixes() > 0 || impl_->graph.loops() > 0; }
+
 std::optional<Placement> Backend::placement() const {
   if (!impl_->finished && impl_->worker.joinable()) return correction().placement;
   return impl_->placement;

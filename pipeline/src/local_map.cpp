@@ -32,12 +32,6 @@ std::size_t MapSnapshot::knn(const Eigen::Vector3f& q, std::size_t k, std::size_
   return n;
 }
 
-std::uint64_t voxel_key(const Eigen::Vector3f& p, double voxel_m) noexcept {
-  auto q = [&](float v) {
-    return static_cast<std::uint64_t>(static_cast<std::int64_t>(std::floor(static_cast<double>(v) / voxel_m)) + (1 << 20)) & 0x1FFFFFU;
-  };
-  return (q(p.x()) << 42) | (q(p.y()) << 21) | q(p.z());
-}
 
 namespace {
 /// Updates between starting a base tree and using it: fixed, so that a run gives the same
@@ -69,15 +63,16 @@ LocalMap::~LocalMap() {
   cv_.notify_all();
 }
 
-void LocalMap::update(std::vector<Eigen::Vector3f> world, const Eigen::Vector3d& next_centre, std::vector<std::uint8_t> intensity) {
+void LocalMap::update(std::vector<Eigen::Vector3f> world, const Eigen::Vector3d& next_centre, std::vector<std::uint8_t> intensity,
+                      std::uint32_t sweep) {
   if (!config_.async_search) {
-    process({std::move(world), next_centre, std::move(intensity)});
+    process({std::move(world), next_centre, std::move(intensity), sweep});
     return;
   }
   {
     std::unique_lock lock(mutex_);
     cv_.wait(lock, [&] { return !busy_; });  // one update at a time (the previous is long done)
-    job_ = Job{std::move(world), next_centre, std::move(intensity)};
+    job_ = Job{std::move(world), next_centre, std::move(intensity), sweep};
     busy_ = true;
     snapshot_ready_ = false;
   }
@@ -140,7 +135,7 @@ void LocalMap::process(Job job) {
   }
   if (config_.update_map) {
     admit(job);
-    map_.insert(job.world, job.intensity, &recent_);
+    map_.insert(job.world, job.intensity, &recent_, job.sweep);
   }
   auto snap = std::make_shared<MapSnapshot>();
   snap->centre = job.centre;

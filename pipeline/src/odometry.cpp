@@ -113,10 +113,18 @@ void Odometry::start_at(const Pose& T_world_sensor, const std::optional<PoseSear
 
 Odometry::~Odometry() = default;
 
+void Odometry::number_sweeps_from(std::uint32_t first) {
+  if (count_ > 0) throw std::logic_error("Odometry::number_sweeps_from after the first sweep");
+  first_sweep_ = first;
+}
+
 SweepResult Odometry::process(const drivers::Sweep& sweep, const PoseSink& on_pose) {
   Stopwatch total, step;
   SweepResult res;
   res.index = count_;
+  // Numbers run out after 2^32 - 1 sweeps (13.6 years at 10 Hz); beyond, points are not numbered.
+  const std::uint64_t number = first_sweep_ + count_;
+  res.map_sweep = number < kNoSweep ? static_cast<std::uint32_t>(number) : kNoSweep;
   res.stamp_ns = sweep.end_ns;
   if (count_ > 0) res.gap_s = static_cast<double>(std::max<std::int64_t>(0, sweep.start_ns - last_end_ns_)) * 1e-9;
 
@@ -554,7 +562,7 @@ void Odometry::update(Deskewed d, SweepResult& res) {
   const Eigen::Matrix3f r = res.pose.linear().cast<float>();
   const Eigen::Vector3f t = res.pose.translation().cast<float>();
   for (std::size_t i = 0; i < d.points.size(); ++i) world[i] = r * d.points[i] + t;
-  map_->update(std::move(world), (res.pose * velocity_).translation(), std::move(d.intensity));
+  map_->update(std::move(world), (res.pose * velocity_).translation(), std::move(d.intensity), res.map_sweep);
   res.cloud = std::make_shared<const std::vector<Eigen::Vector3f>>(std::move(d.points));
 }
 

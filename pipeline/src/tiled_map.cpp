@@ -16,7 +16,7 @@ TiledMap::Cell& TiledMap::cell(TileKey key) {
 }
 
 std::size_t TiledMap::insert(const std::vector<Eigen::Vector3f>& points, const std::vector<std::uint8_t>& intensity,
-                             std::vector<Eigen::Vector3f>* added) {
+                             std::vector<Eigen::Vector3f>* added, std::uint32_t sweep) {
   std::size_t n = 0;
   Cell* last = nullptr;
   std::vector<Cell*> touched;
@@ -29,6 +29,7 @@ std::size_t TiledMap::insert(const std::vector<Eigen::Vector3f>& points, const s
     if (std::find(touched.begin(), touched.end(), last) == touched.end()) touched.push_back(last);
     last->tile.points.push_back(p);
     last->tile.intensity.push_back(i < intensity.size() ? intensity[i] : std::uint8_t{0});
+    last->tile.sweep.push_back(sweep);
     if (added) added->push_back(p);
     ++n;
   }
@@ -47,6 +48,7 @@ std::size_t TiledMap::merge(const Tile& stored, std::vector<Eigen::Vector3f>* ad
     if (!occupied_.insert(voxel_key(p, voxel_))) continue;
     c.tile.points.push_back(p);
     c.tile.intensity.push_back(i < stored.intensity.size() ? stored.intensity[i] : std::uint8_t{0});
+    c.tile.sweep.push_back(i < stored.sweep.size() ? stored.sweep[i] : kNoSweep);
     if (added) added->push_back(p);
     ++n;
   }

@@ -1,6 +1,7 @@
 #include "pceslam/store/tile_store.hpp"
 
 #include "pceslam/drivers/files.hpp"
+#include "pceslam/pipeline/voxels.hpp"
 
 #include <openssl/evp.h>
 
@@ -9,6 +10,7 @@
 #include <cmath>
 #include <cstring>
 #include <fstream>
+#include <set>
 #include <regex>
 #include <sstream>
 #include <stdexcept>
@@ -24,6 +26,9 @@ namespace {
 
 constexpr const char* kMagic = "pceslam-map 1";
 constexpr const char* kTileDir = "tiles";
+constexpr const char* kCorrectionsMagic = "pceslam-corrections 1";
+/// A point that a correction moves less than this stays where it is.
+constexpr double kStill_m = 1e-3;
 
 std::string hex(const unsigned char* d, std::size_t n) {
   static constexpr char kHex[] = "0123456789abcdef";
@@ -134,6 +139,16 @@ TileStore::TileStore(fs::path dir, const MapInfo& expected, bool create) : dir_(
             if (word2 != "revision" || !(f >> found.origin_revision >> found.origin_source)) index_error(index, n, "malformed origin line");
           }
         }
+      } else if (word == "sweeps") {
+        f >> found.sweeps;
+      } else if (word == "correction") {
+        // correction REVISION FILE SHA-256: the corrections applied so far (TileStore::correct)
+        std::string file;
+        f >> found.correction_revision >> file >> applied_sha256_;
+        if (!f || applied_sha256_.size() != 64 || found.correction_revision == 0) index_error(index, n, "malformed correction line");
+        if (file != corrections_file(found.correction_revision)) {
+          index_error(index, n, "corrections file \"" + file + "\" is not " + corrections_file(found.correction_revision));
+        }
       } else if (word == "tile") {
         TileEntry e;
         f >> e.key.x >> e.key.y >> e.version >> e.points >> e.file >> e.sha256;
@@ -157,6 +172,32 @@ TileStore::TileStore(fs::path dir, const MapInfo& expected, bool create) : dir_(
     }
     info_ = found;
     disk_bytes_ = all.size();
+    if (info_.correction_revision > 0) {
+      const fs::path file = dir_ / corrections_file(info_.correction_revision);
+      std::ifstream cin(file, std::ios::binary);
+      std::ostringstream cbytes;
+      cbytes << cin.rdbuf();
+      const std::string c = cbytes.str();
+      if (!cin || sha256_bytes(c) != applied_sha256_) throw std::runtime_error(file.string() + ": missing, or its checksum differs from the index");
+      std::istringstream head(c);
+      std::string magic1, magic2;
+      std::size_t count = 0;
+      head >> magic1 >> magic2 >> applied_.first >> count;
+      const auto at = static_cast<std::size_t>(head.tellg()) + 1;
+      if (!head || magic1 + " " + magic2 != kCorrectionsMagic || c.size() != at + count * 7 * sizeof(double)) {
+        throw std::runtime_error(file.string() + ": not a pceslam corrections file of " + std::to_string(count) + " sweeps");
+      }
+      applied_.T_corrected_odometry.resize(count);
+      for (std::size_t i = 0; i < count; ++i) {
+        double v[7];
+        std::memcpy(v, c.data() + at + i * sizeof v, sizeof v);
+        pipeline::Pose T = pipeline::Pose::Identity();
+        T.translation() = Eigen::Vector3d(v[0], v[1], v[2]);
+        T.linear() = Eigen::Quaterniond(v[3], v[4], v[5], v[6]).normalized().toRotationMatrix();
+        applied_.T_corrected_odometry[i] = T;
+      }
+      disk_bytes_ += c.size();
+    }
     for (auto& [k, e] : entries_) {
       std::error_code ec;
       const auto size = fs::file_size(dir_ / e.file, ec);
@@ -176,6 +217,14 @@ TileStore::TileStore(fs::path dir, const MapInfo& expected, bool create) : dir_(
     const std::string name = de.path().filename().string();
     if (!std::regex_match(name, kOurs)) continue;
     if (named.count(std::string(kTileDir) + "/" + name) == 0) stale.push_back(de.path());
+  }
+  // Corrections files the index does not name: a crash during a correction.
+  static const std::regex kCorrections(R"(corrections_v\d+\.bin(\.tmp)?)");
+  for (const auto& de : fs::directory_iterator(dir_)) {
+    const std::string name = de.path().filename().string();
+    if (std::regex_match(name, kCorrections) && (info_.correction_revision == 0 || name != corrections_file(info_.correction_revision))) {
+      stale.push_back(de.path());
+    }
   }
   for (const auto& p : stale) fs::remove(p);
   fs::remove(dir_ / (std::string(kIndexName) + ".tmp"));
@@ -241,11 +290,18 @@ std::vector<TileEntry> TileStore::write_files(const std::vector<std::shared_ptr<
   return out;
 }
 
-void TileStore::commit(const std::vector<TileEntry>& written) {
-  if (written.empty()) return;
+void TileStore::commit(const std::vector<TileEntry>& written, const std::vector<TileKey>& removed) {
+  if (written.empty() && removed.empty()) return;
   const auto entries_before = entries_;
   const auto bytes_before = disk_bytes_;
   std::vector<std::string> replaced;
+  for (const TileKey& k : removed) {
+    const auto it = entries_.find(k);
+    if (it == entries_.end()) continue;
+    replaced.push_back(it->second.file);
+    disk_bytes_ -= std::min(disk_bytes_, it->second.bytes);
+    entries_.erase(it);
+  }
   for (const auto& e : written) {
     auto& slot = entries_[e.key];
     if (!slot.file.empty() && slot.file != e.file) {
@@ -281,6 +337,197 @@ void TileStore::set_origin(const GeoFrame& origin, bool write_now, std::string_v
   if (write_now && writable_) write_index();
 }
 
+std::string TileStore::corrections_file(std::uint64_t r) { return "corrections_v" + std::to_string(r) + ".bin"; }
+
+CorrectionReport TileStore::correct(const SweepCorrections& target, const std::function<void(std::size_t, std::size_t)>& progress) {
+  if (!writable_) throw std::runtime_error(dir_.string() + ": the map is open read-only");
+  CorrectionReport rep;
+  // Each sweep's move: from where its last correction put its points to where the target does.
+  const auto applied = [&](std::uint32_t s) {
+    const std::size_t i = s - applied_.first;
+    return s >= applied_.first && i < applied_.size() ? applied_.T_corrected_odometry[i] : pipeline::Pose::Identity();
+  };
+  std::vector<std::optional<pipeline::Pose>> move(target.size());
+  for (std::size_t i = 0; i < target.size(); ++i) {
+    const auto s = static_cast<std::uint32_t>(target.first + i);
+    const pipeline::Pose D = target.T_corrected_odometry[i] * applied(s).inverse();
+    if (!D.matrix().allFinite()) throw std::invalid_argument("correction of sweep " + std::to_string(s) + " is not finite");
+    if ((D.matrix() - Eigen::Matrix4d::Identity()).cwiseAbs().maxCoeff() > 1e-12) {
+      move[i] = D;
+      ++rep.sweeps_moved;
+    }
+  }
+  const auto move_of = [&](std::uint32_t s) -> const std::optional<pipeline::Pose>* {
+    if (s == pipeline::kNoSweep || s < target.first || s - target.first >= target.size()) return nullptr;
+    const auto& m = move[s - target.first];
+    return m ? &m : nullptr;
+  };
+  // A stored tile with every point where the target puts it.
+  const auto load_moved = [&](const TileEntry& e, bool* any_moved) {
+    auto t = load(e);
+    if (!t) throw std::runtime_error("cannot correct the map: " + t.error().what);
+    Tile tile = std::move(t).value();
+    for (std::size_t i = 0; i < tile.size(); ++i) {
+      const auto* m = move_of(i < tile.sweep.size() ? tile.sweep[i] : pipeline::kNoSweep);
+      if (m == nullptr) continue;
+      const Eigen::Vector3f q = (**m * tile.points[i].cast<double>()).cast<float>();
+      const double shift = (q - tile.points[i]).cast<double>().norm();
+      if (shift < kStill_m) continue;
+      tile.points[i] = q;
+      if (any_moved != nullptr) {  // the first pass counts
+        *any_moved = true;
+        ++rep.points_moved;
+        rep.max_shift_m = std::max(rep.max_shift_m, shift);
+      }
+    }
+    return tile;
+  };
+  // First pass: which tiles each stored tile's points go to.
+  std::map<TileKey, std::set<TileKey>> outputs_of, inputs_of;
+  const std::size_t total = 2 * entries_.size();
+  std::size_t done = 0;
+  for (const auto& [key, e] : entries_) {
+    bool moved = false;
+    const Tile t = load_moved(e, &moved);
+    ++rep.tiles_read;
+    if (progress) progress(++done, total);
+    if (!moved) continue;
+    std::set<TileKey>& out = outputs_of[key];
+    out.insert(key);  // what stays, or left empty
+    for (const auto& p : t.points) out.insert(pipeline::tile_of(p.x(), p.y(), info_.tile_m));
+  }
+  // A stored tile that points move into keeps its own (it is an input of itself).
+  std::set<TileKey> outputs;
+  for (const auto& [in, outs] : outputs_of) outputs.insert(outs.begin(), outs.end());
+  for (const TileKey& o : outputs) {
+    if (entries_.count(o) != 0) outputs_of[o].insert(o);
+  }
+  for (const auto& [in, outs] : outputs_of) {
+    for (const TileKey& o : outs) inputs_of[o].insert(in);
+  }
+  // Second pass: each changed tile from its inputs, moved (an input is read once and kept until
+  // its last output is written: the outputs are near it, so that is a few rows of tiles).
+  struct Cached {
+    Tile tile;
+    std::size_t outputs_left = 0;
+  };
+  std::map<TileKey, Cached> cache;
+  std::vector<TileEntry> written;
+  std::vector<TileKey> removed;
+  std::size_t kept_total = 0, offered_total = 0;
+  try {
+    for (const auto& [o, ins] : inputs_of) {
+      struct Candidate {
+        Eigen::Vector3f p;
+        std::uint8_t intensity;
+        std::uint32_t sweep;
+      };
+      std::vector<Candidate> points;
+      for (const TileKey& in : ins) {
+        auto it = cache.find(in);
+        if (it == cache.end()) {
+          it = cache.emplace(in, Cached{load_moved(entries_.at(in), nullptr), outputs_of.at(in).size()}).first;
+        }
+        const Tile& t = it->second.tile;
+        for (std::size_t i = 0; i < t.size(); ++i) {
+          if (pipeline::tile_of(t.points[i].x(), t.points[i].y(), info_.tile_m) != o) continue;
+          points.push_back({t.points[i], i < t.intensity.size() ? t.intensity[i] : std::uint8_t{0},
+                            i < t.sweep.size() ? t.sweep[i] : pipeline::kNoSweep});
+        }
+        if (--it->second.outputs_left == 0) cache.erase(it);
+      }
+      // One point per voxel, the earliest sweep's (as the map grew: the first to see it).
+      std::stable_sort(points.begin(), points.end(), [](const Candidate& a, const Candidate& b) { return a.sweep < b.sweep; });
+      Tile out;
+      out.key = o;
+      const auto stored = entries_.find(o);
+      out.version = stored == entries_.end() ? 1 : stored->second.version + 1;
+      pipeline::VoxelKeySet seen;
+      for (const auto& c : points) {
+        if (!seen.insert(pipeline::voxel_key(c.p, info_.voxel_m))) continue;
+        out.points.push_back(c.p);
+        out.intensity.push_back(c.intensity);
+        out.sweep.push_back(c.sweep);
+      }
+      offered_total += points.size();
+      kept_total += out.size();
+      if (progress) progress(done = std::min(total, done + 1), total);
+      if (out.points.empty()) {
+        if (stored != entries_.end()) removed.push_back(o);
+        continue;
+      }
+      TileEntry e;
+      e.key = o;
+      e.version = out.version;
+      e.points = out.size();
+      e.file = tile_file_name(o, out.version);
+      const std::string bytes = tile_pcd_bytes(out);
+      drivers::write_file_atomic(dir_ / e.file, bytes, false);
+      e.sha256 = sha256_bytes(bytes);
+      e.bytes = bytes.size();
+      written.push_back(std::move(e));
+    }
+  } catch (...) {
+    for (const auto& w : written) fs::remove(dir_ / w.file);
+    throw;
+  }
+  rep.points_dropped = offered_total - kept_total;
+  rep.tiles_written = written.size();
+  rep.tiles_removed = removed.size();
+  // The corrections now applied: the target over its sweeps, the earlier ones elsewhere.
+  SweepCorrections next;
+  if (applied_.size() == 0) {
+    next = target;
+  } else {
+    next.first = std::min(applied_.first, target.first);
+    const std::size_t end = std::max<std::size_t>(applied_.first + applied_.size(), target.first + target.size());
+    next.T_corrected_odometry.assign(end - next.first, pipeline::Pose::Identity());
+    for (std::size_t i = 0; i < next.size(); ++i) next.T_corrected_odometry[i] = applied(static_cast<std::uint32_t>(next.first + i));
+    for (std::size_t i = 0; i < target.size(); ++i) next.T_corrected_odometry[target.first - next.first + i] = target.T_corrected_odometry[i];
+  }
+  std::ostringstream head;
+  head << kCorrectionsMagic << " " << next.first << " " << next.size() << "\n";
+  std::string bytes = head.str();
+  for (const auto& T : next.T_corrected_odometry) {
+    const Eigen::Quaterniond q(T.linear());
+    const double v[7] = {T.translation().x(), T.translation().y(), T.translation().z(), q.w(), q.x(), q.y(), q.z()};
+    bytes.append(reinterpret_cast<const char*>(v), sizeof v);
+  }
+  const std::uint64_t revision = info_.correction_revision + 1;
+  const std::string file = corrections_file(revision);
+  try {
+    drivers::write_file_atomic(dir_ / file, bytes);
+  } catch (...) {
+    for (const auto& w : written) fs::remove(dir_ / w.file);
+    throw;
+  }
+  if (!written.empty()) drivers::sync_directory(dir_ / kTileDir);
+  const std::string previous = info_.correction_revision > 0 ? corrections_file(info_.correction_revision) : std::string();
+  const auto info_before = info_;
+  auto applied_before = std::move(applied_);
+  const std::string sha_before = applied_sha256_;
+  info_.correction_revision = revision;
+  applied_ = std::move(next);
+  applied_sha256_ = sha256_bytes(bytes);
+  try {
+    commit(written, removed);  // names the new files, or restores the entries and removes them
+    if (written.empty() && removed.empty()) write_index();
+  } catch (...) {
+    info_ = info_before;
+    applied_ = std::move(applied_before);
+    applied_sha256_ = sha_before;
+    fs::remove(dir_ / file);
+    throw;
+  }
+  disk_bytes_ += bytes.size();
+  if (!previous.empty()) {
+    std::error_code ec;
+    disk_bytes_ -= std::min<std::uint64_t>(disk_bytes_, fs::file_size(dir_ / previous, ec));
+    fs::remove(dir_ / previous);
+  }
+  return rep;
+}
+
 void TileStore::write_index() {
   std::ostringstream o;
   o.precision(17);
@@ -299,6 +546,11 @@ void TileStore::write_index() {
     o << " revision " << info_.origin_revision << " " << (info_.origin_source.empty() ? "fixes" : info_.origin_source) << "\n";
   } else {
     o << "origin none\n";
+  }
+  // Since 2026-12-25: the sweeps numbered so far, and the corrections applied to them.
+  if (info_.sweeps > 0) o << "sweeps " << info_.sweeps << "\n";
+  if (info_.correction_revision > 0) {
+    o << "correction " << info_.correction_revision << " " << corrections_file(info_.correction_revision) << " " << applied_sha256_ << "\n";
   }
   for (const auto& [k, e] : entries_) {
     o << "tile " << k.x << " " << k.y << " " << e.version << " " << e.points << " " << e.file << " " << e.sha256 << "\n";

@@ -333,7 +333,9 @@ TEST_CASE("pceslamd localises in the map of an earlier pass without changing it"
   const fs::path first = simulated_drive(dir / "pass1", 30.0, 11, 7);
   const fs::path second = simulated_drive(dir / "pass2", 30.0, 12, 7);
   const fs::path map_dir = dir / "map";
-  REQUIRE(run_daemon_on(first, map_dir, dir / "pass1.tum", {}, dir / "pass1.log") == 0);
+  // The map as the odometry built it, where the first pass's poses put it (moved to the back
+  // end's estimate, it is tested below: "pceslamd moves the map it began ...").
+  REQUIRE(run_daemon_on(first, map_dir, dir / "pass1.tum", {"map.correct_at_stop=false"}, dir / "pass1.log") == 0);
   const auto before = file_hashes(map_dir);
   REQUIRE(before.size() > 5);
 
@@ -677,4 +679,105 @@ TEST_CASE("pceslamd closes the demo's loop without GPS: the first pose after it 
     for (std::size_t k = 1; k < 4; ++k) worst = std::max(worst, std::abs(odometry.rows[i][k] - published.rows[i][k]));
   }
   CHECK(worst < 1e-5);
+}
+
+namespace {
+
+/// RMSE of an estimate's positions from the truth put into the map frame (T_map_world).
+double map_frame_rmse(const pceslam::eval::Trajectory& est, const pceslam::eval::Trajectory& gt, const Eigen::Isometry3d& T_map_world) {
+  double sum2 = 0.0;
+  std::size_t n = 0;
+  for (const auto& s : est) {
+    const auto truth = pceslam::eval::interpolate(gt, s.t);
+    if (!truth) continue;
+    sum2 += (s.pose.translation() - (T_map_world * *truth).translation()).squaredNorm();
+    ++n;
+  }
+  REQUIRE(n + 5 >= est.size());
+  return std::sqrt(sum2 / static_cast<double>(n));
+}
+
+}  // namespace
+
+TEST_CASE("pceslamd moves the map it began to the loop-closed estimate when it stops, and localisation in it follows that estimate",
+          "[daemon][integration][map][loop]") {
+  namespace ev = pceslam::eval;
+  const auto dir = pceslam::test::scratch_dir("daemon-map-correct");
+  // The demo's loop twice on the same streets (world seed 7), each pass with its own noise and
+  // traffic; GPS fusion off: the back end corrects by the loop's closure alone.
+  const fs::path first = simulated_drive(dir / "pass1", 60.0, 1, 7);
+  const fs::path second = simulated_drive(dir / "pass2", 60.0, 2, 7);
+  const auto run = pceslam::test::run_command(kRun + " --input pcap:" + first.string() + " --out " + (dir / "run.tum").string() +
+                                              " --out-final " + (dir / "final.tum").string() + " --set gps.fusion=false --quiet 2>&1");
+  INFO(run.out);
+  REQUIRE(run.status == 0);
+  REQUIRE(run.out.find("loop_closures=1") != std::string::npos);
+
+  // Mapped twice: moved to the back end's estimate at the stop, and (map.correct_at_stop false)
+  // kept as the odometry built it.
+  const fs::path corrected = dir / "corrected", raw = dir / "raw";
+  NotifySocket notify(dir / "notify.sock");
+  {
+    Child d(daemon_args({"source.type=pcap", "source.pcap.path=" + first.string(), "source.pcap.rate=0", "map.directory=" + corrected.string(),
+                         "map.trajectory_tum=" + (dir / "map1.tum").string(), "pipeline.gps.fusion=false"}),
+            {notify.env()}, dir / "map1.log");
+    REQUIRE(d.wait(120s).value_or(-1) == 0);
+  }
+  // Under systemd the rewrite asks for more time than TimeoutStopSec, once the stop has begun.
+  std::vector<std::string> said;
+  while (const auto m = notify.next(200ms)) said.push_back(*m);
+  const auto stopping = std::find_if(said.begin(), said.end(), [](const std::string& m) { return m.find("STOPPING=1") != std::string::npos; });
+  REQUIRE(stopping != said.end());
+  CHECK(std::any_of(stopping, said.end(), [](const std::string& m) { return m.find("EXTEND_TIMEOUT_USEC=10000000") != std::string::npos; }));
+  REQUIRE(run_daemon_on(first, raw, dir / "raw1.tum", {"pipeline.gps.fusion=false", "map.correct_at_stop=false"}, dir / "raw1.log") == 0);
+  std::ifstream in(dir / "map1.log");
+  std::stringstream text;
+  text << in.rdbuf();
+  const std::string log = text.str();
+  INFO(log);
+  std::smatch m;
+  REQUIRE(std::regex_search(log, m, std::regex(R"(map: moved to the back end's estimate \(1 loop closures\): (\d+) sweeps, (\d+) points moved \(at most ([0-9.]+) m\))")));
+  CHECK(std::stoi(m[1]) > 500);
+  CHECK(std::stoi(m[2]) > 10000);
+  CHECK(std::stod(m[3]) > 0.05);  // the loop's correction, some decimetres at its end
+  CHECK(std::stod(m[3]) < 2.0);
+  const ev::Trajectory mapped = ev::read_trajectory(dir / "map1.tum");
+  {
+    const st::TileStore store = open_map(corrected);
+    CHECK(store.info().correction_revision == 1);
+    CHECK(store.info().sweeps == mapped.size());  // every sweep numbered, the last one's number + 1
+    CHECK(open_map(raw).info().correction_revision == 0);
+  }
+  check_consistent(corrected);
+
+  // The second pass localised in it: in the map frame (the first pass's first pose) against the
+  // truth, as good as the back end's estimate that the map now carries, not the odometry's drift.
+  REQUIRE(run_daemon_on(second, corrected, dir / "loc.tum", {"map.mode=localize", "pipeline.gps.fusion=false"}, dir / "loc.log") == 0);
+  const ev::Trajectory gt1 = ev::read_trajectory(dir / "pass1" / "groundtruth.tum");
+  const ev::Trajectory gt2 = ev::read_trajectory(dir / "pass2" / "groundtruth.tum");
+  const auto origin = ev::interpolate(gt1, mapped.front().t);
+  REQUIRE(origin);
+  const Eigen::Isometry3d T_map_world = origin->inverse();
+  const double odometry = map_frame_rmse(mapped, gt1, T_map_world);
+  const double final_estimate = map_frame_rmse(ev::read_trajectory(dir / "final.tum"), gt1, T_map_world);
+  const double localised = map_frame_rmse(ev::read_trajectory(dir / "loc.tum"), gt2, T_map_world);
+  INFO("map frame RMSE: mapping odometry " << odometry << " m, back end's final estimate " << final_estimate << " m, localised in the map "
+                                           << localised << " m");
+  // Seed 1 (2026-12-25): 0.159, 0.114, 0.113 (0.157 in the map as the odometry built it).
+  CHECK(final_estimate < 0.85 * odometry);
+  CHECK(std::abs(localised - final_estimate) < 0.02);
+  CHECK(localised < 0.85 * odometry);
+
+  // Continued on another day: its sweeps are numbered on, and stay as its odometry put them.
+  const std::size_t tiles = open_map(corrected).entries().size();
+  REQUIRE(run_daemon_on(second, corrected, dir / "more.tum", {"pipeline.gps.fusion=false"}, dir / "more.log") == 0);
+  std::ifstream more_in(dir / "more.log");
+  std::stringstream more;
+  more << more_in.rdbuf();
+  CHECK(more.str().find("map: continued, so its new sweeps stay where the odometry put them") != std::string::npos);
+  const st::TileStore store = open_map(corrected);
+  CHECK(store.info().sweeps == mapped.size() + ev::read_trajectory(dir / "more.tum").size());
+  CHECK(store.info().correction_revision == 1);
+  CHECK(store.entries().size() >= tiles);
+  check_consistent(corrected);
 }

@@ -57,7 +57,7 @@ find_package(PCL 1.13 REQUIRED COMPONENTS common io)
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)
 find_package(OpenSSL REQUIRED)
 find_package(liblzf REQUIRED)
-add_executable(fuzz_map fuzz_map.cpp ${store}/src/tile_store.cpp ${store}/src/tile_pcd.cpp ${pipeline}/src/tiles.cpp
+add_executable(fuzz_map fuzz_map.cpp ${store}/src/tile_store.cpp ${store}/src/tile_pcd.cpp ${pipeline}/src/tiles.cpp ${pipeline}/src/voxels.cpp
   ${drivers}/src/files.cpp ${drivers}/src/pcd.cpp ${drivers}/src/pcd_io.cpp ${drivers}/src/kitti_source.cpp)
 target_include_directories(fuzz_map PRIVATE ${store}/include ${pipeline}/include ${settings}/include)
 target_include_directories(fuzz_map SYSTEM PRIVATE ${PCL_INCLUDE_DIRS})

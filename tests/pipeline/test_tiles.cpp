@@ -90,3 +90,23 @@ TEST_CASE("the tiled map keeps one point per voxel, versions its tiles and evict
   // Its voxel is free again: the same point goes back in.
   CHECK(map.insert({{60, 0, 0}}) == 1);
 }
+
+TEST_CASE("each map point keeps the number of the sweep that added it, through a stored tile and back", "[tiles]") {
+  pl::TiledMap map(0.5, 50.0);
+  CHECK(map.insert({{1, 1, 0}, {2, 1, 0}}, {}, nullptr, 7) == 2);
+  CHECK(map.insert({{1.1F, 1.1F, 0}, {3, 1, 0}}, {}, nullptr, 8) == 1);  // the first's voxel is sweep 7's
+  map.insert({{4, 1, 0}});                                                // no number given
+  REQUIRE(map.find({0, 0}) != nullptr);
+  CHECK(map.find({0, 0})->sweep == std::vector<std::uint32_t>{7, 7, 8, pl::kNoSweep});
+  // A stored tile merged into another map brings its numbers; one without them, kNoSweep.
+  pl::TiledMap other(0.5, 50.0);
+  other.insert({{10, 10, 0}}, {}, nullptr, 3);
+  other.merge(*map.find({0, 0}));
+  pl::Tile old;
+  old.key = {0, 0};
+  old.version = 1;
+  old.points = {{20, 20, 0}};
+  old.intensity = {9};
+  other.merge(old);
+  CHECK(other.find({0, 0})->sweep == std::vector<std::uint32_t>{3, 7, 7, 8, pl::kNoSweep, pl::kNoSweep});
+}

@@ -26,8 +26,10 @@ using Eigen::Vector3f;
 namespace {
 
 
+/// The same tile; a tile made without sweeps reads back with every point's sweep unknown.
 bool same_tile(const pl::Tile& a, const pl::Tile& b) {
-  return a.key == b.key && a.version == b.version && a.points == b.points && a.intensity == b.intensity;
+  const auto sweeps = [](const pl::Tile& t) { return t.sweep.empty() ? std::vector<std::uint32_t>(t.size(), pl::kNoSweep) : t.sweep; };
+  return a.key == b.key && a.version == b.version && a.points == b.points && a.intensity == b.intensity && sweeps(a) == sweeps(b);
 }
 
 /// A backend on a TileStore that saves at once, remembering every tile it was handed.
@@ -272,9 +274,9 @@ TEST_CASE("a full disk is an error from the tile store, never a signal: what fit
     return;
   }
   const fs::path map_dir = disk.dir() / "map";
-  // Ten tiles of 40 kB into 512 kB, with room for about six once 250 kB are taken.
+  // Ten tiles of 40 kB (2000 points of 20 bytes) into 512 kB, with room for about six once 250 kB are taken.
   std::vector<std::shared_ptr<const pl::Tile>> tiles;
-  for (std::int32_t x = 0; x < 10; ++x) tiles.push_back(tile_at(x, 1, 2500));
+  for (std::int32_t x = 0; x < 10; ++x) tiles.push_back(tile_at(x, 1, 2000));
   st::TileStore store(map_dir, {}, true);
   disk.fill(260 * 1024);
   INFO("free before: " << disk.free_bytes());
@@ -317,7 +319,7 @@ TEST_CASE("a full disk is an error from the tile store, never a signal: what fit
   SECTION("an index that cannot be written leaves the store as it was, with the tiles' files removed") {
     CHECK(store.save({tiles[0]}) == 1);
     const auto before = store.entries();
-    const auto files = store.write_files({tiles[1], tile_at(0, 2, 2500)});
+    const auto files = store.write_files({tiles[1], tile_at(0, 2, 2000)});
     REQUIRE(files.size() == 2);
     disk.fill(0);
     CHECK_THROWS_AS(store.commit(files), std::system_error);

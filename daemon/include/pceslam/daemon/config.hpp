@@ -82,6 +82,9 @@ struct MapConfig {
   std::filesystem::path directory;
   MapMode mode = MapMode::map;
   double save_period_s = 10.0;            ///< changed tiles are written this often
+  /// When a run that began the map stops cleanly, the stored map is moved sweep by sweep to the
+  /// back end's estimate (loops closed, GPS fused): the map that localisation then uses.
+  bool correct_at_stop = true;
   bool publish_tiles = true;              ///< pceslam/map_tile
   double publish_period_s = 2.0;          ///< changed tiles are published at most this often
   double cloud_period_s = 0.0;            ///< rt/pceslam/map (PointCloud2 of the tiles in RAM) this often; 0: off

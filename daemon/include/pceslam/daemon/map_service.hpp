@@ -6,6 +6,7 @@
 #include <condition_variable>
 #include <cstdint>
 #include <filesystem>
+#include <functional>
 #include <map>
 #include <memory>
 #include <mutex>
@@ -79,6 +80,14 @@ class MapService final : public pipeline::TileBackend {
   /// write fails). The index's new origin revision, or why it was not written (read-only or in
   /// RAM only, or the write failed: counted as a save error).
   [[nodiscard]] drivers::Result<std::uint64_t, drivers::Error> set_origin(const pipeline::GeoFrame& origin, std::string_view source = "fixes");
+  /// The pipeline numbered sweeps up to `count` - 1 (SweepResult::map_sweep): stored with the
+  /// next save (MapInfo::sweeps), so that a run continuing the map numbers on from there.
+  void note_sweeps(std::uint32_t count);
+  /// Moves the stored map to `target` (store::TileStore::correct), after the pipeline has let go
+  /// of it (every tile saved); a map in RAM only or read-only is an Error, as is a failed write
+  /// (the map is then as it was; counted as a save error).
+  [[nodiscard]] drivers::Result<store::CorrectionReport, drivers::Error> correct(
+      const store::SweepCorrections& target, const std::function<void(std::size_t, std::size_t)>& progress = {});
   [[nodiscard]] bool persistent() const noexcept { return store_ != nullptr; }
   [[nodiscard]] bool read_only() const noexcept { return config_.read_only; }
   [[nodiscard]] const store::MapInfo& info() const noexcept { return config_.info; }
@@ -125,6 +134,7 @@ class MapService final : public pipeline::TileBackend {
   std::chrono::steady_clock::time_point joined_at_{};                             ///< the last republish()
   std::map<pipeline::TileKey, std::shared_ptr<const pipeline::Tile>> ram_;        ///< in the pipeline's RAM
   std::set<pipeline::TileKey> damaged_;
+  std::uint32_t sweeps_ = 0;  ///< note_sweeps()
   Stats stats_;
   std::uint64_t failed_in_row_ = 0;
   std::chrono::steady_clock::time_point failing_since_{};

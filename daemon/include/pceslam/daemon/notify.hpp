@@ -1,5 +1,6 @@
 #pragma once
-/// The systemd notification protocol (sd_notify): READY, STATUS, WATCHDOG, STOPPING.
+/// The systemd notification protocol (sd_notify): READY, STATUS, WATCHDOG, STOPPING,
+/// EXTEND_TIMEOUT_USEC.
 #include <atomic>
 #include <chrono>
 #include <optional>
@@ -19,6 +20,9 @@ class Notifier {
   void ready(const std::string& status);
   void status(const std::string& status);
   void stopping();
+  /// EXTEND_TIMEOUT_USEC: work that goes on (the map moved at the stop) asks for `more` beyond
+  /// the current state's timeout (TimeoutStopSec); sent again while it makes progress.
+  void extend_timeout(std::chrono::microseconds more);
   /// WATCHDOG=1, at most once per quarter interval (calls in between are dropped).
   void watchdog();
   /// Pings actually sent (for the status line and tests).

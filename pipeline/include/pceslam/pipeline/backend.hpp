@@ -117,6 +117,13 @@ class Backend {
   /// After finish(): the back end's final estimate of the pose the odometry had as `odometry`
   /// at `stamp_ns` (the keyframes' corrections interpolated in time).
   [[nodiscard]] Pose final_pose(std::int64_t stamp_ns, const Pose& odometry) const;
+  /// After finish() or stop(): T_fused_odometry at `stamp_ns`, the correction that takes the
+  /// odometry's pose (and the map points of that sweep) to the back end's estimate, interpolated
+  /// between keyframes as final_pose(); after stop() as the last solve left the graph. The
+  /// identity while no fix and no closure is in the graph.
+  [[nodiscard]] Pose correction_at(std::int64_t stamp_ns) const { return final_pose(stamp_ns, Pose::Identity()); }
+  /// Whether anything (a fix or a closure) moved the graph away from the odometry.
+  [[nodiscard]] bool corrects() const;
   /// After finish(): the map's final placement on the Earth (none without usable fixes).
   [[nodiscard]] std::optional<Placement> placement() const;
   /// The map frame on the Earth as the graph has it (Correction::map_georeference); after

@@ -19,8 +19,6 @@
 
 namespace pceslam::pipeline {
 
-/// The key of the voxel of edge `voxel_m` holding `p`: 21 bits per axis, +-1M voxels around the origin.
-[[nodiscard]] std::uint64_t voxel_key(const Eigen::Vector3f& p, double voxel_m) noexcept;
 
 /// What a map point's neighbourhood looks like.
 enum class VoxelShape : std::uint8_t { unknown, plane, line };
@@ -63,9 +61,11 @@ class LocalMap {
   ~LocalMap();
   LocalMap(const LocalMap&) = delete;
   LocalMap& operator=(const LocalMap&) = delete;
-  /// A sweep's registered world points (with their intensity; may be empty) and where the next
-  /// sweep is expected. With MappingConfig::update_map false the points are not added.
-  void update(std::vector<Eigen::Vector3f> world, const Eigen::Vector3d& next_centre, std::vector<std::uint8_t> intensity = {});
+  /// A sweep's registered world points (with their intensity; may be empty), the sweep's number
+  /// in the map (Tile::sweep) and where the next sweep is expected. With
+  /// MappingConfig::update_map false the points are not added.
+  void update(std::vector<Eigen::Vector3f> world, const Eigen::Vector3d& next_centre, std::vector<std::uint8_t> intensity = {},
+              std::uint32_t sweep = kNoSweep);
   /// Before the first update: loads the stored tiles around `centre` and prepares the snapshot
   /// for the first registration (localising in a saved map, or continuing it).
   void seed(const Eigen::Vector3d& centre);
@@ -86,6 +86,7 @@ class LocalMap {
     std::vector<Eigen::Vector3f> world;
     Eigen::Vector3d centre;
     std::vector<std::uint8_t> intensity;
+    std::uint32_t sweep = kNoSweep;
   };
   struct Base {
     std::shared_ptr<const KdTree> tree;

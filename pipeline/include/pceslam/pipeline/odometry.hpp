@@ -19,6 +19,7 @@
 #include "pceslam/pipeline/sweep_to_sweep.hpp"
 #include "pceslam/pipeline/relocalise.hpp"
 #include "pceslam/pipeline/standstill.hpp"
+#include "pceslam/pipeline/tiles.hpp"
 
 namespace pceslam::pipeline {
 
@@ -60,6 +61,9 @@ static_assert(static_cast<std::size_t>(Refusal::jump) + 1 == kRefusals);
 
 struct SweepResult {
   std::uint64_t index = 0;
+  /// The sweep's number in the map, which its map points carry (Tile::sweep): index counted on
+  /// from Odometry::number_sweeps_from (a map continued on another day goes on from its last).
+  std::uint32_t map_sweep = kNoSweep;
   std::int64_t stamp_ns = 0;      ///< the sweep's end: the time `pose` refers to
   Pose pose = Pose::Identity();   ///< T_world_sensor at stamp_ns
   Pose motion = Pose::Identity(); ///< since the last sweep's end (end frame in that frame), after ICP
@@ -104,6 +108,9 @@ class Odometry {
   /// searches for itself around that pose (search_pose()). Without it the first sweep starts
   /// the map at the identity.
   void start_at(const Pose& T_world_sensor, const std::optional<PoseSearch>& search = std::nullopt);
+  /// Before the first sweep: the first sweep's number in the map (SweepResult::map_sweep); 0
+  /// unless a stored map already has sweeps (store::MapInfo::sweeps).
+  void number_sweeps_from(std::uint32_t first);
   /// Called with the sweep's result as soon as its pose is known, before the map update (whose
   /// time, and the total, are not in it yet): what waits for the pose need not wait for that.
   using PoseSink = std::function<void(const SweepResult&)>;
@@ -149,6 +156,7 @@ class Odometry {
   std::int64_t good_end_ns_ = 0;         ///< the end of the last sweep whose registration was taken
   std::int64_t last_search_ns_ = 0;      ///< the last sweep that searched for the track
   std::uint64_t count_ = 0;
+  std::uint32_t first_sweep_ = 0;  ///< number_sweeps_from()
   bool seeded_ = false;
   std::optional<PoseSearch> search_;     ///< the start's search (start_at)
   std::uint64_t registrations_ = 0;

@@ -37,10 +37,10 @@ class TiledMap {
   explicit TiledMap(double voxel_m, double tile_m = 50.0);
 
   /// Adds world points whose voxel is still empty, with their intensity (0 when `intensity` is
-  /// shorter); returns how many were added (appended to `added` when given). Each tile that
-  /// gained points goes up one version.
+  /// shorter), as points of sweep `sweep` (Tile::sweep); returns how many were added (appended
+  /// to `added` when given). Each tile that gained points goes up one version.
   std::size_t insert(const std::vector<Eigen::Vector3f>& points, const std::vector<std::uint8_t>& intensity = {},
-                     std::vector<Eigen::Vector3f>* added = nullptr);
+                     std::vector<Eigen::Vector3f>* added = nullptr, std::uint32_t sweep = kNoSweep);
   /// Adds a stored tile's points (those whose voxel is free; appended to `added`); the tile's
   /// version becomes the larger of the two, plus one if the tile held points already.
   std::size_t merge(const Tile& tile, std::vector<Eigen::Vector3f>* added = nullptr);

@@ -35,11 +35,18 @@ struct TileKeyHash {
 /// The keys of every tile within `radius_m` (horizontally) of (x, y).
 [[nodiscard]] std::vector<TileKey> tiles_within(double x_m, double y_m, double radius_m, double tile_m);
 
+/// A map point's sweep when not known (a tile written before points carried it).
+inline constexpr std::uint32_t kNoSweep = 0xFFFFFFFFU;
+
 struct Tile {
   TileKey key;
   std::uint64_t version = 0;               ///< 1 for a new tile, +1 for every update that added points
   std::vector<Eigen::Vector3f> points;     ///< world frame, metres; all inside the tile
   std::vector<std::uint8_t> intensity;     ///< one per point (the sensor's calibrated reflectivity)
+  /// One per point: the map's number of the sweep that added it (SweepResult::map_sweep), so
+  /// that the map can be moved sweep by sweep to where the back end puts each sweep
+  /// (store::TileStore::correct); kNoSweep when not known.
+  std::vector<std::uint32_t> sweep;
 
   [[nodiscard]] std::size_t size() const noexcept { return points.size(); }
 };

@@ -1,12 +1,14 @@
 #pragma once
-/// The map on disk: one binary PCD file per tile (x y z intensity, float32) and an index naming
+/// The map on disk: one binary PCD file per tile (x y z intensity float32, sweep uint32) and an index naming
 /// each tile's file, version, point count and SHA-256, the grid and the map's frame and geodetic
 /// origin. Every write is atomic (temporary file, fsync, rename, fsync of the directory) and a
 /// tile's new version goes to a new file that the index names only once it is complete, so a
 /// crash at any moment leaves the previous consistent map.
 #include <cstdint>
+#include <algorithm>
 #include <exception>
 #include <filesystem>
+#include <functional>
 #include <map>
 #include <memory>
 #include <optional>
@@ -16,16 +18,19 @@
 
 #include "pceslam/drivers/result.hpp"
 #include "pceslam/pipeline/geo.hpp"
+#include "pceslam/pipeline/geometry.hpp"
 #include "pceslam/pipeline/tiles.hpp"
 
 namespace pceslam::store {
 
-/// A tile as a binary PCD file's bytes (fields x y z intensity, float32).
+/// A tile as a binary PCD file's bytes (fields x y z intensity, float32, and when the tile has
+/// them sweep, uint32: the map's number of the sweep that added the point, Tile::sweep).
 [[nodiscard]] std::string tile_pcd_bytes(const pipeline::Tile& tile);
 /// Writes them atomically (drivers::write_file_atomic). Throws std::system_error naming the path;
 /// a full disk is ENOSPC, never a signal.
 void write_tile_pcd(const std::filesystem::path& path, const pipeline::Tile& tile);
-/// Reads a PCD with at least x, y, z (intensity optional) into `tile.points`/`intensity`.
+/// Reads a PCD with at least x, y, z (intensity and sweep optional) into `tile.points`,
+/// `intensity` and `sweep` (pipeline::kNoSweep for a file without it).
 /// Throws std::runtime_error naming the path and what is wrong.
 [[nodiscard]] pipeline::Tile read_tile_pcd(const std::filesystem::path& path);
 
@@ -39,6 +44,31 @@ struct MapInfo {
   /// "fixes" (the raw GPS fixes fitted to the odometry) or "pose_graph" (the back end's graph).
   std::uint64_t origin_revision = 0;
   std::string origin_source;
+  /// The sweeps the map's points were numbered with so far (Tile::sweep): a session that
+  /// continues the map numbers its sweeps from here.
+  std::uint32_t sweeps = 0;
+  /// How often the map was moved to the back end's estimate (TileStore::correct).
+  std::uint64_t correction_revision = 0;
+};
+
+/// Where the back end puts the sweeps of a map: for each sweep number from `first` on, the
+/// correction T_corrected_odometry that takes the odometry's pose of that sweep (and the points
+/// it added to the map) to the back end's estimate.
+struct SweepCorrections {
+  std::uint32_t first = 0;
+  std::vector<pipeline::Pose> T_corrected_odometry;
+  [[nodiscard]] std::size_t size() const noexcept { return T_corrected_odometry.size(); }
+};
+
+/// What TileStore::correct did.
+struct CorrectionReport {
+  std::size_t sweeps_moved = 0;    ///< sweeps whose correction changed (by more than a millimetre)
+  std::size_t points_moved = 0;
+  std::size_t points_dropped = 0;  ///< points whose voxel another point (the earlier sweep's) held after the move
+  std::size_t tiles_read = 0;
+  std::size_t tiles_written = 0;
+  std::size_t tiles_removed = 0;   ///< left empty: every point moved out
+  double max_shift_m = 0.0;        ///< the farthest a point moved
 };
 
 /// The index's record of one tile.
@@ -87,7 +117,21 @@ class TileStore {
                                                    std::exception_ptr* failure = nullptr) const;
   /// All or nothing: when the index cannot be written, the store is as before, the new files
   /// are removed, and the error is thrown.
-  void commit(const std::vector<TileEntry>& written);
+  void commit(const std::vector<TileEntry>& written, const std::vector<pipeline::TileKey>& removed = {});
+  /// Moves every stored point of a sweep that `target` covers from where its last correction put
+  /// it (none at first: where the odometry put it) to where `target` puts it, into the tile it
+  /// then falls in, one point per voxel (where two passes of a street now lie on one another,
+  /// the first stored keeps its voxel). The tiles that change are written as new versions, then
+  /// the corrections applied (a file the index names) and the index, once: a crash at any moment
+  /// leaves the map as it was before or as it is after. `progress` (may be empty) is called with
+  /// the tiles done and the tiles to do. Throws std::runtime_error (std::system_error for a
+  /// write; the files this call wrote are then removed).
+  CorrectionReport correct(const SweepCorrections& target,
+                           const std::function<void(std::size_t done, std::size_t total)>& progress = {});
+  /// The corrections applied so far, by sweep number (the identity for a sweep never corrected).
+  [[nodiscard]] const SweepCorrections& applied() const noexcept { return applied_; }
+  /// Sets MapInfo::sweeps to at least `count` (written with the next index).
+  void note_sweeps(std::uint32_t count) noexcept { info_.sweeps = std::max(info_.sweeps, count); }
   /// Bytes of the index and the tile files it names.
   [[nodiscard]] std::uint64_t disk_bytes() const noexcept { return disk_bytes_; }
   /// Sets where the map is on the Earth (written with the next save, or now when `write_now`):
@@ -103,8 +147,12 @@ class TileStore {
 
  private:
   void write_index();
+  /// The corrections file of revision `r`, relative to the directory.
+  [[nodiscard]] static std::string corrections_file(std::uint64_t r);
   std::filesystem::path dir_;
   MapInfo info_;
+  SweepCorrections applied_;
+  std::string applied_sha256_;
   bool writable_ = false;
   std::map<pipeline::TileKey, TileEntry> entries_;
   std::size_t orphans_removed_ = 0;
