@@ -190,6 +190,9 @@ int Daemon::run() {
   // the publisher (after the poses already made).
   d.stop = true;
   d.driver->stop();
+  // The back end's last solve and the map moved to it may take longer than TimeoutStopSec.
+  std::optional<std::jthread> extender;
+  if (d.corrects_map_at_stop()) extender = timeout_extender(d.notifier, std::chrono::minutes(2));
   pipeline.join();
   // The tiles changed since the last hand-over, then to disk.
   if (d.odometry) d.odometry->flush_map();
@@ -213,6 +216,7 @@ int Daemon::run() {
     log_backend(log, d.backend->stats());
   }
   d.correct_map();
+  extender.reset();
   log.info("stopped: {}", d.summary());
   d.odometry.reset();
   d.map.reset();

@@ -101,6 +101,9 @@ struct Daemon::Impl {
   /// closed (and, with GPS, lies where the fused poses do). Logged; a failure leaves the map as
   /// the odometry built it.
   void correct_map();
+  /// Whether correct_map() will move the map: the back end then works off what is queued and
+  /// solves the whole graph once more at the end (Backend::finish), not only stop().
+  [[nodiscard]] bool corrects_map_at_stop() const;
   /// Once a second while shared memory is in use: a RouDi that died is said once. The poses go
   /// on over the network (Cyclone falls back by itself); iceoryx 2.0 cannot register with a new
   /// RouDi in a running process, so shared memory comes back only with a restart.

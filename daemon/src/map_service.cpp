@@ -210,6 +210,7 @@ void MapService::note_sweeps(std::uint32_t count) {
 }
 
 drivers::Result<store::CorrectionReport, drivers::Error> MapService::correct(const store::SweepCorrections& target,
+                                                                              const std::optional<pl::GeoFrame>& origin,
                                                                               const std::function<void(std::size_t, std::size_t)>& progress) {
   if (!store_ || config_.read_only) return drivers::Error{store_ ? "the map is read-only" : "the map is in RAM only"};
   const std::lock_guard one(save_mutex_);
@@ -217,7 +218,9 @@ drivers::Result<store::CorrectionReport, drivers::Error> MapService::correct(con
   if (!pending_.empty()) return drivers::Error{std::to_string(pending_.size()) + " changed tiles are not saved yet"};
   try {
     store_->note_sweeps(sweeps_);
-    return store_->correct(target, progress);
+    auto report = store_->correct(target, origin, progress);
+    config_.info = store_->info();
+    return report;
   } catch (const std::exception& e) {
     ++stats_.save_errors;
     return drivers::Error{e.what()};

@@ -60,4 +60,19 @@ std::optional<std::jthread> watchdog_pinger(Notifier& notifier) {
   });
 }
 
+std::optional<std::jthread> timeout_extender(Notifier& notifier, std::chrono::seconds limit) {
+  if (!notifier.enabled()) return std::nullopt;
+  return std::jthread([&notifier, limit](std::stop_token st) {
+    std::mutex m;
+    std::condition_variable_any cv;
+    std::unique_lock lock(m);
+    const auto until = std::chrono::steady_clock::now() + limit;
+    while (!st.stop_requested() && std::chrono::steady_clock::now() < until) {
+      notifier.extend_timeout(std::chrono::seconds(10));
+      notifier.watchdog();
+      cv.wait_for(lock, st, std::chrono::seconds(2), [] { return false; });  // woken by the stop
+    }
+  });
+}
+
 }  // namespace pceslam::daemon

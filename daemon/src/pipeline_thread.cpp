@@ -77,6 +77,11 @@ void Daemon::Impl::process(const drv::Sweep& s, bool behind, std::size_t& loops_
   // then; replay: the time in the pipeline (capture times are not this host's clock).
   double latency_ms = 0.0;
   const auto publish = [&](const pipeline::SweepResult& r) {
+    // Numbered before its points reach the map (the map thread may hand them over at once).
+    if (r.map_sweep != pipeline::kNoSweep && r.map_sweep - first_sweep == sweep_stamps.size()) {
+      sweep_stamps.push_back(r.stamp_ns);
+      map->note_sweeps(r.map_sweep + 1);
+    }
     // Over the interval the motion spans: since the last sweep's end, a gap included.
     const double interval_s = static_cast<double>(s.end_ns - s.start_ns) * 1e-9 + r.gap_s;
     tr::PoseSample p = pose_message(r, T_sensor_vehicle, interval_s);
@@ -92,10 +97,6 @@ void Daemon::Impl::process(const drv::Sweep& s, bool behind, std::size_t& loops_
   odometry->set_behind(behind);
   const pipeline::SweepResult r = odometry->process(s, publish);
   pinger.reset();
-  if (r.map_sweep != pipeline::kNoSweep && r.map_sweep - first_sweep == sweep_stamps.size()) {
-    sweep_stamps.push_back(r.stamp_ns);
-    map->note_sweeps(r.map_sweep + 1);
-  }
   if (backend) backend->add_sweep(r);
   if (georeference) georeference->add_sweep(r);
   const double took_ms = std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
@@ -156,7 +157,15 @@ void Daemon::Impl::pipeline_thread() {
     // the pings, and systemd restarts the service.
     if (driver->queued_sweeps() <= 2) notifier.watchdog();
   }
-  if (backend) backend->stop();  // the graph as it stands places the map a last time
+  // The graph as it stands places the map a last time; moved to it, the map needs all of it.
+  if (backend && corrects_map_at_stop()) {
+    const auto t0 = Clock::now();
+    backend->finish();
+    log.logger().info("back end: what was queued worked off and the whole graph solved for the map, in {:.2f} s",
+                      std::chrono::duration<double>(Clock::now() - t0).count());
+  } else if (backend) {
+    backend->stop();
+  }
   if (georeference) georeference->finish();
   pipeline_done = true;
 }

@@ -68,6 +68,20 @@ double parse_number(const fs::path& file, std::size_t line, const std::string& w
   return v;
 }
 
+/// A whole number from 0 to `max`, the whole word (std::istream would take "-1" as the largest).
+std::uint64_t parse_count(const fs::path& file, std::size_t line, const std::string& word, std::uint64_t max) {
+  std::uint64_t v = 0;
+  const bool digits = !word.empty() && word.size() <= 20 && std::all_of(word.begin(), word.end(), [](char c) { return c >= '0' && c <= '9'; });
+  bool fits = digits;
+  for (std::size_t i = 0; fits && i < word.size(); ++i) {
+    const auto d = static_cast<std::uint64_t>(word[i] - '0');
+    fits = d <= max && v <= (max - d) / 10;
+    v = v * 10 + d;
+  }
+  if (!fits) index_error(file, line, "\"" + word + "\" is not a whole number from 0 to " + std::to_string(max));
+  return v;
+}
+
 }  // namespace
 
 std::string sha256_file(const fs::path& path) {
@@ -108,6 +122,8 @@ TileStore::TileStore(fs::path dir, const MapInfo& expected, bool create) : dir_(
     std::size_t n = 0;
     MapInfo found = info_;
     found.origin.reset();
+    found.sweeps = 0;
+    found.correction_revision = 0;
     while (std::getline(ls, line)) {
       ++n;
       std::istringstream f(line);
@@ -140,12 +156,16 @@ TileStore::TileStore(fs::path dir, const MapInfo& expected, bool create) : dir_(
           }
         }
       } else if (word == "sweeps") {
-        f >> found.sweeps;
+        std::string count;
+        f >> count;
+        found.sweeps = static_cast<std::uint32_t>(parse_count(index, n, count, pipeline::kNoSweep));
       } else if (word == "correction") {
         // correction REVISION FILE SHA-256: the corrections applied so far (TileStore::correct)
-        std::string file;
-        f >> found.correction_revision >> file >> applied_sha256_;
-        if (!f || applied_sha256_.size() != 64 || found.correction_revision == 0) index_error(index, n, "malformed correction line");
+        std::string revision, file;
+        f >> revision >> file >> applied_sha256_;
+        if (!f || applied_sha256_.size() != 64) index_error(index, n, "malformed correction line");
+        found.correction_revision = parse_count(index, n, revision, std::uint64_t{1} << 53);
+        if (found.correction_revision == 0) index_error(index, n, "correction revision 0: a map never corrected has no correction line");
         if (file != corrections_file(found.correction_revision)) {
           index_error(index, n, "corrections file \"" + file + "\" is not " + corrections_file(found.correction_revision));
         }
@@ -179,18 +199,27 @@ TileStore::TileStore(fs::path dir, const MapInfo& expected, bool create) : dir_(
       cbytes << cin.rdbuf();
       const std::string c = cbytes.str();
       if (!cin || sha256_bytes(c) != applied_sha256_) throw std::runtime_error(file.string() + ": missing, or its checksum differs from the index");
-      std::istringstream head(c);
-      std::string magic1, magic2;
-      std::size_t count = 0;
-      head >> magic1 >> magic2 >> applied_.first >> count;
-      const auto at = static_cast<std::size_t>(head.tellg()) + 1;
-      if (!head || magic1 + " " + magic2 != kCorrectionsMagic || c.size() != at + count * 7 * sizeof(double)) {
-        throw std::runtime_error(file.string() + ": not a pceslam corrections file of " + std::to_string(count) + " sweeps");
+      // "pceslam-corrections 1 FIRST COUNT\n", then COUNT times x y z qw qx qy qz (float64).
+      const auto eol = c.find('\n');
+      std::istringstream head(c.substr(0, eol == std::string::npos ? 0 : eol));
+      std::string magic1, magic2, first_word, count_word, extra;
+      head >> magic1 >> magic2 >> first_word >> count_word;
+      const auto bad = [&](const std::string& why) { throw std::runtime_error(file.string() + ": not a pceslam corrections file: " + why); };
+      if (eol == std::string::npos || magic1 + " " + magic2 != kCorrectionsMagic || (head >> extra)) bad("no \"" + std::string(kCorrectionsMagic) + " FIRST COUNT\" line");
+      constexpr std::size_t kRecord = 7 * sizeof(double);
+      const std::size_t at = eol + 1;
+      applied_.first = static_cast<std::uint32_t>(parse_count(file, 1, first_word, pipeline::kNoSweep));
+      const std::uint64_t count = parse_count(file, 1, count_word, pipeline::kNoSweep - applied_.first);
+      if ((c.size() - at) % kRecord != 0 || (c.size() - at) / kRecord != count) {
+        bad(std::to_string(c.size() - at) + " bytes for " + std::to_string(count) + " sweeps of " + std::to_string(kRecord));
       }
       applied_.T_corrected_odometry.resize(count);
       for (std::size_t i = 0; i < count; ++i) {
         double v[7];
         std::memcpy(v, c.data() + at + i * sizeof v, sizeof v);
+        if (!std::all_of(std::begin(v), std::end(v), [](double x) { return std::isfinite(x); }) || std::abs(v[3]) + std::abs(v[4]) + std::abs(v[5]) + std::abs(v[6]) < 0.5) {
+          bad("sweep " + std::to_string(applied_.first + i) + "'s correction is not finite or not a rotation");
+        }
         pipeline::Pose T = pipeline::Pose::Identity();
         T.translation() = Eigen::Vector3d(v[0], v[1], v[2]);
         T.linear() = Eigen::Quaterniond(v[3], v[4], v[5], v[6]).normalized().toRotationMatrix();
@@ -292,6 +321,11 @@ std::vector<TileEntry> TileStore::write_files(const std::vector<std::shared_ptr<
 
 void TileStore::commit(const std::vector<TileEntry>& written, const std::vector<TileKey>& removed) {
   if (written.empty() && removed.empty()) return;
+  bool replaced_index = false;
+  commit(written, removed, replaced_index);
+}
+
+void TileStore::commit(const std::vector<TileEntry>& written, const std::vector<TileKey>& removed, bool& index_replaced) {
   const auto entries_before = entries_;
   const auto bytes_before = disk_bytes_;
   std::vector<std::string> replaced;
@@ -312,16 +346,31 @@ void TileStore::commit(const std::vector<TileEntry>& written, const std::vector<
     disk_bytes_ += e.bytes;
   }
   try {
-    write_index();
+    write_index(&index_replaced);
   } catch (...) {
-    entries_ = entries_before;
-    disk_bytes_ = bytes_before;
-    for (const auto& e : written) fs::remove(dir_ / e.file);
+    // Before the rename the map on disk is as it was: so is the store. After it (the directory's
+    // fsync failed) the new index is the map: the store stays with it, and the replaced files are
+    // kept, so that an index the file system may bring back still finds its tiles (the next
+    // open removes what the index then does not name).
+    if (!index_replaced) {
+      entries_ = entries_before;
+      disk_bytes_ = bytes_before;
+      std::error_code ec;
+      for (const auto& e : written) fs::remove(dir_ / e.file, ec);
+    }
     throw;
   }
-  // Only now, with the index naming the new files, the old versions may go.
-  for (const auto& f : replaced) fs::remove(dir_ / f);
-  if (!replaced.empty()) drivers::sync_directory(dir_ / kTileDir);
+  // Only now, with the index naming the new files, the old versions may go (one that cannot is
+  // left for the next open to remove).
+  std::error_code ec;
+  for (const auto& f : replaced) fs::remove(dir_ / f, ec);
+  if (!replaced.empty()) {
+    try {
+      drivers::sync_directory(dir_ / kTileDir);
+    } catch (const std::system_error&) {
+      // The removals may come undone by a crash: the files are then orphans, removed at the next open.
+    }
+  }
 }
 
 std::size_t TileStore::save(const std::vector<std::shared_ptr<const Tile>>& tiles) {
@@ -339,8 +388,10 @@ void TileStore::set_origin(const GeoFrame& origin, bool write_now, std::string_v
 
 std::string TileStore::corrections_file(std::uint64_t r) { return "corrections_v" + std::to_string(r) + ".bin"; }
 
-CorrectionReport TileStore::correct(const SweepCorrections& target, const std::function<void(std::size_t, std::size_t)>& progress) {
+CorrectionReport TileStore::correct(const SweepCorrections& target, const std::optional<GeoFrame>& origin,
+                                    const std::function<void(std::size_t, std::size_t)>& progress) {
   if (!writable_) throw std::runtime_error(dir_.string() + ": the map is open read-only");
+  if (target.size() > std::size_t{pipeline::kNoSweep} - target.first) throw std::runtime_error("corrections beyond the last sweep number");
   CorrectionReport rep;
   // Each sweep's move: from where its last correction put its points to where the target does.
   const auto applied = [&](std::uint32_t s) {
@@ -351,7 +402,7 @@ CorrectionReport TileStore::correct(const SweepCorrections& target, const std::f
   for (std::size_t i = 0; i < target.size(); ++i) {
     const auto s = static_cast<std::uint32_t>(target.first + i);
     const pipeline::Pose D = target.T_corrected_odometry[i] * applied(s).inverse();
-    if (!D.matrix().allFinite()) throw std::invalid_argument("correction of sweep " + std::to_string(s) + " is not finite");
+    if (!D.matrix().allFinite()) throw std::runtime_error("correction of sweep " + std::to_string(s) + " is not finite");
     if ((D.matrix() - Eigen::Matrix4d::Identity()).cwiseAbs().maxCoeff() > 1e-12) {
       move[i] = D;
       ++rep.sweeps_moved;
@@ -429,8 +480,10 @@ CorrectionReport TileStore::correct(const SweepCorrections& target, const std::f
           it = cache.emplace(in, Cached{load_moved(entries_.at(in), nullptr), outputs_of.at(in).size()}).first;
         }
         const Tile& t = it->second.tile;
+        // A tile none of whose points moved keeps them all (load() takes a point on its edge).
+        const bool unmoved = in == o && outputs_of.at(in).size() == 1;
         for (std::size_t i = 0; i < t.size(); ++i) {
-          if (pipeline::tile_of(t.points[i].x(), t.points[i].y(), info_.tile_m) != o) continue;
+          if (!unmoved && pipeline::tile_of(t.points[i].x(), t.points[i].y(), info_.tile_m) != o) continue;
           points.push_back({t.points[i], i < t.intensity.size() ? t.intensity[i] : std::uint8_t{0},
                             i < t.sweep.size() ? t.sweep[i] : pipeline::kNoSweep});
         }
@@ -468,7 +521,8 @@ CorrectionReport TileStore::correct(const SweepCorrections& target, const std::f
       written.push_back(std::move(e));
     }
   } catch (...) {
-    for (const auto& w : written) fs::remove(dir_ / w.file);
+    std::error_code ec;
+    for (const auto& w : written) fs::remove(dir_ / w.file, ec);
     throw;
   }
   rep.points_dropped = offered_total - kept_total;
@@ -495,40 +549,64 @@ CorrectionReport TileStore::correct(const SweepCorrections& target, const std::f
   }
   const std::uint64_t revision = info_.correction_revision + 1;
   const std::string file = corrections_file(revision);
+  const auto remove_written = [&] {
+    std::error_code ec;
+    for (const auto& w : written) fs::remove(dir_ / w.file, ec);
+  };
   try {
     drivers::write_file_atomic(dir_ / file, bytes);
+    if (!written.empty()) drivers::sync_directory(dir_ / kTileDir);
   } catch (...) {
-    for (const auto& w : written) fs::remove(dir_ / w.file);
+    remove_written();
+    std::error_code ec;
+    fs::remove(dir_ / file, ec);
     throw;
   }
-  if (!written.empty()) drivers::sync_directory(dir_ / kTileDir);
   const std::string previous = info_.correction_revision > 0 ? corrections_file(info_.correction_revision) : std::string();
+  std::error_code size_ec;
+  const auto previous_bytes = previous.empty() ? 0 : fs::file_size(dir_ / previous, size_ec);
   const auto info_before = info_;
   auto applied_before = std::move(applied_);
   const std::string sha_before = applied_sha256_;
+  const auto bytes_before = disk_bytes_;
   info_.correction_revision = revision;
+  if (origin) {
+    info_.origin = *origin;
+    ++info_.origin_revision;
+    info_.origin_source = "pose_graph";
+  }
   applied_ = std::move(next);
   applied_sha256_ = sha256_bytes(bytes);
+  disk_bytes_ = disk_bytes_ + bytes.size() - (size_ec ? 0 : std::min<std::uint64_t>(disk_bytes_, previous_bytes));
+  bool replaced = false;
   try {
-    commit(written, removed);  // names the new files, or restores the entries and removes them
-    if (written.empty() && removed.empty()) write_index();
+    // Names the new tile files, the corrections and the origin at once (or, failing before the
+    // index is replaced, restores the entries and removes the new tile files).
+    if (written.empty() && removed.empty()) {
+      write_index(&replaced);
+    } else {
+      commit(written, removed, replaced);
+    }
   } catch (...) {
-    info_ = info_before;
-    applied_ = std::move(applied_before);
-    applied_sha256_ = sha_before;
-    fs::remove(dir_ / file);
+    if (!replaced) {
+      info_ = info_before;
+      applied_ = std::move(applied_before);
+      applied_sha256_ = sha_before;
+      disk_bytes_ = bytes_before;
+      std::error_code ec;
+      fs::remove(dir_ / file, ec);
+      remove_written();  // commit() removed them already; the list is the same
+    }
     throw;
   }
-  disk_bytes_ += bytes.size();
   if (!previous.empty()) {
     std::error_code ec;
-    disk_bytes_ -= std::min<std::uint64_t>(disk_bytes_, fs::file_size(dir_ / previous, ec));
-    fs::remove(dir_ / previous);
+    fs::remove(dir_ / previous, ec);  // one left behind is removed at the next open
   }
   return rep;
 }
 
-void TileStore::write_index() {
+void TileStore::write_index(bool* replaced) {
   std::ostringstream o;
   o.precision(17);
   o << kMagic << "\n";
@@ -558,8 +636,10 @@ void TileStore::write_index() {
   const std::string body = o.str();
   const std::string bytes = body + "end " + sha256_bytes(body) + "\n";
   const auto before = fs::exists(dir_ / kIndexName) ? fs::file_size(dir_ / kIndexName) : 0;
-  drivers::write_file_atomic(dir_ / kIndexName, bytes);
+  drivers::write_file_atomic(dir_ / kIndexName, bytes, false);
+  if (replaced != nullptr) *replaced = true;  // the new index is the map from here on
   disk_bytes_ = disk_bytes_ - std::min<std::uint64_t>(disk_bytes_, before) + bytes.size();
+  drivers::sync_directory(dir_);
 }
 
 }  // namespace pceslam::store

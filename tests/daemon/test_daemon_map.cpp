@@ -735,6 +735,8 @@ TEST_CASE("pceslamd moves the map it began to the loop-closed estimate when it s
   text << in.rdbuf();
   const std::string log = text.str();
   INFO(log);
+  // The back end worked off its queue and solved the whole graph first (a replay outruns it).
+  CHECK(log.find("back end: what was queued worked off and the whole graph solved for the map") != std::string::npos);
   std::smatch m;
   REQUIRE(std::regex_search(log, m, std::regex(R"(map: moved to the back end's estimate \(1 loop closures\): (\d+) sweeps, (\d+) points moved \(at most ([0-9.]+) m\))")));
   CHECK(std::stoi(m[1]) > 500);

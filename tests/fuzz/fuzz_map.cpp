@@ -1,7 +1,8 @@
 // libFuzzer entry: what pceslam reads from disk. The first byte picks the reader, the rest is the
 // file: a map tile (PCD, through PCL's reader and our checks), a sweep PCD of a folder drive, or
 // a map index, as written (its seal checked) or sealed here so that the lines behind the seal are
-// explored too. Any file must give its data or an exception naming what is wrong, never a crash.
+// explored too, or the corrections file an index sealed here names with its checksum. Any file
+// must give its data or an exception naming what is wrong, never a crash.
 #include <unistd.h>
 
 #include <cstddef>
@@ -50,7 +51,7 @@ void open_map(bool any_grid) {
 
 extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size) {
   if (size == 0) return 0;
-  const std::uint8_t which = data[0] % 4;
+  const std::uint8_t which = data[0] % 5;
   ++data;
   --size;
   try {
@@ -78,6 +79,19 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
         const std::string seal = "end " + store::sha256_file(p) + "\n";
         write(p, data, size, seal);
         open_map(size % 2 == 0);
+        break;
+      }
+      case 4: {  // the corrections applied to a map (TileStore::correct), named by a sound index
+        const fs::path c = scratch() / "corrections_v1.bin";
+        write(c, data, size);
+        const std::string body = "pceslam-map 1\ntile_m 50\nvoxel_m 0.5\nframe map\norigin none\nsweeps 10\ncorrection 1 corrections_v1.bin " +
+                                 store::sha256_file(c) + "\n";
+        const fs::path p = scratch() / store::TileStore::kIndexName;
+        write(p, reinterpret_cast<const std::uint8_t*>(body.data()), body.size());
+        const std::string seal = "end " + store::sha256_file(p) + "\n";
+        write(p, reinterpret_cast<const std::uint8_t*>(body.data()), body.size(), seal);
+        open_map(false);
+        fs::remove(c);
         break;
       }
       default: break;

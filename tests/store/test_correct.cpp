@@ -8,16 +8,21 @@
 
 #include <chrono>
 #include <csignal>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <limits>
 #include <map>
 #include <random>
+#include <sstream>
 #include <thread>
 
 #include <Eigen/Geometry>
 
+#include "pceslam/drivers/files.hpp"
 #include "pceslam/pipeline/tiled_map.hpp"
 #include "pceslam/store/tile_store.hpp"
+#include "support/small_disk.hpp"
 #include "support/support.hpp"
 
 namespace pl = pceslam::pipeline;
@@ -98,7 +103,13 @@ TEST_CASE("a correction moves each sweep's points where it puts them, across til
   st::SweepCorrections c;
   c.first = 0;
   c.T_corrected_odometry = {pl::Pose::Identity(), pose(-5.0, 0.0, 0.0, 90.0)};
-  const st::CorrectionReport r = store.correct(c);
+  // The corrected frame's place on the Earth goes into the same index.
+  pl::GeoFrame placed;
+  placed.lat_deg = 48.1234567;
+  placed.lon_deg = 11.7654321;
+  placed.alt_m = 521.5;
+  placed.heading_deg = 91.25;
+  const st::CorrectionReport r = store.correct(c, placed);
   CHECK(r.sweeps_moved == 1);
   CHECK(r.points_moved == 20);
   CHECK(r.points_dropped == 0);
@@ -134,6 +145,11 @@ TEST_CASE("a correction moves each sweep's points where it puts them, across til
   {
     st::TileStore reopened(dir, grid(), false);
     CHECK(reopened.info().correction_revision == 1);
+    REQUIRE(reopened.info().origin);
+    CHECK(reopened.info().origin->lat_deg == placed.lat_deg);
+    CHECK(reopened.info().origin->heading_deg == placed.heading_deg);
+    CHECK(reopened.info().origin_source == "pose_graph");
+    CHECK(reopened.info().origin_revision == 1);
     REQUIRE(reopened.applied().size() == 2);
     CHECK(reopened.applied().T_corrected_odometry[1].isApprox(c.T_corrected_odometry[1], 1e-12));
     CHECK(stored_points(reopened) == after);
@@ -287,4 +303,153 @@ TEST_CASE("a correction killed at any moment leaves the map as it was or as the 
   INFO("the correction took " << took_ms << " ms; kills left " << old_maps << " maps as before, " << new_maps << " as after");
   CHECK(old_maps >= 5);  // kills did land before the index was written
   CHECK(new_maps >= 1);
+}
+
+namespace {
+
+/// Replaces `old` by `now` in the map's index and seals it again (the seal guards against damage,
+/// not against a writer: what the reader must refuse is what a sealed index may say).
+void edit_index(const fs::path& dir, const std::string& old, const std::string& now) {
+  std::ifstream in(dir / st::TileStore::kIndexName);
+  std::stringstream text;
+  text << in.rdbuf();
+  std::string all = text.str();
+  std::string body = all.substr(0, all.rfind("end "));
+  const auto at = body.find(old);
+  REQUIRE(at != std::string::npos);
+  body.replace(at, old.size(), now);
+  const fs::path tmp = dir / "body.tmp";
+  std::ofstream(tmp, std::ios::binary) << body;
+  const std::string seal = st::sha256_file(tmp);
+  fs::remove(tmp);
+  std::ofstream(dir / st::TileStore::kIndexName, std::ios::binary | std::ios::trunc) << body << "end " << seal << "\n";
+}
+
+std::string open_error(const fs::path& dir) {
+  try {
+    const st::TileStore store(dir, grid(), false);
+  } catch (const std::runtime_error& e) {
+    return e.what();
+  }
+  return "";
+}
+
+}  // namespace
+
+TEST_CASE("a damaged or foreign sweeps line, correction line or corrections file stops the open, naming it", "[tiles][store][correct]") {
+  const fs::path base = pceslam::test::scratch_dir("store-correct-damaged");
+  const fs::path good = base / "good";
+  build_map(good, 3, 20.0);
+  {
+    st::TileStore store(good, grid(), true);
+    st::SweepCorrections c;
+    c.first = 1;
+    c.T_corrected_odometry = {pose(1.0, 0.0, 0.0, 5.0), pose(2.0, 0.0, 0.0, 0.0)};
+    store.correct(c);
+  }
+  REQUIRE(open_error(good).empty());
+  std::string sha;
+  {
+    const st::TileStore store(good, grid(), false);
+    CHECK(store.info().sweeps == 3);
+    REQUIRE(store.applied().first == 1);
+    CHECK(store.applied().size() == 2);
+    CHECK(store.applied().T_corrected_odometry[0].isApprox(pose(1.0, 0.0, 0.0, 5.0), 1e-12));
+  }
+  const auto copy = [&](const std::string& name) {
+    const fs::path d = base / name;
+    fs::remove_all(d);
+    fs::copy(good, d, fs::copy_options::recursive);
+    return d;
+  };
+  {
+    const fs::path d = copy("negative-sweeps");
+    edit_index(d, "sweeps 3", "sweeps -1");
+    CHECK_THAT(open_error(d), Catch::Contains("index.txt:") && Catch::Contains("\"-1\" is not a whole number from 0 to 4294967295"));
+  }
+  {
+    const fs::path d = copy("revision-huge");
+    edit_index(d, "correction 1 corrections_v1.bin", "correction 18446744073709551615 corrections_v18446744073709551615.bin");
+    CHECK_THAT(open_error(d), Catch::Contains("is not a whole number from 0 to"));
+  }
+  {
+    const fs::path d = copy("other-file");
+    edit_index(d, "correction 1 corrections_v1.bin", "correction 1 ../corrections_v1.bin");
+    CHECK_THAT(open_error(d), Catch::Contains("corrections file \"../corrections_v1.bin\" is not corrections_v1.bin"));
+  }
+  {
+    const fs::path d = copy("damaged-file");
+    std::fstream f(d / "corrections_v1.bin", std::ios::in | std::ios::out | std::ios::binary);
+    f.seekp(40);
+    f.put('x');
+    f.close();
+    CHECK_THAT(open_error(d), Catch::Contains("corrections_v1.bin: missing, or its checksum differs from the index"));
+  }
+  // A corrections file whose checksum the index has, but whose contents are wrong.
+  const auto forged = [&](const std::string& name, const std::string& bytes) {
+    const fs::path d = copy(name);
+    const std::string old_sha = st::sha256_file(d / "corrections_v1.bin");
+    std::ofstream(d / "corrections_v1.bin", std::ios::binary | std::ios::trunc) << bytes;
+    edit_index(d, old_sha, st::sha256_file(d / "corrections_v1.bin"));
+    return open_error(d);
+  };
+  std::string record(7 * sizeof(double), '\0');
+  const double identity[7] = {0, 0, 0, 1, 0, 0, 0};
+  std::memcpy(record.data(), identity, sizeof identity);
+  CHECK_THAT(forged("short", "pceslam-corrections 1 0 2\n" + record), Catch::Contains("56 bytes for 2 sweeps"));
+  // A count whose bytes would overflow: refused by the size, never allocated.
+  CHECK_THAT(forged("huge", "pceslam-corrections 1 0 329406144173384850\n" + record),
+             Catch::Contains("corrections_v1.bin:1: \"329406144173384850\" is not a whole number from 0 to 4294967295"));
+  CHECK_THAT(forged("too-many-digits", "pceslam-corrections 1 0 99999999999999999999999\n" + record), Catch::Contains("is not a whole number"));
+  CHECK_THAT(forged("beyond", "pceslam-corrections 1 4294967295 1\n" + record), Catch::Contains("\"1\" is not a whole number from 0 to 0"));
+  CHECK_THAT(forged("magic", "pceslam-corrections 2 0 1\n" + record), Catch::Contains("not a pceslam corrections file"));
+  std::string nan_record = record;
+  const double nan = std::numeric_limits<double>::quiet_NaN();
+  std::memcpy(nan_record.data(), &nan, sizeof nan);
+  CHECK_THAT(forged("nan", "pceslam-corrections 1 0 1\n" + nan_record), Catch::Contains("sweep 0's correction is not finite"));
+  CHECK(forged("fine", "pceslam-corrections 1 0 1\n" + record).empty());
+}
+
+TEST_CASE("a correction on a full disk fails with ENOSPC and leaves the map as it was, and with room it goes through", "[tiles][store][correct][disk]") {
+  const fs::path dir = pceslam::test::scratch_dir("store-correct-full");
+  pceslam::test::SmallDisk disk(dir / "disk", 512 * 1024);
+  if (!disk.mounted()) {
+    WARN("not run: " << disk.why_not());
+    return;
+  }
+  const fs::path map_dir = disk.dir() / "map";
+  build_map(map_dir, 40, 200.0);  // 8,000 points in 20 tiles, 160 kB
+  st::TileStore store(map_dir, grid(), true);
+  const Points before = stored_points(store);
+  const auto entries = store.entries();
+  std::size_t files_before = 0;
+  for ([[maybe_unused]] const auto& f : fs::directory_iterator(map_dir / "tiles")) ++files_before;
+  st::SweepCorrections c;
+  c.first = 0;
+  for (std::uint32_t s = 0; s < 40; ++s) c.T_corrected_odometry.push_back(pose(0.3 + 0.01 * s, 0.2, 0.0, 0.5));
+  disk.fill(100 * 1024);  // room for about half the rewritten tiles
+  INFO("free before: " << disk.free_bytes());
+  try {
+    store.correct(c);
+    FAIL("a correction on a full disk did not fail");
+  } catch (const std::system_error& e) {
+    CHECK(pceslam::drivers::is_disk_full(e.code()));
+  }
+  CHECK(store.info().correction_revision == 0);
+  CHECK(store.entries().size() == entries.size());
+  CHECK(stored_points(store) == before);
+  std::size_t files = 0;
+  for ([[maybe_unused]] const auto& f : fs::directory_iterator(map_dir / "tiles")) ++files;
+  CHECK(files == files_before);  // what it wrote is removed
+  CHECK(!fs::exists(map_dir / "corrections_v1.bin"));
+  {
+    const st::TileStore reopened(map_dir, grid(), false);
+    CHECK(reopened.info().correction_revision == 0);
+    CHECK(stored_points(reopened) == before);
+  }
+  disk.unfill();
+  const st::CorrectionReport r = store.correct(c);
+  CHECK(r.sweeps_moved == 40);
+  CHECK(store.info().correction_revision == 1);
+  CHECK(stored_points(store) != before);
 }

@@ -5,15 +5,17 @@
 # over the same streets (its own noise and traffic) localised in each. Prints key=value lines:
 # the map-frame RMSE against the truth of the mapping odometry, of the back end's final estimate
 # (pceslam-run --out-final), of each localisation, and the correction's figures from the log.
-# usage: tools/bench/map_correction.sh [SCENARIO=demo] [PROFILE=real] [DURATION=60] [GPS=false]
+# usage: tools/bench/map_correction.sh [SCENARIO=demo] [PROFILE=real] [DURATION=60 (0: the whole scenario)] [GPS=false]
 #        (more --set for pceslamd and pceslam-run's pipeline in MAP_CORRECTION_SET, space-separated)
 set -euo pipefail
 root=$(cd "$(dirname "$0")/../.." && pwd)
 b=${PCESLAM_BUILD:-$root/build}
 scenario=${1:-demo}; profile=${2:-real}; duration=${3:-60}; gps=${4:-false}
-work=$(mktemp -d); trap 'rm -rf "$work"' EXIT
+# MAP_CORRECTION_KEEP=DIR: the drives, maps, trajectories and logs are kept there.
+if [ -n "${MAP_CORRECTION_KEEP:-}" ]; then work=$MAP_CORRECTION_KEEP; mkdir -p "$work"; else work=$(mktemp -d); trap 'rm -rf "$work"' EXIT; fi
 for pass in 1 2; do
-  "$b/tools/sim/pceslam-sim" --scenario "$scenario" --profile "$profile" --seed "$pass" --world-seed 7 --duration "$duration" \
+  length=(); [ "$duration" = 0 ] || length=(--duration "$duration")
+  "$b/tools/sim/pceslam-sim" --scenario "$scenario" --profile "$profile" --seed "$pass" --world-seed 7 "${length[@]}" \
     --out "$work/pass$pass" --quiet > /dev/null
 done
 extra=(); run_extra=()

@@ -83,11 +83,12 @@ class MapService final : public pipeline::TileBackend {
   /// The pipeline numbered sweeps up to `count` - 1 (SweepResult::map_sweep): stored with the
   /// next save (MapInfo::sweeps), so that a run continuing the map numbers on from there.
   void note_sweeps(std::uint32_t count);
-  /// Moves the stored map to `target` (store::TileStore::correct), after the pipeline has let go
-  /// of it (every tile saved); a map in RAM only or read-only is an Error, as is a failed write
-  /// (the map is then as it was; counted as a save error).
+  /// Moves the stored map to `target` and, when given, its frame to `origin` on the Earth
+  /// (store::TileStore::correct), after the pipeline has let go of it (every tile saved); a map in
+  /// RAM only or read-only is an Error, as is a failed write (counted as a save error).
   [[nodiscard]] drivers::Result<store::CorrectionReport, drivers::Error> correct(
-      const store::SweepCorrections& target, const std::function<void(std::size_t, std::size_t)>& progress = {});
+      const store::SweepCorrections& target, const std::optional<pipeline::GeoFrame>& origin,
+      const std::function<void(std::size_t, std::size_t)>& progress = {});
   [[nodiscard]] bool persistent() const noexcept { return store_ != nullptr; }
   [[nodiscard]] bool read_only() const noexcept { return config_.read_only; }
   [[nodiscard]] const store::MapInfo& info() const noexcept { return config_.info; }

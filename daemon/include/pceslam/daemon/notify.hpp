@@ -41,4 +41,12 @@ class Notifier {
 /// None when the watchdog is off.
 [[nodiscard]] std::optional<std::jthread> watchdog_pinger(Notifier& notifier);
 
+/// A thread that, until it is destroyed and for at most `limit`, asks the service manager every
+/// 2 s for 10 s more than the current state's timeout (EXTEND_TIMEOUT_USEC) and pings the
+/// watchdog: for work at the stop that may take longer than TimeoutStopSec (the back end's last
+/// solve and the map moved to it: 1.2 s for a 5 km drive, BENCHMARK "Localisation in the
+/// loop-closed map"); `limit` bounds what a hang in it can hold the stop up. None when no
+/// service manager listens.
+[[nodiscard]] std::optional<std::jthread> timeout_extender(Notifier& notifier, std::chrono::seconds limit);
+
 }  // namespace pceslam::daemon

@@ -62,7 +62,7 @@ struct SweepCorrections {
 
 /// What TileStore::correct did.
 struct CorrectionReport {
-  std::size_t sweeps_moved = 0;    ///< sweeps whose correction changed (by more than a millimetre)
+  std::size_t sweeps_moved = 0;    ///< sweeps whose correction changed (points a correction moves less than 1 mm stay)
   std::size_t points_moved = 0;
   std::size_t points_dropped = 0;  ///< points whose voxel another point (the earlier sweep's) held after the move
   std::size_t tiles_read = 0;
@@ -123,16 +123,19 @@ class TileStore {
   /// then falls in, one point per voxel (where two passes of a street now lie on one another,
   /// the first stored keeps its voxel). The tiles that change are written as new versions, then
   /// the corrections applied (a file the index names) and the index, once: a crash at any moment
-  /// leaves the map as it was before or as it is after. `progress` (may be empty) is called with
-  /// the tiles done and the tiles to do. Throws std::runtime_error (std::system_error for a
-  /// write; the files this call wrote are then removed).
-  CorrectionReport correct(const SweepCorrections& target,
+  /// leaves the map as it was before or as it is after. `origin`, when given, is where the
+  /// corrected map's frame is on the Earth (source "pose_graph"), written in that same index.
+  /// `progress` (may be empty) is called with the tiles done and the tiles to do. Throws
+  /// std::runtime_error (std::system_error for a write: the files this call wrote are then
+  /// removed, and the store is as before, unless only the directory's fsync after the index's
+  /// rename failed: the new map then stands).
+  CorrectionReport correct(const SweepCorrections& target, const std::optional<pipeline::GeoFrame>& origin = std::nullopt,
                            const std::function<void(std::size_t done, std::size_t total)>& progress = {});
   /// The corrections applied so far, by sweep number (the identity for a sweep never corrected).
   [[nodiscard]] const SweepCorrections& applied() const noexcept { return applied_; }
   /// Sets MapInfo::sweeps to at least `count` (written with the next index).
   void note_sweeps(std::uint32_t count) noexcept { info_.sweeps = std::max(info_.sweeps, count); }
-  /// Bytes of the index and the tile files it names.
+  /// Bytes of the index and the files it names (tiles, corrections).
   [[nodiscard]] std::uint64_t disk_bytes() const noexcept { return disk_bytes_; }
   /// Sets where the map is on the Earth (written with the next save, or now when `write_now`):
   /// the origin's revision counts up, `source` says what placed it (MapInfo::origin_source).
@@ -146,7 +149,10 @@ class TileStore {
   static constexpr const char* kIndexName = "index.txt";
 
  private:
-  void write_index();
+  /// Writes the index: a temporary file, fsync, rename, fsync of the directory. `*replaced` is set
+  /// once the rename is done (from then on the new index is the map, whatever is thrown after).
+  void write_index(bool* replaced = nullptr);
+  void commit(const std::vector<TileEntry>& written, const std::vector<pipeline::TileKey>& removed, bool& index_replaced);
   /// The corrections file of revision `r`, relative to the directory.
   [[nodiscard]] static std::string corrections_file(std::uint64_t r);
   std::filesystem::path dir_;
