@@ -770,6 +770,34 @@ TEST_CASE("pceslamd moves the map it began to the loop-closed estimate when it s
   CHECK(std::abs(localised - final_estimate) < 0.02);
   CHECK(localised < 0.85 * odometry);
 
+  // With GPS fused the map goes into the back end's frame, and the origin with it, in the same
+  // index: the one the log states, near where the truth has the first pass's first pose.
+  const fs::path placed_map = dir / "placed";
+  REQUIRE(run_daemon_on(first, placed_map, dir / "placed.tum", {}, dir / "placed.log") == 0);
+  {
+    std::ifstream placed_in(dir / "placed.log");
+    std::stringstream placed_log;
+    placed_log << placed_in.rdbuf();
+    const std::string placed_text = placed_log.str();
+    INFO(placed_text);
+    std::smatch g;
+    REQUIRE(std::regex_search(placed_text, g, std::regex(R"(map: moved to the back end's estimate .*; origin ([-0-9.]+), ([-0-9.]+), ([-0-9.]+) m, x axis ([-0-9.]+) deg from east)")));
+    const st::MapInfo info = open_map(placed_map).info();
+    REQUIRE(info.origin);
+    CHECK(info.origin_source == "pose_graph");
+    CHECK(info.correction_revision == 1);
+    CHECK(info.origin->lat_deg == Approx(std::stod(g[1])).margin(1e-7));
+    CHECK(info.origin->lon_deg == Approx(std::stod(g[2])).margin(1e-7));
+    CHECK(info.origin->heading_deg == Approx(std::stod(g[4])).margin(0.01));
+    const GeographicLib::LocalCartesian world(48.137154, 11.576124, 520.0);  // pceslam-sim's default gps.origin_*
+    pl::GeoFrame truth;
+    world.Reverse(origin->translation().x(), origin->translation().y(), origin->translation().z(), truth.lat_deg, truth.lon_deg, truth.alt_m);
+    const Eigen::Vector3d off = pl::to_map(truth, {info.origin->lat_deg, info.origin->lon_deg, info.origin->alt_m});
+    INFO("origin " << off.head<2>().norm() << " m from the truth");
+    CHECK(off.head<2>().norm() < 4.5);  // the fixes' error, correlated over a minute, as above
+    check_consistent(placed_map);
+  }
+
   // Continued on another day: its sweeps are numbered on, and stay as its odometry put them.
   const std::size_t tiles = open_map(corrected).entries().size();
   REQUIRE(run_daemon_on(second, corrected, dir / "more.tum", {"pipeline.gps.fusion=false"}, dir / "more.log") == 0);
