@@ -9,7 +9,11 @@
 #            estimate and its gate (3 and 4 back ends over a 300 s drive; 184 and 283 s under
 #            the sanitizers, a third of the stage's test time, at stop 34). The rate in every edge
 #            and its test every tenth solve run in the stage's other back-end tests; the solve
-#            again with the rate kept, only in these two.
+#            again with the rate kept, only in these two. A third, the injected GPS faults (a 30 m
+#            jump, a frozen receiver, poor and late fixes: 266 of the stage's 837 s of test time
+#            at stop 37, 39 s in Release), for the suite to stay well under 30 minutes; the
+#            gate and the rejoin run under the sanitizers in the stage's other GPS tests, the frozen,
+#            low-quality and stale branches in Release only.
 #   address  the same sanitizers, the whole suite (the fuzz run excepted: it is built with ASan
 #            and UBSan already)
 #   thread   ThreadSanitizer on the threaded parts: the queues, the sensor driver, the map service, the back end,
@@ -45,7 +49,7 @@ for stage in "${stages[@]}"; do
       configure "$root/build-asan" address,undefined
       cmake --build "$root/build-asan" --target "${units[@]}"
       (cd "$root/build-asan" && ctest --output-on-failure -j "$jobs" -R "^($(IFS='|'; echo "${units[*]}")):" \
-        -E '^test_pipeline:back end: (a systematic tilt per metre|the tilt rate is kept only where)')
+        -E '^test_pipeline:back end: (a systematic tilt per metre|the tilt rate is kept only where|a 30 m jump, a frozen receiver)')
       ;;
     address)
       configure "$root/build-asan" address,undefined
