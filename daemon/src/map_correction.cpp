@@ -5,13 +5,20 @@
 
 namespace pceslam::daemon {
 
-bool Daemon::Impl::corrects_map_at_stop() const {
-  return backend && map && map->persistent() && !map->read_only() && cfg.map.correct_at_stop && !map->had_map();
+namespace {
+
+/// A map on disk that this run writes, with a back end to move it to, and the key on.
+bool movable(const std::unique_ptr<pipeline::Backend>& backend, const std::unique_ptr<MapService>& map, const DaemonConfig& cfg) {
+  return backend && map && map->persistent() && !map->read_only() && cfg.map.correct_at_stop;
 }
+
+}  // namespace
+
+bool Daemon::Impl::corrects_map_at_stop() const { return movable(backend, map, cfg) && !map->had_map(); }
 
 void Daemon::Impl::correct_map() {
   auto& l = log.logger();
-  if (backend && map && map->persistent() && !map->read_only() && cfg.map.correct_at_stop && map->had_map()) {
+  if (movable(backend, map, cfg) && map->had_map()) {
     // The back end of a continued run holds its own sweeps only: the stored map's frame is not in
     // its graph, and moving the new sweeps alone could set them apart from the old ones.
     l.info("map: continued, so its new sweeps stay where the odometry put them (the back end corrects the sweeps of a map it began)");

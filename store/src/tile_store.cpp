@@ -2,6 +2,7 @@
 
 #include "pceslam/drivers/files.hpp"
 #include "pceslam/pipeline/voxels.hpp"
+#include "pceslam/settings/table.hpp"
 
 #include <openssl/evp.h>
 
@@ -68,18 +69,14 @@ double parse_number(const fs::path& file, std::size_t line, const std::string& w
   return v;
 }
 
-/// A whole number from 0 to `max`, the whole word (std::istream would take "-1" as the largest).
+/// A whole number from 0 to `max` (settings::parse_integer, the configuration's own rule); else an
+/// index error naming it.
 std::uint64_t parse_count(const fs::path& file, std::size_t line, const std::string& word, std::uint64_t max) {
-  std::uint64_t v = 0;
-  const bool digits = !word.empty() && word.size() <= 20 && std::all_of(word.begin(), word.end(), [](char c) { return c >= '0' && c <= '9'; });
-  bool fits = digits;
-  for (std::size_t i = 0; fits && i < word.size(); ++i) {
-    const auto d = static_cast<std::uint64_t>(word[i] - '0');
-    fits = d <= max && v <= (max - d) / 10;
-    v = v * 10 + d;
+  try {
+    return settings::parse_integer<std::uint64_t>(word, 0, max);
+  } catch (const std::invalid_argument& e) {
+    index_error(file, line, "\"" + word + "\": " + e.what());
   }
-  if (!fits) index_error(file, line, "\"" + word + "\" is not a whole number from 0 to " + std::to_string(max));
-  return v;
 }
 
 }  // namespace

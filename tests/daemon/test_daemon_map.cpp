@@ -311,6 +311,27 @@ std::map<std::string, std::string> file_hashes(const fs::path& dir) {
   return out;
 }
 
+/// An estimate's positions against the truth put into the map frame (T_map_world), with no
+/// fitting: RMSE, the worst, and how many poses the truth covers.
+struct MapFrameError {
+  double rmse = 0.0, worst = 0.0;
+  std::size_t n = 0;
+};
+MapFrameError map_frame_error(const pceslam::eval::Trajectory& est, const pceslam::eval::Trajectory& gt, const Eigen::Isometry3d& T_map_world) {
+  MapFrameError e;
+  double sum2 = 0.0;
+  for (const auto& s : est) {
+    const auto truth = pceslam::eval::interpolate(gt, s.t);
+    if (!truth) continue;
+    const double d = (s.pose.translation() - (T_map_world * *truth).translation()).norm();
+    sum2 += d * d;
+    e.worst = std::max(e.worst, d);
+    ++e.n;
+  }
+  e.rmse = std::sqrt(sum2 / static_cast<double>(std::max<std::size_t>(1, e.n)));
+  return e;
+}
+
 /// pceslamd on a capture (as fast as it runs) until the capture ends; its exit status.
 int run_daemon_on(const fs::path& pcap, const fs::path& map_dir, const fs::path& tum, const std::vector<std::string>& extra,
                   const fs::path& log) {
@@ -352,27 +373,10 @@ TEST_CASE("pceslamd localises in the map of an earlier pass without changing it"
   const auto origin = ev::interpolate(gt1, est1.front().t);
   REQUIRE(origin);
   const Eigen::Isometry3d T_map_world = origin->inverse();
-  struct Error {
-    double rmse = 0.0, worst = 0.0;
-    std::size_t n = 0;
-  };
-  auto error = [&](const ev::Trajectory& est, const ev::Trajectory& gt) {
-    Error e;
-    double sum2 = 0.0;
-    for (const auto& s : est) {
-      const auto truth = ev::interpolate(gt, s.t);
-      if (!truth) continue;
-      const double d = (s.pose.translation() - (T_map_world * *truth).translation()).norm();
-      sum2 += d * d;
-      e.worst = std::max(e.worst, d);
-      ++e.n;
-    }
-    e.rmse = std::sqrt(sum2 / static_cast<double>(std::max<std::size_t>(1, e.n)));
-    return e;
-  };
-  const Error mapping = error(est1, gt1);
+  auto error = [&](const ev::Trajectory& est, const ev::Trajectory& gt) { return map_frame_error(est, gt, T_map_world); };
+  const MapFrameError mapping = error(est1, gt1);
   auto check_localised = [&](const ev::Trajectory& est) {
-    const Error localising = error(est, gt2);
+    const MapFrameError localising = error(est, gt2);
     REQUIRE(localising.n + 5 >= est.size());
     // The two passes drive the same route on the same timetable: at each time, where the second
     // pass was localised against where the first pass put itself in the map.
@@ -683,18 +687,11 @@ TEST_CASE("pceslamd closes the demo's loop without GPS: the first pose after it 
 
 namespace {
 
-/// RMSE of an estimate's positions from the truth put into the map frame (T_map_world).
+/// RMSE of an estimate's positions from the truth put into the map frame, with no fitting.
 double map_frame_rmse(const pceslam::eval::Trajectory& est, const pceslam::eval::Trajectory& gt, const Eigen::Isometry3d& T_map_world) {
-  double sum2 = 0.0;
-  std::size_t n = 0;
-  for (const auto& s : est) {
-    const auto truth = pceslam::eval::interpolate(gt, s.t);
-    if (!truth) continue;
-    sum2 += (s.pose.translation() - (T_map_world * *truth).translation()).squaredNorm();
-    ++n;
-  }
-  REQUIRE(n + 5 >= est.size());
-  return std::sqrt(sum2 / static_cast<double>(n));
+  const MapFrameError e = map_frame_error(est, gt, T_map_world);
+  REQUIRE(e.n + 5 >= est.size());
+  return e.rmse;
 }
 
 }  // namespace

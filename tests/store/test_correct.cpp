@@ -22,6 +22,7 @@
 #include "pceslam/drivers/files.hpp"
 #include "pceslam/pipeline/tiled_map.hpp"
 #include "pceslam/store/tile_store.hpp"
+#include "index_edit.hpp"
 #include "support/small_disk.hpp"
 #include "support/support.hpp"
 
@@ -29,6 +30,7 @@ namespace pl = pceslam::pipeline;
 namespace st = pceslam::store;
 namespace fs = std::filesystem;
 using Eigen::Vector3f;
+using pceslam::test::edit_index;
 
 namespace {
 
@@ -307,24 +309,6 @@ TEST_CASE("a correction killed at any moment leaves the map as it was or as the 
 
 namespace {
 
-/// Replaces `old` by `now` in the map's index and seals it again (the seal guards against damage,
-/// not against a writer: what the reader must refuse is what a sealed index may say).
-void edit_index(const fs::path& dir, const std::string& old, const std::string& now) {
-  std::ifstream in(dir / st::TileStore::kIndexName);
-  std::stringstream text;
-  text << in.rdbuf();
-  std::string all = text.str();
-  std::string body = all.substr(0, all.rfind("end "));
-  const auto at = body.find(old);
-  REQUIRE(at != std::string::npos);
-  body.replace(at, old.size(), now);
-  const fs::path tmp = dir / "body.tmp";
-  std::ofstream(tmp, std::ios::binary) << body;
-  const std::string seal = st::sha256_file(tmp);
-  fs::remove(tmp);
-  std::ofstream(dir / st::TileStore::kIndexName, std::ios::binary | std::ios::trunc) << body << "end " << seal << "\n";
-}
-
 std::string open_error(const fs::path& dir) {
   try {
     const st::TileStore store(dir, grid(), false);
@@ -365,12 +349,12 @@ TEST_CASE("a damaged or foreign sweeps line, correction line or corrections file
   {
     const fs::path d = copy("negative-sweeps");
     edit_index(d, "sweeps 3", "sweeps -1");
-    CHECK_THAT(open_error(d), Catch::Contains("index.txt:") && Catch::Contains("\"-1\" is not a whole number from 0 to 4294967295"));
+    CHECK_THAT(open_error(d), Catch::Contains("index.txt:") && Catch::Contains("\"-1\": -1 is out of range [0, 4294967295]"));
   }
   {
     const fs::path d = copy("revision-huge");
     edit_index(d, "correction 1 corrections_v1.bin", "correction 18446744073709551615 corrections_v18446744073709551615.bin");
-    CHECK_THAT(open_error(d), Catch::Contains("is not a whole number from 0 to"));
+    CHECK_THAT(open_error(d), Catch::Contains("18446744073709551615 is out of range [0, 9007199254740992]"));
   }
   {
     const fs::path d = copy("other-file");
@@ -399,9 +383,9 @@ TEST_CASE("a damaged or foreign sweeps line, correction line or corrections file
   CHECK_THAT(forged("short", "pceslam-corrections 1 0 2\n" + record), Catch::Contains("56 bytes for 2 sweeps"));
   // A count whose bytes would overflow: refused by the size, never allocated.
   CHECK_THAT(forged("huge", "pceslam-corrections 1 0 329406144173384850\n" + record),
-             Catch::Contains("corrections_v1.bin:1: \"329406144173384850\" is not a whole number from 0 to 4294967295"));
-  CHECK_THAT(forged("too-many-digits", "pceslam-corrections 1 0 99999999999999999999999\n" + record), Catch::Contains("is not a whole number"));
-  CHECK_THAT(forged("beyond", "pceslam-corrections 1 4294967295 1\n" + record), Catch::Contains("\"1\" is not a whole number from 0 to 0"));
+             Catch::Contains("corrections_v1.bin:1: \"329406144173384850\": 329406144173384850 is out of range [0, 4294967295]"));
+  CHECK_THAT(forged("too-many-digits", "pceslam-corrections 1 0 99999999999999999999999\n" + record), Catch::Contains("99999999999999999999999 is out of range"));
+  CHECK_THAT(forged("beyond", "pceslam-corrections 1 4294967295 1\n" + record), Catch::Contains("\"1\": 1 is out of range [0, 0]"));
   CHECK_THAT(forged("magic", "pceslam-corrections 2 0 1\n" + record), Catch::Contains("not a pceslam corrections file"));
   std::string nan_record = record;
   const double nan = std::numeric_limits<double>::quiet_NaN();

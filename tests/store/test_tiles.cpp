@@ -13,6 +13,7 @@
 #include "pceslam/pipeline/tiled_map.hpp"
 #include "pceslam/store/tile_store.hpp"
 #include "pceslam/drivers/files.hpp"
+#include "index_edit.hpp"
 #include "support/small_disk.hpp"
 #include "support/support.hpp"
 
@@ -341,15 +342,7 @@ TEST_CASE("an index that names a file outside its tile's own name is refused, ho
   }
   std::ofstream(dir / "precious.txt") << "not the map's";
   // The same index with the tile's file pointing out of the map, sealed again as the store does.
-  std::ifstream in(dir / "map" / "index.txt");
-  std::ostringstream all;
-  all << in.rdbuf();
-  std::string body = all.str().substr(0, all.str().rfind("end "));
-  const auto at = body.find("tiles/0_0_v1.pcd");
-  REQUIRE(at != std::string::npos);
-  body.replace(at, std::string("tiles/0_0_v1.pcd").size(), "../../precious.txt");
-  std::ofstream(dir / "body.txt", std::ios::binary) << body;
-  std::ofstream(dir / "map" / "index.txt", std::ios::binary) << body << "end " << pceslam::test::sha256_file(dir / "body.txt") << "\n";
+  pceslam::test::edit_index(dir / "map", "tiles/0_0_v1.pcd", "../../precious.txt");
   CHECK_THROWS_WITH(st::TileStore(dir / "map", {}, true),
                     Catch::Contains("index.txt:6:") && Catch::Contains("\"../../precious.txt\" is not tiles/0_0_v1.pcd"));
   CHECK(fs::exists(dir / "precious.txt"));
