@@ -90,6 +90,10 @@ const Table& table() {
          [](auto& c) -> auto& { return c.map.save_period_s; });
     t.boolean("map.correct_at_stop", "when a run that began the map stops, move the stored map to the back end's estimate (loops closed, GPS fused): the map localisation uses",
             [](auto& c) -> auto& { return c.map.correct_at_stop; });
+    t.real("map.keep_corrections_s", "", 0.0, 3600.0,
+           "with map.correct_at_stop, while the run goes on: the back end's estimate is kept with the map at the first save after each loop "
+           "closure and at most this often otherwise, and a run killed before its stop has its map moved to it at the next start, s; 0: never",
+           [](auto& c) -> auto& { return c.map.keep_corrections_s; });
     t.boolean("map.publish_tiles", "publish the tiles on pceslam/map_tile (keyed, transient-local: late joiners get them all)",
             [](auto& c) -> auto& { return c.map.publish_tiles; });
     t.real("map.publish_period_s", "", 0.05, 3600.0, "changed tiles are published at most this often, s",

@@ -102,6 +102,7 @@ void Daemon::Impl::open() {
     if (mc.read_only && mc.directory.empty()) throw std::runtime_error("map.mode is localize but there is no map.directory");
     map = std::make_unique<MapService>(mc, l);
     if (mc.read_only && !map->had_map()) throw std::runtime_error(mc.directory.string() + ": the map is empty, nothing to localise in");
+    apply_pending_correction();
     cfg.pipeline.mapping.update_map = !mc.read_only;
     if (cfg.map.initial_pose == InitialPose::gps && map->had_map() && !map->origin()) {
       throw std::runtime_error(mc.directory.string() + ": map.initial_pose is gps, but GPS never placed this map on the Earth "
@@ -113,6 +114,7 @@ void Daemon::Impl::open() {
   }
   T_sensor_vehicle = pipeline::mount_pose(cfg.pipeline.mount).inverse();
   if (cfg.pipeline.gps.fusion || cfg.pipeline.backend.loop_closure) backend = std::make_unique<pipeline::Backend>(cfg.pipeline, true);
+  keep_corrections();
   if (!map->read_only() && map->persistent() && !map->origin() && cfg.gps.georeference) {
     georeference = std::make_unique<MapGeoreference>(*map, backend.get(), l);
   }
@@ -215,6 +217,8 @@ int Daemon::run() {
     d.backend->stop();
     log_backend(log, d.backend->stats());
   }
+  // From here the map is moved to the back end's estimate, or stays: nothing more to keep.
+  d.map->keep_corrections_from({});
   d.correct_map();
   extender.reset();
   log.info("stopped: {}", d.summary());

@@ -53,6 +53,8 @@ struct Daemon::Impl {
   /// is moved to its estimate at the stop (correct_map()). Pipeline thread, then run().
   std::vector<std::int64_t> sweep_stamps;
   std::uint32_t first_sweep = 0;
+  /// sweep_stamps and first_sweep while the map's writer reads them (keep_corrections()).
+  std::mutex stamps_mutex;
 
   std::atomic<bool> stop{false};
   std::atomic<bool> signalled{false};  // SIGTERM or SIGINT (else the capture ended)
@@ -101,6 +103,15 @@ struct Daemon::Impl {
   /// closed (and, with GPS, lies where the fused poses do). Logged; a failure leaves the map as
   /// the odometry built it.
   void correct_map();
+  /// At start, in a map a run that did not stop left with its back end's estimate pending: the
+  /// map moved to it first (MapService::apply_pending), logged.
+  void apply_pending_correction();
+  /// From a run that began the map on (map.keep_corrections_s): what the map's writer keeps of the
+  /// back end's estimate at each save (MapService::keep_corrections_from).
+  void keep_corrections();
+  /// Where the back end puts the map frame on the Earth, as the map's origin: its placement, with
+  /// what only the map's origin knows (the fit's residual and the course's offset). None without one.
+  [[nodiscard]] std::optional<pipeline::GeoFrame> corrected_origin(const std::optional<pipeline::Placement>& placement) const;
   /// Whether correct_map() will move the map: the back end then works off what is queued and
   /// solves the whole graph once more at the end (Backend::finish), not only stop().
   [[nodiscard]] bool corrects_map_at_stop() const;

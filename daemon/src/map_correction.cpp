@@ -1,11 +1,38 @@
 // The map on disk moved to the back end's estimate when a run that began it stops.
 #include <chrono>
+#include <functional>
+#include <string>
 
 #include "daemon_impl.hpp"
+#include "pceslam/daemon/notify.hpp"
 
 namespace pceslam::daemon {
 
 namespace {
+
+/// The progress of a move, logged every 5 s: "map: moving to WHAT: 12 of 340 tiles, ...".
+std::function<void(std::size_t, std::size_t)> move_progress(spdlog::logger& l, std::string what) {
+  const auto t0 = std::chrono::steady_clock::now();
+  return [&l, what = std::move(what), t0, last_said = t0](std::size_t done, std::size_t total) mutable {
+    const auto now = std::chrono::steady_clock::now();
+    if (now - last_said < std::chrono::seconds(5)) return;
+    last_said = now;
+    const double s = std::chrono::duration<double>(now - t0).count();
+    l.info("map: moving to {}: {} of {} tiles, {:.0f} tiles/s, {:.0f} s to go", what, done, total, static_cast<double>(done) / s,
+           static_cast<double>(total - done) * s / static_cast<double>(std::max<std::size_t>(1, done)));
+  };
+}
+
+/// "N sweeps, N points moved (at most X m), ...": what a move did, for the log.
+std::string moved(const store::CorrectionReport& r, std::chrono::steady_clock::time_point t0, const std::optional<pipeline::GeoFrame>& origin) {
+  return fmt::format("{} sweeps, {} points moved (at most {:.2f} m), {} dropped (their voxel held by an earlier sweep's point), {} tiles "
+                     "written, {} left empty, in {:.2f} s{}",
+                     r.sweeps_moved, r.points_moved, r.max_shift_m, r.points_dropped, r.tiles_written, r.tiles_removed,
+                     std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(),
+                     origin ? fmt::format("; origin {:.7f}, {:.7f}, {:.2f} m, x axis {:.2f} deg from east", origin->lat_deg, origin->lon_deg,
+                                          origin->alt_m, origin->heading_deg)
+                            : "");
+}
 
 /// A map on disk that this run writes, with a back end to move it to, and the key on.
 bool movable(const std::unique_ptr<pipeline::Backend>& backend, const std::unique_ptr<MapService>& map, const DaemonConfig& cfg) {
@@ -13,6 +40,16 @@ bool movable(const std::unique_ptr<pipeline::Backend>& backend, const std::uniqu
 }
 
 }  // namespace
+
+std::optional<pipeline::GeoFrame> Daemon::Impl::corrected_origin(const std::optional<pipeline::Placement>& placement) const {
+  if (!placement) return std::nullopt;
+  pipeline::GeoFrame origin = placement->geo_frame();
+  if (const auto before = map->origin()) {
+    origin.sigma_m = before->sigma_m;
+    origin.course_to_sensor_yaw_deg = before->course_to_sensor_yaw_deg;
+  }
+  return origin;
+}
 
 bool Daemon::Impl::corrects_map_at_stop() const { return movable(backend, map, cfg) && !map->had_map(); }
 
@@ -31,38 +68,70 @@ void Daemon::Impl::correct_map() {
   target.T_corrected_odometry.reserve(sweep_stamps.size());
   for (const std::int64_t t : sweep_stamps) target.T_corrected_odometry.push_back(backend->correction_at(t));
   const auto t0 = std::chrono::steady_clock::now();
-  auto last_said = t0;
-  const auto progress = [&](std::size_t done, std::size_t total) {
-    const auto now = std::chrono::steady_clock::now();
-    if (now - last_said < std::chrono::seconds(5)) return;
-    last_said = now;
-    const double s = std::chrono::duration<double>(now - t0).count();
-    l.info("map: moving to the back end's estimate: {} of {} tiles, {:.0f} tiles/s, {:.0f} s to go", done, total,
-           static_cast<double>(done) / s, static_cast<double>(total - done) * s / static_cast<double>(std::max<std::size_t>(1, done)));
-  };
   // The tiles go into the back end's frame: where it put that frame on the Earth goes with them,
   // in the same index (none placed it: the origin stays).
-  std::optional<pipeline::GeoFrame> origin;
-  if (const auto placement = backend->placement()) {
-    origin = placement->geo_frame();
-    if (const auto before = map->origin()) {
-      origin->sigma_m = before->sigma_m;
-      origin->course_to_sensor_yaw_deg = before->course_to_sensor_yaw_deg;
-    }
-  }
-  const auto report = map->correct(target, origin, progress);
+  const std::optional<pipeline::GeoFrame> origin = corrected_origin(backend->placement());
+  const auto report = map->correct(target, origin, move_progress(l, "the back end's estimate"));
   if (!report) {
     l.error("map: not moved to the back end's estimate (it stays as the odometry built it): {}", report.error().what);
     return;
   }
-  const store::CorrectionReport& r = report.value();
-  l.info("map: moved to the back end's estimate ({} loop closures): {} sweeps, {} points moved (at most {:.2f} m), {} dropped "
-         "(their voxel held by an earlier sweep's point), {} tiles written, {} left empty, in {:.2f} s{}",
-         backend->stats().loop_closures, r.sweeps_moved, r.points_moved, r.max_shift_m, r.points_dropped, r.tiles_written, r.tiles_removed,
-         std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(),
-         origin ? fmt::format("; origin {:.7f}, {:.7f}, {:.2f} m, x axis {:.2f} deg from east", origin->lat_deg, origin->lon_deg, origin->alt_m,
-                              origin->heading_deg)
-                : "");
+  l.info("map: moved to the back end's estimate ({} loop closures): {}", backend->stats().loop_closures, moved(report.value(), t0, origin));
+}
+
+void Daemon::Impl::apply_pending_correction() {
+  auto& l = log.logger();
+  const auto pending = map->pending();
+  if (!pending) return;
+  if (map->read_only()) {
+    l.warn("map: a run that did not stop left its back end's estimate of {} sweeps with the map, not applied yet: localising in the map "
+           "as the odometry built it (a start in map mode moves it)",
+           pending->target.size());
+    return;
+  }
+  const auto t0 = std::chrono::steady_clock::now();
+  const auto extender = timeout_extender(notifier, std::chrono::minutes(2));
+  const auto report = map->apply_pending(move_progress(l, "the back end's estimate a run that did not stop left"));
+  if (!report) {
+    l.error("map: not moved to the back end's estimate that a run which did not stop left (dropped; the map stays as the odometry built it): {}",
+            report.error().what);
+  } else if (report.value()) {
+    l.info("map: moved to the back end's estimate that a run which did not stop left ({} sweeps kept): {}", pending->target.size(),
+           moved(*report.value(), t0, pending->origin));
+  }
+}
+
+void Daemon::Impl::keep_corrections() {
+  if (!corrects_map_at_stop() || cfg.map.keep_corrections_s <= 0.0) return;
+  const auto period = std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(cfg.map.keep_corrections_s));
+  struct Kept {
+    std::uint64_t revision = 0;
+    std::size_t loop_closures = 0;
+    Clock::time_point at{};
+  };
+  map->keep_corrections_from([this, period, kept = Kept{}]() mutable -> std::optional<store::PendingCorrection> {
+    const auto table = backend->keyframe_corrections();
+    if (!table || (table->fixes == 0 && table->loop_closures == 0) || table->revision == kept.revision) return std::nullopt;
+    const auto now = Clock::now();
+    if (table->loop_closures == kept.loop_closures && now - kept.at < period) return std::nullopt;
+    store::PendingCorrection p;
+    std::vector<std::int64_t> stamps;
+    {
+      const std::lock_guard lock(stamps_mutex);
+      stamps = sweep_stamps;
+      p.target.first = first_sweep;
+    }
+    if (stamps.empty()) return std::nullopt;
+    p.target.T_corrected_odometry.reserve(stamps.size());
+    for (const std::int64_t t : stamps) p.target.T_corrected_odometry.push_back(table->at(t));
+    p.origin = corrected_origin(table->placement);
+    if (table->loop_closures != kept.loop_closures) {
+      log.logger().info("map: the back end's estimate after {} loop closures kept with the map ({} sweeps), for a start after a crash",
+                        table->loop_closures, stamps.size());
+    }
+    kept = {table->revision, table->loop_closures, now};
+    return p;
+  });
 }
 
 }  // namespace pceslam::daemon

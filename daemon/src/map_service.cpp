@@ -106,6 +106,7 @@ void MapService::save_pending() {
     // write that fails stops the writing; what was written before it is committed.
     std::exception_ptr failure;
     const auto files = store_->write_files(batch, &failure);
+    std::function<std::optional<store::PendingCorrection>()> source;
     {
       const std::lock_guard lock(mutex_);
       store_->note_sweeps(sweeps_);
@@ -116,8 +117,18 @@ void MapService::save_pending() {
       }
       stats_.tiles_written += files.size();
       written = files.size();
+      source = keep_source_;
     }
     if (failure) std::rethrow_exception(failure);
+    // The back end's estimate, when it has a new one to keep: asked without the lock (it copies
+    // the sweeps' times and looks each up), written with it, after the tiles it moves.
+    if (source) {
+      if (const auto kept = source()) {
+        const std::lock_guard lock(mutex_);
+        store_->keep_pending(kept->target, kept->origin);
+        ++stats_.corrections_kept;
+      }
+    }
   } catch (const std::exception& e) {
     const auto* sys = dynamic_cast<const std::system_error*>(&e);
     const bool full = sys != nullptr && drivers::is_disk_full(sys->code());
@@ -224,6 +235,38 @@ drivers::Result<store::CorrectionReport, drivers::Error> MapService::correct(con
   } catch (const std::exception& e) {
     ++stats_.save_errors;
     return drivers::Error{e.what()};
+  }
+}
+
+void MapService::keep_corrections_from(std::function<std::optional<store::PendingCorrection>()> source) {
+  const std::lock_guard lock(mutex_);
+  keep_source_ = std::move(source);
+}
+
+std::optional<store::PendingCorrection> MapService::pending() const {
+  const std::lock_guard lock(mutex_);
+  return store_ ? store_->pending() : std::nullopt;
+}
+
+drivers::Result<std::optional<store::CorrectionReport>, drivers::Error> MapService::apply_pending(
+    const std::function<void(std::size_t, std::size_t)>& progress) {
+  if (!store_ || config_.read_only) return std::optional<store::CorrectionReport>{};
+  const std::lock_guard one(save_mutex_);
+  const std::lock_guard lock(mutex_);
+  if (!store_->pending()) return std::optional<store::CorrectionReport>{};
+  try {
+    auto report = store_->apply_pending(progress);
+    config_.info = store_->info();
+    return report;
+  } catch (const std::exception& e) {
+    ++stats_.save_errors;
+    std::string why = e.what();
+    try {
+      store_->drop_pending();
+    } catch (const std::exception& d) {
+      why += "; and it could not be dropped: " + std::string(d.what());
+    }
+    return drivers::Error{why};
   }
 }
 

@@ -13,7 +13,10 @@ namespace pceslam::daemon {
 
 void Daemon::Impl::make_odometry(std::size_t rings, const std::optional<drv::GpsFix>& fix, std::int64_t sweep_end_ns) {
   odometry = std::make_unique<pipeline::Odometry>(cfg.pipeline, rings, map.get());
-  first_sweep = map->info().sweeps;
+  {
+    const std::lock_guard lock(stamps_mutex);
+    first_sweep = map->info().sweeps;
+  }
   odometry->number_sweeps_from(first_sweep);
   if (!map->had_map()) return;
   if (!fix && start_from_gps()) {
@@ -79,7 +82,10 @@ void Daemon::Impl::process(const drv::Sweep& s, bool behind, std::size_t& loops_
   const auto publish = [&](const pipeline::SweepResult& r) {
     // Numbered before its points reach the map (the map thread may hand them over at once).
     if (r.map_sweep != pipeline::kNoSweep && r.map_sweep - first_sweep == sweep_stamps.size()) {
-      sweep_stamps.push_back(r.stamp_ns);
+      {
+        const std::lock_guard lock(stamps_mutex);
+        sweep_stamps.push_back(r.stamp_ns);
+      }
       map->note_sweeps(r.map_sweep + 1);
     }
     // Over the interval the motion spans: since the last sweep's end, a gap included.

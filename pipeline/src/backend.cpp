@@ -10,6 +10,7 @@
 #include <cmath>
 #include <condition_variable>
 #include <deque>
+#include <memory>
 #include <mutex>
 #include <numbers>
 #include <thread>
@@ -33,6 +34,26 @@ Pose interpolate(const Pose& p, const Pose& q, double a) {
   out.linear() = Eigen::Quaterniond(p.linear()).slerp(a, Eigen::Quaterniond(q.linear())).toRotationMatrix();
   out.translation() = (1.0 - a) * p.translation() + a * q.translation();
   return out;
+}
+
+/// The correction at `t` between keyframes 0..n-1 (times `stamp(i)`, corrections `at(i)`):
+/// interpolated between the two around it, the first's before it, the last's after it.
+template <class Stamp, class At>
+Pose correction_in_time(std::size_t n, std::int64_t t, const Stamp& stamp, const At& at) {
+  std::size_t lo = 0, hi = n;  // the first keyframe later than t
+  while (lo < hi) {
+    const std::size_t mid = (lo + hi) / 2;
+    if (t < stamp(mid)) {
+      hi = mid;
+    } else {
+      lo = mid + 1;
+    }
+  }
+  if (lo == 0) return at(0);
+  const std::size_t i = lo - 1;
+  if (i + 1 >= n) return at(i);
+  const double a = static_cast<double>(t - stamp(i)) / static_cast<double>(stamp(i + 1) - stamp(i));
+  return interpolate(at(i), at(i + 1), a);
 }
 
 /// A sweep's covariance from ICP (sigma^2 times the inverse normal matrix, every direction
@@ -628,9 +649,28 @@ struct Backend::Impl {
     BackendStats counts = stats;  // the solve times (solve_ms) only after finish()
     counts.keyframes = keyframes.size();
     loop_counts(counts);
+    // The whole table only now and then: after a closure, every kTableEvery keyframes, at the end.
+    std::shared_ptr<const KeyframeCorrections> t;
+    if (final_table || graph.loops() != table_loops || keyframes.size() >= table_keyframes + KeyframeCorrections::kTableEvery) {
+      auto k = std::make_shared<KeyframeCorrections>();
+      k->stamp_ns.reserve(keyframes.size());
+      k->T_fused_odometry.reserve(keyframes.size());
+      for (std::size_t i = 0; i < keyframes.size(); ++i) {
+        k->stamp_ns.push_back(keyframes[i].stamp_ns);
+        k->T_fused_odometry.push_back(graph.keyframe(i) * keyframes[i].odometry.inverse());
+      }
+      k->placement = placement;
+      k->fixes = graph.fixes();
+      k->loop_closures = graph.loops();
+      k->revision = ++table_revision;
+      table_loops = graph.loops();
+      table_keyframes = keyframes.size();
+      t = std::move(k);
+    }
     std::lock_guard lock(out_mutex);
     current = c;
     snapshot = std::move(counts);
+    if (t) table = std::move(t);
   }
 
   const PipelineConfig cfg;
@@ -668,6 +708,11 @@ struct Backend::Impl {
   mutable std::mutex out_mutex;
   Correction current;
   BackendStats snapshot;  ///< the counts as of the last publish()
+  std::shared_ptr<const KeyframeCorrections> table;  ///< Backend::keyframe_corrections()
+  // publish()'s bookkeeping of the table (the graph's side).
+  std::size_t table_loops = 0, table_keyframes = 0;
+  std::uint64_t table_revision = 0;
+  bool final_table = false;  ///< finish(): the table of the final estimate
   std::mutex queue_mutex;
   std::condition_variable queue_cv;
   std::deque<Event> queue;
@@ -721,6 +766,7 @@ void Backend::finish() {
       m.fit_map_georeference();
     }
   }
+  m.final_table = true;
   if (!m.keyframes.empty()) m.publish();
   m.finished = true;
 }
@@ -741,13 +787,21 @@ Pose Backend::final_pose(std::int64_t stamp_ns, const Pose& odometry) const {
   const Impl& m = *impl_;
   // No fix and no closure in the graph: nothing has moved, and the odometry stays as it is, to the bit.
   if (m.keyframes.empty() || (m.graph.fixes() == 0 && m.graph.loops() == 0)) return odometry;
-  auto correction = [&](std::size_t i) { return m.graph.keyframe(i) * m.keyframes[i].odometry.inverse(); };
-  auto it = std::upper_bound(m.keyframes.begin(), m.keyframes.end(), stamp_ns, [](std::int64_t t, const Keyframe& k) { return t < k.stamp_ns; });
-  if (it == m.keyframes.begin()) return correction(0) * odometry;
-  const auto i = static_cast<std::size_t>(std::distance(m.keyframes.begin(), it) - 1);
-  if (i + 1 >= m.keyframes.size()) return correction(i) * odometry;
-  const double a = static_cast<double>(stamp_ns - m.keyframes[i].stamp_ns) / static_cast<double>(m.keyframes[i + 1].stamp_ns - m.keyframes[i].stamp_ns);
-  return interpolate(correction(i), correction(i + 1), a) * odometry;
+  return correction_in_time(
+             m.keyframes.size(), stamp_ns, [&](std::size_t i) { return m.keyframes[i].stamp_ns; },
+             [&](std::size_t i) { return m.graph.keyframe(i) * m.keyframes[i].odometry.inverse(); }) *
+         odometry;
+}
+
+Pose KeyframeCorrections::at(std::int64_t t) const {
+  if (stamp_ns.empty()) return Pose::Identity();
+  return correction_in_time(
+      stamp_ns.size(), t, [&](std::size_t i) { return stamp_ns[i]; }, [&](std::size_t i) { return T_fused_odometry[i]; });
+}
+
+std::shared_ptr<const KeyframeCorrections> Backend::keyframe_corrections() const {
+  std::lock_guard lock(impl_->out_mutex);
+  return impl_->table;
 }
 
 bool Backend::corrects() const { return impl_->graph.fixes() > 0 || impl_->graph.loops() > 0; }

@@ -79,6 +79,77 @@ std::uint64_t parse_count(const fs::path& file, std::size_t line, const std::str
   }
 }
 
+/// A corrections file's bytes: "pceslam-corrections 1 FIRST COUNT\n", then COUNT times x y z qw
+/// qx qy qz (float64).
+std::string corrections_bytes(const SweepCorrections& c) {
+  std::ostringstream head;
+  head << kCorrectionsMagic << " " << c.first << " " << c.size() << "\n";
+  std::string bytes = head.str();
+  for (const auto& T : c.T_corrected_odometry) {
+    const Eigen::Quaterniond q(T.linear());
+    const double v[7] = {T.translation().x(), T.translation().y(), T.translation().z(), q.w(), q.x(), q.y(), q.z()};
+    bytes.append(reinterpret_cast<const char*>(v), sizeof v);
+  }
+  return bytes;
+}
+
+/// A corrections file that the index names with `sha256`; throws std::runtime_error naming it
+/// and what is wrong.
+SweepCorrections read_corrections(const fs::path& file, const std::string& sha256, std::uint64_t& bytes_read) {
+  std::ifstream cin(file, std::ios::binary);
+  std::ostringstream cbytes;
+  cbytes << cin.rdbuf();
+  const std::string c = cbytes.str();
+  if (!cin || sha256_bytes(c) != sha256) throw std::runtime_error(file.string() + ": missing, or its checksum differs from the index");
+  const auto eol = c.find('\n');
+  std::istringstream head(c.substr(0, eol == std::string::npos ? 0 : eol));
+  std::string magic1, magic2, first_word, count_word, extra;
+  head >> magic1 >> magic2 >> first_word >> count_word;
+  const auto bad = [&](const std::string& why) { throw std::runtime_error(file.string() + ": not a pceslam corrections file: " + why); };
+  if (eol == std::string::npos || magic1 + " " + magic2 != kCorrectionsMagic || (head >> extra)) bad("no \"" + std::string(kCorrectionsMagic) + " FIRST COUNT\" line");
+  constexpr std::size_t kRecord = 7 * sizeof(double);
+  const std::size_t at = eol + 1;
+  SweepCorrections out;
+  out.first = static_cast<std::uint32_t>(parse_count(file, 1, first_word, pipeline::kNoSweep));
+  const std::uint64_t count = parse_count(file, 1, count_word, pipeline::kNoSweep - out.first);
+  if ((c.size() - at) % kRecord != 0 || (c.size() - at) / kRecord != count) {
+    bad(std::to_string(c.size() - at) + " bytes for " + std::to_string(count) + " sweeps of " + std::to_string(kRecord));
+  }
+  out.T_corrected_odometry.resize(count);
+  for (std::size_t i = 0; i < count; ++i) {
+    double v[7];
+    std::memcpy(v, c.data() + at + i * sizeof v, sizeof v);
+    if (!std::all_of(std::begin(v), std::end(v), [](double x) { return std::isfinite(x); }) || std::abs(v[3]) + std::abs(v[4]) + std::abs(v[5]) + std::abs(v[6]) < 0.5) {
+      bad("sweep " + std::to_string(out.first + i) + "'s correction is not finite or not a rotation");
+    }
+    pipeline::Pose T = pipeline::Pose::Identity();
+    T.translation() = Eigen::Vector3d(v[0], v[1], v[2]);
+    T.linear() = Eigen::Quaterniond(v[3], v[4], v[5], v[6]).normalized().toRotationMatrix();
+    out.T_corrected_odometry[i] = T;
+  }
+  bytes_read = c.size();
+  return out;
+}
+
+/// "LAT LON ALT HEADING SIGMA COURSE|none": the fields of an origin line after its word.
+GeoFrame parse_geo(std::istringstream& f, const fs::path& file, std::size_t line, const std::string& lat) {
+  GeoFrame g;
+  std::string course;
+  g.lat_deg = parse_number(file, line, lat);
+  f >> g.lon_deg >> g.alt_m >> g.heading_deg >> g.sigma_m >> course;
+  if (!f.fail() && course != "none") g.course_to_sensor_yaw_deg = parse_number(file, line, course);
+  return g;
+}
+
+void write_geo(std::ostream& o, const GeoFrame& g) {
+  o << g.lat_deg << " " << g.lon_deg << " " << g.alt_m << " " << g.heading_deg << " " << g.sigma_m << " ";
+  if (g.course_to_sensor_yaw_deg) {
+    o << *g.course_to_sensor_yaw_deg;
+  } else {
+    o << "none";
+  }
+}
+
 }  // namespace
 
 std::string sha256_file(const fs::path& path) {
@@ -121,6 +192,7 @@ TileStore::TileStore(fs::path dir, const MapInfo& expected, bool create) : dir_(
     found.origin.reset();
     found.sweeps = 0;
     found.correction_revision = 0;
+    std::optional<GeoFrame> pending_origin;
     while (std::getline(ls, line)) {
       ++n;
       std::istringstream f(line);
@@ -139,12 +211,7 @@ TileStore::TileStore(fs::path dir, const MapInfo& expected, bool create) : dir_(
         std::string lat;
         f >> lat;
         if (lat != "none") {
-          GeoFrame g;
-          std::string course;
-          g.lat_deg = parse_number(index, n, lat);
-          f >> g.lon_deg >> g.alt_m >> g.heading_deg >> g.sigma_m >> course;
-          if (!f.fail() && course != "none") g.course_to_sensor_yaw_deg = parse_number(index, n, course);
-          found.origin = g;
+          found.origin = parse_geo(f, index, n, lat);
           found.origin_revision = 1;
           found.origin_source = "fixes";
           std::string word2;
@@ -166,6 +233,20 @@ TileStore::TileStore(fs::path dir, const MapInfo& expected, bool create) : dir_(
         if (file != corrections_file(found.correction_revision)) {
           index_error(index, n, "corrections file \"" + file + "\" is not " + corrections_file(found.correction_revision));
         }
+      } else if (word == "pending") {
+        // pending REVISION FILE SHA-256: the back end's corrections kept while a run went on
+        // (TileStore::keep_pending), not applied yet
+        std::string revision, file;
+        f >> revision >> file >> pending_sha256_;
+        if (!f || pending_sha256_.size() != 64) index_error(index, n, "malformed pending line");
+        pending_revision_ = parse_count(index, n, revision, std::uint64_t{1} << 53);
+        if (pending_revision_ == 0) index_error(index, n, "pending revision 0");
+        if (file != pending_file(pending_revision_)) index_error(index, n, "pending file \"" + file + "\" is not " + pending_file(pending_revision_));
+      } else if (word == "pending_origin") {
+        // pending_origin LAT LON ALT HEADING SIGMA COURSE|none: where that estimate puts the map on the Earth
+        std::string lat;
+        f >> lat;
+        pending_origin = parse_geo(f, index, n, lat);
       } else if (word == "tile") {
         TileEntry e;
         f >> e.key.x >> e.key.y >> e.version >> e.points >> e.file >> e.sha256;
@@ -189,40 +270,16 @@ TileStore::TileStore(fs::path dir, const MapInfo& expected, bool create) : dir_(
     }
     info_ = found;
     disk_bytes_ = all.size();
+    if (pending_origin && pending_revision_ == 0) index_error(index, n, "a pending_origin line without a pending line");
     if (info_.correction_revision > 0) {
-      const fs::path file = dir_ / corrections_file(info_.correction_revision);
-      std::ifstream cin(file, std::ios::binary);
-      std::ostringstream cbytes;
-      cbytes << cin.rdbuf();
-      const std::string c = cbytes.str();
-      if (!cin || sha256_bytes(c) != applied_sha256_) throw std::runtime_error(file.string() + ": missing, or its checksum differs from the index");
-      // "pceslam-corrections 1 FIRST COUNT\n", then COUNT times x y z qw qx qy qz (float64).
-      const auto eol = c.find('\n');
-      std::istringstream head(c.substr(0, eol == std::string::npos ? 0 : eol));
-      std::string magic1, magic2, first_word, count_word, extra;
-      head >> magic1 >> magic2 >> first_word >> count_word;
-      const auto bad = [&](const std::string& why) { throw std::runtime_error(file.string() + ": not a pceslam corrections file: " + why); };
-      if (eol == std::string::npos || magic1 + " " + magic2 != kCorrectionsMagic || (head >> extra)) bad("no \"" + std::string(kCorrectionsMagic) + " FIRST COUNT\" line");
-      constexpr std::size_t kRecord = 7 * sizeof(double);
-      const std::size_t at = eol + 1;
-      applied_.first = static_cast<std::uint32_t>(parse_count(file, 1, first_word, pipeline::kNoSweep));
-      const std::uint64_t count = parse_count(file, 1, count_word, pipeline::kNoSweep - applied_.first);
-      if ((c.size() - at) % kRecord != 0 || (c.size() - at) / kRecord != count) {
-        bad(std::to_string(c.size() - at) + " bytes for " + std::to_string(count) + " sweeps of " + std::to_string(kRecord));
-      }
-      applied_.T_corrected_odometry.resize(count);
-      for (std::size_t i = 0; i < count; ++i) {
-        double v[7];
-        std::memcpy(v, c.data() + at + i * sizeof v, sizeof v);
-        if (!std::all_of(std::begin(v), std::end(v), [](double x) { return std::isfinite(x); }) || std::abs(v[3]) + std::abs(v[4]) + std::abs(v[5]) + std::abs(v[6]) < 0.5) {
-          bad("sweep " + std::to_string(applied_.first + i) + "'s correction is not finite or not a rotation");
-        }
-        pipeline::Pose T = pipeline::Pose::Identity();
-        T.translation() = Eigen::Vector3d(v[0], v[1], v[2]);
-        T.linear() = Eigen::Quaterniond(v[3], v[4], v[5], v[6]).normalized().toRotationMatrix();
-        applied_.T_corrected_odometry[i] = T;
-      }
-      disk_bytes_ += c.size();
+      std::uint64_t read = 0;
+      applied_ = read_corrections(dir_ / corrections_file(info_.correction_revision), applied_sha256_, read);
+      disk_bytes_ += read;
+    }
+    if (pending_revision_ > 0) {
+      std::uint64_t read = 0;
+      pending_ = PendingCorrection{read_corrections(dir_ / pending_file(pending_revision_), pending_sha256_, read), pending_origin};
+      disk_bytes_ += read;
     }
     for (auto& [k, e] : entries_) {
       std::error_code ec;
@@ -245,12 +302,13 @@ TileStore::TileStore(fs::path dir, const MapInfo& expected, bool create) : dir_(
     if (named.count(std::string(kTileDir) + "/" + name) == 0) stale.push_back(de.path());
   }
   // Corrections files the index does not name: a crash during a correction.
-  static const std::regex kCorrections(R"(corrections_v\d+\.bin(\.tmp)?)");
+  static const std::regex kCorrections(R"(corrections_v\d+\.bin(\.tmp)?)"), kPending(R"(pending_v\d+\.bin(\.tmp)?)");
   for (const auto& de : fs::directory_iterator(dir_)) {
     const std::string name = de.path().filename().string();
     if (std::regex_match(name, kCorrections) && (info_.correction_revision == 0 || name != corrections_file(info_.correction_revision))) {
       stale.push_back(de.path());
     }
+    if (std::regex_match(name, kPending) && (pending_revision_ == 0 || name != pending_file(pending_revision_))) stale.push_back(de.path());
   }
   for (const auto& p : stale) fs::remove(p);
   fs::remove(dir_ / (std::string(kIndexName) + ".tmp"));
@@ -536,14 +594,7 @@ CorrectionReport TileStore::correct(const SweepCorrections& target, const std::o
     for (std::size_t i = 0; i < next.size(); ++i) next.T_corrected_odometry[i] = applied(static_cast<std::uint32_t>(next.first + i));
     for (std::size_t i = 0; i < target.size(); ++i) next.T_corrected_odometry[target.first - next.first + i] = target.T_corrected_odometry[i];
   }
-  std::ostringstream head;
-  head << kCorrectionsMagic << " " << next.first << " " << next.size() << "\n";
-  std::string bytes = head.str();
-  for (const auto& T : next.T_corrected_odometry) {
-    const Eigen::Quaterniond q(T.linear());
-    const double v[7] = {T.translation().x(), T.translation().y(), T.translation().z(), q.w(), q.x(), q.y(), q.z()};
-    bytes.append(reinterpret_cast<const char*>(v), sizeof v);
-  }
+  const std::string bytes = corrections_bytes(next);
   const std::uint64_t revision = info_.correction_revision + 1;
   const std::string file = corrections_file(revision);
   const auto remove_written = [&] {
@@ -575,6 +626,10 @@ CorrectionReport TileStore::correct(const SweepCorrections& target, const std::o
   applied_ = std::move(next);
   applied_sha256_ = sha256_bytes(bytes);
   disk_bytes_ = disk_bytes_ + bytes.size() - (size_ec ? 0 : std::min<std::uint64_t>(disk_bytes_, previous_bytes));
+  // What was kept to apply later is superseded: the map now is where this correction puts it.
+  auto pending_before = std::move(pending_);
+  pending_.reset();
+  const std::string pending_was = pending_before ? pending_file(pending_revision_) : std::string();
   bool replaced = false;
   try {
     // Names the new tile files, the corrections and the origin at once (or, failing before the
@@ -587,6 +642,7 @@ CorrectionReport TileStore::correct(const SweepCorrections& target, const std::o
   } catch (...) {
     if (!replaced) {
       info_ = info_before;
+      pending_ = std::move(pending_before);
       applied_ = std::move(applied_before);
       applied_sha256_ = sha_before;
       disk_bytes_ = bytes_before;
@@ -596,11 +652,78 @@ CorrectionReport TileStore::correct(const SweepCorrections& target, const std::o
     }
     throw;
   }
-  if (!previous.empty()) {
-    std::error_code ec;
-    fs::remove(dir_ / previous, ec);  // one left behind is removed at the next open
-  }
+  std::error_code ec;  // a file left behind is removed at the next open
+  if (!previous.empty()) fs::remove(dir_ / previous, ec);
+  if (!pending_was.empty()) forget_file(pending_was);
   return rep;
+}
+
+std::string TileStore::pending_file(std::uint64_t r) { return "pending_v" + std::to_string(r) + ".bin"; }
+
+void TileStore::forget_file(const std::string& name) {
+  std::error_code ec;
+  const auto size = fs::file_size(dir_ / name, ec);
+  if (!ec) disk_bytes_ -= std::min<std::uint64_t>(disk_bytes_, size);
+  fs::remove(dir_ / name, ec);
+}
+
+void TileStore::keep_pending(const SweepCorrections& target, const std::optional<GeoFrame>& origin) {
+  if (!writable_) throw std::runtime_error(dir_.string() + ": the map is open read-only");
+  if (target.size() > std::size_t{pipeline::kNoSweep} - target.first) throw std::runtime_error("corrections beyond the last sweep number");
+  const std::string bytes = corrections_bytes(target);
+  const std::uint64_t revision = pending_revision_ + 1;
+  const std::string file = pending_file(revision);
+  drivers::write_file_atomic(dir_ / file, bytes);
+  auto before = std::move(pending_);
+  const std::uint64_t revision_before = pending_revision_;
+  const std::string sha_before = pending_sha256_;
+  const auto bytes_before = disk_bytes_;
+  pending_ = PendingCorrection{target, origin};
+  pending_revision_ = revision;
+  pending_sha256_ = sha256_bytes(bytes);
+  disk_bytes_ += bytes.size();
+  bool replaced = false;
+  try {
+    write_index(&replaced);
+  } catch (...) {
+    if (!replaced) {
+      pending_ = std::move(before);
+      pending_revision_ = revision_before;
+      pending_sha256_ = sha_before;
+      disk_bytes_ = bytes_before;
+      std::error_code ec;
+      fs::remove(dir_ / file, ec);
+    }
+    throw;
+  }
+  if (before) forget_file(pending_file(revision_before));
+}
+
+std::optional<CorrectionReport> TileStore::apply_pending(const std::function<void(std::size_t, std::size_t)>& progress) {
+  if (!pending_) return std::nullopt;
+  // The sweeps stored after the estimate was kept (the run went on until it was killed) move
+  // with its last correction: the back end's latest for them then.
+  SweepCorrections target = pending_->target;
+  if (target.size() > 0 && info_.sweeps > target.first + target.size()) {
+    target.T_corrected_odometry.resize(info_.sweeps - target.first, target.T_corrected_odometry.back());
+  }
+  const auto origin = pending_->origin;
+  return correct(target, origin, progress);
+}
+
+void TileStore::drop_pending() {
+  if (!pending_) return;
+  if (!writable_) throw std::runtime_error(dir_.string() + ": the map is open read-only");
+  auto before = std::move(pending_);
+  pending_.reset();
+  bool replaced = false;
+  try {
+    write_index(&replaced);
+  } catch (...) {
+    if (!replaced) pending_ = std::move(before);
+    throw;
+  }
+  forget_file(pending_file(pending_revision_));
 }
 
 void TileStore::write_index(bool* replaced) {
@@ -611,12 +734,8 @@ void TileStore::write_index(bool* replaced) {
   o << "voxel_m " << info_.voxel_m << "\n";
   o << "frame " << info_.frame << "\n";
   if (const auto& g = info_.origin) {
-    o << "origin " << g->lat_deg << " " << g->lon_deg << " " << g->alt_m << " " << g->heading_deg << " " << g->sigma_m << " ";
-    if (g->course_to_sensor_yaw_deg) {
-      o << *g->course_to_sensor_yaw_deg;
-    } else {
-      o << "none";
-    }
+    o << "origin ";
+    write_geo(o, *g);
     // Since 2026-12-22; an index without it reads as revision 1 from the fixes.
     o << " revision " << info_.origin_revision << " " << (info_.origin_source.empty() ? "fixes" : info_.origin_source) << "\n";
   } else {
@@ -626,6 +745,14 @@ void TileStore::write_index(bool* replaced) {
   if (info_.sweeps > 0) o << "sweeps " << info_.sweeps << "\n";
   if (info_.correction_revision > 0) {
     o << "correction " << info_.correction_revision << " " << corrections_file(info_.correction_revision) << " " << applied_sha256_ << "\n";
+  }
+  if (pending_) {
+    o << "pending " << pending_revision_ << " " << pending_file(pending_revision_) << " " << pending_sha256_ << "\n";
+    if (pending_->origin) {
+      o << "pending_origin ";
+      write_geo(o, *pending_->origin);
+      o << "\n";
+    }
   }
   for (const auto& [k, e] : entries_) {
     o << "tile " << k.x << " " << k.y << " " << e.version << " " << e.points << " " << e.file << " " << e.sha256 << "\n";

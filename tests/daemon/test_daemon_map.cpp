@@ -808,3 +808,94 @@ TEST_CASE("pceslamd moves the map it began to the loop-closed estimate when it s
   CHECK(store.entries().size() >= tiles);
   check_consistent(corrected);
 }
+
+TEST_CASE("pceslamd killed after a loop closure: the estimate it kept with the map moves the map at the next start",
+          "[daemon][integration][map][loop][crash]") {
+  namespace ev = pceslam::eval;
+  const auto dir = pceslam::test::scratch_dir("daemon-map-pending");
+  // The demo's loop (world seed 7) driven on for 20 s past its closure at 56 s, at three times
+  // the sensor's rate: the kill comes after the closure, before the capture's end.
+  const fs::path first = simulated_drive(dir / "pass1", 75.0, 1, 7);
+  const fs::path second = simulated_drive(dir / "pass2", 60.0, 2, 7);
+  const fs::path map_dir = dir / "map";
+  {
+    Child d(daemon_args({"source.type=pcap", "source.pcap.path=" + first.string(), "source.pcap.rate=3", "map.directory=" + map_dir.string(),
+                         "map.trajectory_tum=" + (dir / "map1.tum").string(), "map.save_period_s=0.2", "pipeline.gps.fusion=false"}),
+            dir / "map1.log");
+    // The index names what is kept once the writer has kept it (a sealed index is read whole).
+    const auto until = std::chrono::steady_clock::now() + 90s;
+    bool kept = false;
+    while (!kept && std::chrono::steady_clock::now() < until && !d.wait(100ms)) {
+      std::ifstream in(map_dir / st::TileStore::kIndexName);
+      std::stringstream text;
+      text << in.rdbuf();
+      kept = text.str().find("\npending 1 pending_v1.bin ") != std::string::npos;
+    }
+    INFO(d.output());
+    REQUIRE(kept);
+    d.signal(SIGKILL);
+    REQUIRE(d.wait(5s) == 128 + SIGKILL);
+    const std::string log = d.output();
+    CHECK(log.find("map: the back end's estimate after 1 loop closures kept with the map") != std::string::npos);
+    CHECK(log.find("stopped") == std::string::npos);  // killed before its stop
+  }
+  std::size_t kept_sweeps = 0;
+  {
+    const st::TileStore store = open_map(map_dir);
+    REQUIRE(store.pending());
+    kept_sweeps = store.pending()->target.size();
+    CHECK(store.info().correction_revision == 0);
+    CHECK(kept_sweeps > 500);
+    CHECK(kept_sweeps <= store.info().sweeps);
+  }
+  check_consistent(map_dir);
+
+  // Localising never writes the map: it says the estimate is not applied, and uses the map as it is.
+  const auto before = file_hashes(map_dir);
+  REQUIRE(run_daemon_on(second, map_dir, dir / "loc.tum", {"map.mode=localize", "pipeline.gps.fusion=false"}, dir / "loc.log") == 0);
+  CHECK(file_hashes(map_dir) == before);
+  {
+    std::ifstream in(dir / "loc.log");
+    std::stringstream text;
+    text << in.rdbuf();
+    CHECK(text.str().find("map: a run that did not stop left its back end's estimate of " + std::to_string(kept_sweeps) + " sweeps with the map, not applied yet") !=
+          std::string::npos);
+  }
+
+  // The next start in map mode moves the map to it first, then continues the map in it.
+  REQUIRE(run_daemon_on(second, map_dir, dir / "more.tum", {"pipeline.gps.fusion=false"}, dir / "more.log") == 0);
+  std::ifstream in(dir / "more.log");
+  std::stringstream text;
+  text << in.rdbuf();
+  const std::string log = text.str();
+  INFO(log);
+  std::smatch m;
+  REQUIRE(std::regex_search(log, m, std::regex(R"(map: moved to the back end's estimate that a run which did not stop left \((\d+) sweeps kept\): (\d+) sweeps, (\d+) points moved \(at most ([0-9.]+) m\))")));
+  CHECK(std::stoul(m[1]) == kept_sweeps);
+  CHECK(std::stoi(m[3]) > 10000);
+  CHECK(std::stod(m[4]) > 0.05);
+  CHECK(std::stod(m[4]) < 2.0);
+  CHECK(log.find("map: moved to the back end's estimate that") < log.find("ready"));  // before the pipeline starts
+  {
+    const st::TileStore store = open_map(map_dir);
+    CHECK(!store.pending());
+    CHECK(store.info().correction_revision == 1);
+  }
+  check_consistent(map_dir);
+  // The second pass, continuing the moved map, is where the back end put the first (in the map
+  // frame, the first pass's first pose, against the truth), not where its odometry drifted to.
+  const ev::Trajectory mapped = ev::read_trajectory(dir / "map1.tum");
+  const ev::Trajectory gt1 = ev::read_trajectory(dir / "pass1" / "groundtruth.tum");
+  const ev::Trajectory gt2 = ev::read_trajectory(dir / "pass2" / "groundtruth.tum");
+  REQUIRE(!mapped.empty());
+  const auto origin = ev::interpolate(gt1, mapped.front().t);
+  REQUIRE(origin);
+  const Eigen::Isometry3d T_map_world = origin->inverse();
+  const double odometry = map_frame_rmse(mapped, gt1, T_map_world);
+  const double continued = map_frame_rmse(ev::read_trajectory(dir / "more.tum"), gt2, T_map_world);
+  const double in_unmoved = map_frame_rmse(ev::read_trajectory(dir / "loc.tum"), gt2, T_map_world);
+  INFO("map frame RMSE: the killed run's odometry " << odometry << " m, the next pass in the map as it was " << in_unmoved
+                                                    << " m, continuing it moved " << continued << " m");
+  CHECK(continued < 0.85 * odometry);
+  CHECK(continued < 0.85 * in_unmoved);
+}

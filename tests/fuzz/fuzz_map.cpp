@@ -1,7 +1,8 @@
 // libFuzzer entry: what pceslam reads from disk. The first byte picks the reader, the rest is the
 // file: a map tile (PCD, through PCL's reader and our checks), a sweep PCD of a folder drive, or
 // a map index, as written (its seal checked) or sealed here so that the lines behind the seal are
-// explored too, or the corrections file an index sealed here names with its checksum. Any file
+// explored too (the seeds have every record, a pending one too), or the corrections file an index
+// sealed here names with its checksum (a pending file is read by the same function). Any file
 // must give its data or an exception naming what is wrong, never a crash.
 #include <unistd.h>
 

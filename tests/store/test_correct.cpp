@@ -253,7 +253,7 @@ TEST_CASE("a correction killed at any moment leaves the map as it was or as the 
   std::mt19937 rng(20261225);
   // Kills spread over the correction's own time (measured above), and past it.
   std::uniform_real_distribution<double> at(0.0, 1.5 * took_ms);
-  std::size_t old_maps = 0, new_maps = 0;
+  std::size_t old_maps = 0, new_maps = 0, pending_maps = 0;
   for (int round = 0; round < 40; ++round) {
     const fs::path dir = base / ("round" + std::to_string(round));
     fs::copy(original, dir, fs::copy_options::recursive);
@@ -268,7 +268,13 @@ TEST_CASE("a correction killed at any moment leaves the map as it was or as the 
         st::TileStore store(dir, grid(), true);
         const char go = 1;
         if (write(ready[1], &go, 1) != 1) _exit(3);
-        store.correct(c);
+        if (round % 2 == 0) {
+          store.correct(c);
+        } else {
+          // A run's estimate kept with the map, then applied at the next start.
+          store.keep_pending(c, std::nullopt);
+          store.apply_pending();
+        }
       } catch (...) {
         _exit(2);
       }
@@ -286,13 +292,20 @@ TEST_CASE("a correction killed at any moment leaves the map as it was or as the 
     // The next owner opens it (and removes what the kill left unfinished): one of the two maps.
     st::TileStore store(dir, grid(), true);
     const Points now = stored_points(store);
-    INFO("round " << round << ": revision " << store.info().correction_revision);
+    INFO("round " << round << ": revision " << store.info().correction_revision << (store.pending() ? ", pending" : ""));
     if (store.info().correction_revision == 0) {
       CHECK(now == as_before);
+      // The estimate was kept, or not yet: whole when it was.
+      if (store.pending()) {
+        CHECK(round % 2 == 1);
+        CHECK(store.pending()->target.size() == c.size());
+        ++pending_maps;
+      }
       ++old_maps;
     } else {
       CHECK(store.info().correction_revision == 1);
       CHECK(now == as_after);
+      CHECK(!store.pending());
       ++new_maps;
     }
     // Nothing but what the index names is left.
@@ -300,9 +313,11 @@ TEST_CASE("a correction killed at any moment leaves the map as it was or as the 
     for ([[maybe_unused]] const auto& f : fs::directory_iterator(dir / "tiles")) ++files;
     CHECK(files == store.entries().size());
     CHECK(fs::exists(dir / "corrections_v1.bin") == (store.info().correction_revision == 1));
+    CHECK(fs::exists(dir / "pending_v1.bin") == store.pending().has_value());
     fs::remove_all(dir);
   }
-  INFO("the correction took " << took_ms << " ms; kills left " << old_maps << " maps as before, " << new_maps << " as after");
+  INFO("the correction took " << took_ms << " ms; kills left " << old_maps << " maps as before (" << pending_maps << " of them with the estimate kept), "
+                                << new_maps << " as after");
   CHECK(old_maps >= 5);  // kills did land before the index was written
   CHECK(new_maps >= 1);
 }
@@ -436,4 +451,139 @@ TEST_CASE("a correction on a full disk fails with ENOSPC and leaves the map as i
   CHECK(r.sweeps_moved == 40);
   CHECK(store.info().correction_revision == 1);
   CHECK(stored_points(store) != before);
+}
+
+TEST_CASE("a run's estimate kept with the map is applied at the next open, its later sweeps moved with its last correction", "[tiles][store][correct]") {
+  const fs::path base = pceslam::test::scratch_dir("store-pending");
+  const fs::path dir = base / "map";
+  build_map(dir, 6, 40.0);
+  Points before;
+  // Kept for sweeps 0-3; the run went on to sweep 5 before it was killed.
+  st::SweepCorrections kept;
+  kept.first = 0;
+  for (std::uint32_t s = 0; s < 4; ++s) kept.T_corrected_odometry.push_back(pose(0.3 * s, 0.1, 0.0, 2.0 * s));
+  pl::GeoFrame where;
+  where.lat_deg = 48.1;
+  where.lon_deg = 11.5;
+  where.alt_m = 520.0;
+  where.heading_deg = 12.5;
+  {
+    st::TileStore store(dir, grid(), true);
+    before = stored_points(store);
+    st::SweepCorrections first = kept;
+    first.T_corrected_odometry.resize(2);
+    store.keep_pending(first, std::nullopt);
+    CHECK(fs::exists(dir / "pending_v1.bin"));
+    store.keep_pending(kept, where);  // replaces the first
+    CHECK(!fs::exists(dir / "pending_v1.bin"));
+    CHECK(fs::exists(dir / "pending_v2.bin"));
+    CHECK(stored_points(store) == before);  // the tiles are not touched
+    CHECK(store.info().correction_revision == 0);
+  }
+  // Read back as written; an orphan from a kill during a later keep is removed.
+  std::ofstream(dir / "pending_v3.bin.tmp") << "half";
+  std::ofstream(dir / "pending_v3.bin") << "whole, never named";
+  {
+    const st::TileStore store(dir, grid(), false);
+    REQUIRE(store.pending());
+    CHECK(store.pending()->target.first == 0);
+    REQUIRE(store.pending()->target.size() == 4);
+    for (std::size_t i = 0; i < 4; ++i) CHECK(store.pending()->target.T_corrected_odometry[i].isApprox(kept.T_corrected_odometry[i], 1e-12));
+    REQUIRE(store.pending()->origin);
+    CHECK(store.pending()->origin->heading_deg == 12.5);
+    CHECK(!store.pending()->origin->course_to_sensor_yaw_deg);
+  }
+  // What apply_pending() must give: the correction of the kept sweeps, and the last one's for 4 and 5.
+  const fs::path expected = base / "expected";
+  fs::copy(dir, expected, fs::copy_options::recursive);
+  Points as_expected;
+  {
+    st::TileStore store(expected, grid(), true);
+    st::SweepCorrections all = kept;
+    all.T_corrected_odometry.push_back(kept.T_corrected_odometry.back());
+    all.T_corrected_odometry.push_back(kept.T_corrected_odometry.back());
+    store.correct(all, where);
+    CHECK(!store.pending());  // a correction clears what was pending
+    CHECK(!fs::exists(expected / "pending_v2.bin"));
+    as_expected = stored_points(store);
+  }
+  REQUIRE(as_expected != before);
+  {
+    st::TileStore store(dir, grid(), true);
+    CHECK(store.orphans_removed() == 2);
+    const auto report = store.apply_pending();
+    REQUIRE(report);
+    CHECK(report->sweeps_moved == 6);
+    CHECK(!store.pending());
+    CHECK(!store.apply_pending());  // nothing left to apply
+    CHECK(store.info().correction_revision == 1);
+    REQUIRE(store.info().origin);
+    CHECK(store.info().origin->heading_deg == 12.5);
+    CHECK(store.info().origin_source == "pose_graph");
+    CHECK(stored_points(store) == as_expected);
+  }
+  {
+    const st::TileStore store(dir, grid(), false);
+    CHECK(!store.pending());
+    CHECK(stored_points(store) == as_expected);
+    CHECK(!fs::exists(dir / "pending_v2.bin"));
+  }
+  // Dropped: the map stays as it is.
+  {
+    st::TileStore store(dir, grid(), true);
+    store.keep_pending(kept, std::nullopt);
+    const std::uint64_t bytes = store.disk_bytes();
+    store.drop_pending();
+    CHECK(!store.pending());
+    CHECK(store.disk_bytes() < bytes);
+    CHECK(stored_points(store) == as_expected);
+  }
+  CHECK(!st::TileStore(dir, grid(), false).pending());
+  CHECK(!fs::exists(dir / "pending_v1.bin"));
+
+  // A pending line or file that is wrong stops the open, naming it.
+  const fs::path good = base / "good";
+  fs::copy(expected, good, fs::copy_options::recursive);
+  {
+    st::TileStore store(good, grid(), true);
+    store.keep_pending(kept, where);
+  }
+  const auto copy = [&](const std::string& name) {
+    const fs::path d = base / name;
+    fs::copy(good, d, fs::copy_options::recursive);
+    return d;
+  };
+  REQUIRE(open_error(good).empty());
+  {
+    const fs::path d = copy("pending-other-file");
+    edit_index(d, "pending 1 pending_v1.bin", "pending 1 /etc/passwd");
+    CHECK_THAT(open_error(d), Catch::Contains("pending file \"/etc/passwd\" is not pending_v1.bin"));
+  }
+  {
+    const fs::path d = copy("pending-revision-0");
+    edit_index(d, "pending 1 pending_v1.bin", "pending 0 pending_v0.bin");
+    CHECK_THAT(open_error(d), Catch::Contains("pending revision 0"));
+  }
+  {
+    const fs::path d = copy("pending-origin-alone");
+    edit_index(d, "pending 1 pending_v1.bin", "corrupted_word 1 pending_v1.bin");
+    CHECK_THAT(open_error(d), Catch::Contains("unknown record \"corrupted_word\""));
+    const fs::path e = copy("pending-origin-without-pending");
+    std::ifstream in(e / st::TileStore::kIndexName);
+    std::stringstream text;
+    text << in.rdbuf();
+    const std::string all = text.str();
+    const auto at = all.find("pending 1 ");
+    REQUIRE(at != std::string::npos);
+    edit_index(e, all.substr(at, all.find('\n', at) + 1 - at), "");
+    CHECK_THAT(open_error(e), Catch::Contains("a pending_origin line without a pending line"));
+  }
+  {
+    const fs::path d = copy("pending-damaged");
+    std::fstream f(d / "pending_v1.bin", std::ios::in | std::ios::out | std::ios::binary);
+    f.seekp(30);
+    f.put('x');
+    f.close();
+    CHECK_THAT(open_error(d), Catch::Contains("pending_v1.bin: missing, or its checksum differs from the index"));
+  }
 }

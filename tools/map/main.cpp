@@ -80,6 +80,9 @@ void print_info(const st::TileStore& store, const Loaded& l) {
   // The sweeps numbered, and how often the map was moved to the back end's estimate (0: never,
   // the points are where the odometry put them).
   std::printf("sweeps=%u\ncorrection_revision=%llu\n", info.sweeps, static_cast<unsigned long long>(info.correction_revision));
+  // The back end's estimate a run that did not stop left, to apply at the next start in map mode
+  // (0: none).
+  std::printf("pending_sweeps=%zu\n", store.pending() ? store.pending()->target.size() : std::size_t{0});
   std::printf("tiles=%zu\ntiles_damaged=%zu\npoints=%zu\ndisk_bytes=%llu\n", l.tiles, l.damaged, l.points.size(),
               static_cast<unsigned long long>(store.disk_bytes()));
   if (!store.entries().empty()) {

@@ -85,6 +85,10 @@ struct MapConfig {
   /// When a run that began the map stops cleanly, the stored map is moved sweep by sweep to the
   /// back end's estimate (loops closed, GPS fused): the map that localisation then uses.
   bool correct_at_stop = true;
+  /// Meanwhile the back end's estimate is kept with the map at the first save after each loop
+  /// closure and at most this often otherwise (s; 0: never): a run killed before its stop has
+  /// its map moved to it at the next start.
+  double keep_corrections_s = 30.0;
   bool publish_tiles = true;              ///< pceslam/map_tile
   double publish_period_s = 2.0;          ///< changed tiles are published at most this often
   double cloud_period_s = 0.0;            ///< rt/pceslam/map (PointCloud2 of the tiles in RAM) this often; 0: off

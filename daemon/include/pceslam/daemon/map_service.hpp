@@ -89,6 +89,18 @@ class MapService final : public pipeline::TileBackend {
   [[nodiscard]] drivers::Result<store::CorrectionReport, drivers::Error> correct(
       const store::SweepCorrections& target, const std::optional<pipeline::GeoFrame>& origin,
       const std::function<void(std::size_t, std::size_t)>& progress = {});
+  /// While a run goes on: at each save the writer asks `source` for the back end's estimate to
+  /// keep with the map (store::TileStore::keep_pending; nothing when it returns none), so that a
+  /// run killed before its stop leaves a map that apply_pending() moves at the next start. The
+  /// source runs on the writer's thread. Empty: nothing is kept.
+  void keep_corrections_from(std::function<std::optional<store::PendingCorrection>()> source);
+  /// What a run that did not stop left pending in the map (store::TileStore::pending).
+  [[nodiscard]] std::optional<store::PendingCorrection> pending() const;
+  /// At start, before the pipeline: moves the map to what is pending (TileStore::apply_pending).
+  /// None when nothing is pending; an Error when the move failed: what was pending is then dropped
+  /// (the sweeps this run adds would otherwise be moved with it), and the map stays as it is.
+  [[nodiscard]] drivers::Result<std::optional<store::CorrectionReport>, drivers::Error> apply_pending(
+      const std::function<void(std::size_t, std::size_t)>& progress = {});
   [[nodiscard]] bool persistent() const noexcept { return store_ != nullptr; }
   [[nodiscard]] bool read_only() const noexcept { return config_.read_only; }
   [[nodiscard]] const store::MapInfo& info() const noexcept { return config_.info; }
@@ -104,6 +116,7 @@ class MapService final : public pipeline::TileBackend {
     std::string not_saving;
     double retry_in_s = 0;
     std::uint64_t tiles_damaged = 0; ///< stored tiles that could not be read (skipped)
+    std::uint64_t corrections_kept = 0;  ///< the back end's estimates kept with the map (keep_corrections_from)
     std::uint64_t disk_bytes = 0;
   };
   [[nodiscard]] Stats stats() const;
@@ -136,6 +149,7 @@ class MapService final : public pipeline::TileBackend {
   std::map<pipeline::TileKey, std::shared_ptr<const pipeline::Tile>> ram_;        ///< in the pipeline's RAM
   std::set<pipeline::TileKey> damaged_;
   std::uint32_t sweeps_ = 0;  ///< note_sweeps()
+  std::function<std::optional<store::PendingCorrection>()> keep_source_;  ///< keep_corrections_from()
   Stats stats_;
   std::uint64_t failed_in_row_ = 0;
   std::chrono::steady_clock::time_point failing_since_{};

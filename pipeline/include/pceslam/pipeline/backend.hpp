@@ -65,6 +65,23 @@ struct Correction {
   std::size_t loop_closures = 0;  ///< in the graph so far: the correction rests on them too
 };
 
+/// The back end's estimate as it stands, for keeping with the map while the run goes on: each
+/// keyframe's time and correction (T_fused_odometry, as final_pose() uses them), the placement,
+/// and what it rests on. Published by the graph's thread after each closure and every
+/// kTableEvery keyframes (Backend::keyframe_corrections).
+struct KeyframeCorrections {
+  std::vector<std::int64_t> stamp_ns;
+  std::vector<Pose> T_fused_odometry;
+  std::optional<Placement> placement;
+  std::size_t fixes = 0;
+  std::size_t loop_closures = 0;
+  std::uint64_t revision = 0;  ///< counts up with each table published
+  /// The correction at `stamp_ns`: between two keyframes interpolated, before the first the
+  /// first's, after the last the last's; the identity for an empty table.
+  [[nodiscard]] Pose at(std::int64_t stamp_ns) const;
+  static constexpr std::size_t kTableEvery = 10;
+};
+
 struct BackendStats {
   std::size_t keyframes = 0;
   std::size_t fixes = 0;            ///< fixes received (an epoch's RMC and GGA count once)
@@ -122,6 +139,9 @@ class Backend {
   /// between keyframes as final_pose(); after stop() as the last solve left the graph. The
   /// identity while no fix and no closure is in the graph.
   [[nodiscard]] Pose correction_at(std::int64_t stamp_ns) const { return final_pose(stamp_ns, Pose::Identity()); }
+  /// The latest KeyframeCorrections (null before the first keyframe): safe from any thread
+  /// while the graph works; after finish(), the final estimate's.
+  [[nodiscard]] std::shared_ptr<const KeyframeCorrections> keyframe_corrections() const;
   /// Whether anything (a fix or a closure) moved the graph away from the odometry.
   [[nodiscard]] bool corrects() const;
   /// After finish(): the map's final placement on the Earth (none without usable fixes).

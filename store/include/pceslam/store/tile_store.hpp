@@ -60,6 +60,13 @@ struct SweepCorrections {
   [[nodiscard]] std::size_t size() const noexcept { return T_corrected_odometry.size(); }
 };
 
+/// The back end's estimate kept with the map while a run goes on (TileStore::keep_pending), so
+/// that a run killed before its stop has its map moved to it at the next start (apply_pending).
+struct PendingCorrection {
+  SweepCorrections target;
+  std::optional<pipeline::GeoFrame> origin;  ///< where that estimate puts the map frame on the Earth
+};
+
 /// What TileStore::correct did.
 struct CorrectionReport {
   std::size_t sweeps_moved = 0;    ///< sweeps whose correction changed (points a correction moves less than 1 mm stay)
@@ -121,7 +128,8 @@ class TileStore {
   /// Moves every stored point of a sweep that `target` covers from where its last correction put
   /// it (none at first: where the odometry put it) to where `target` puts it, into the tile it
   /// then falls in, one point per voxel (where two passes of a street now lie on one another,
-  /// the first stored keeps its voxel). The tiles that change are written as new versions, then
+  /// the first stored keeps its voxel). What was pending (keep_pending) is cleared with it. The
+  /// tiles that change are written as new versions, then
   /// the corrections applied (a file the index names) and the index, once: a crash at any moment
   /// leaves the map as it was before or as it is after. `origin`, when given, is where the
   /// corrected map's frame is on the Earth (source "pose_graph"), written in that same index.
@@ -131,6 +139,18 @@ class TileStore {
   /// rename failed: the new map then stands).
   CorrectionReport correct(const SweepCorrections& target, const std::optional<pipeline::GeoFrame>& origin = std::nullopt,
                            const std::function<void(std::size_t done, std::size_t total)>& progress = {});
+  /// Keeps `target` (and `origin`) with the map, to apply later: a file the index names, written
+  /// atomically with the index; it replaces what was kept before. The tiles are not touched.
+  /// Throws std::runtime_error (std::system_error for a write; ENOSPC on a full disk), the store
+  /// as before.
+  void keep_pending(const SweepCorrections& target, const std::optional<pipeline::GeoFrame>& origin);
+  /// What keep_pending() kept and no correct() has applied since.
+  [[nodiscard]] const std::optional<PendingCorrection>& pending() const noexcept { return pending_; }
+  /// correct() to what is pending (none: nothing), the sweeps stored after it was kept moved with
+  /// its last correction; correct() clears it in the same index. Throws as correct().
+  std::optional<CorrectionReport> apply_pending(const std::function<void(std::size_t done, std::size_t total)>& progress = {});
+  /// Forgets what is pending (the map stays as it is). Throws as keep_pending().
+  void drop_pending();
   /// The corrections applied so far, by sweep number (the identity for a sweep never corrected).
   [[nodiscard]] const SweepCorrections& applied() const noexcept { return applied_; }
   /// Sets MapInfo::sweeps to at least `count` (written with the next index).
@@ -155,10 +175,17 @@ class TileStore {
   void commit(const std::vector<TileEntry>& written, const std::vector<pipeline::TileKey>& removed, bool& index_replaced);
   /// The corrections file of revision `r`, relative to the directory.
   [[nodiscard]] static std::string corrections_file(std::uint64_t r);
+  /// The pending corrections file of revision `r`, relative to the directory.
+  [[nodiscard]] static std::string pending_file(std::uint64_t r);
+  /// Removes a file the index no longer names, and its bytes from disk_bytes_.
+  void forget_file(const std::string& name);
   std::filesystem::path dir_;
   MapInfo info_;
   SweepCorrections applied_;
   std::string applied_sha256_;
+  std::optional<PendingCorrection> pending_;
+  std::uint64_t pending_revision_ = 0;  ///< counts up with each keep_pending() (its file's name)
+  std::string pending_sha256_;
   bool writable_ = false;
   std::map<pipeline::TileKey, TileEntry> entries_;
   std::size_t orphans_removed_ = 0;
