@@ -588,6 +588,36 @@ TEST_CASE("back end: on its own thread it reaches the same result", "[backend]")
   }
   CHECK(worst == 0.0);
 
+  // The table of corrections a map's writer keeps while the run goes on (Backend::
+  // keyframe_corrections): published as the graph goes, and after finish() the final estimate.
+  for (const pl::Backend* b : {&inline_b, &threaded}) {
+    const auto table = b->keyframe_corrections();
+    REQUIRE(table);
+    CHECK(table->fixes > 0);
+    CHECK(table->stamp_ns.size() == b->stats().keyframes);
+    CHECK(table->revision > table->stamp_ns.size() / pl::KeyframeCorrections::kTableEvery);
+    double apart = 0;
+    for (std::size_t i = 0; i < d.stamps.size(); i += 7) {
+      apart = std::max(apart, (table->at(d.stamps[i]).matrix() - b->correction_at(d.stamps[i]).matrix()).cwiseAbs().maxCoeff());
+    }
+    CHECK(apart < 1e-12);
+  }
+  {
+    // Before the first keyframe there is none; halfway, one that the end's does not equal.
+    pl::Backend b(config(), false);
+    CHECK(!b.keyframe_corrections());
+    std::size_t f = 0;
+    for (std::size_t i = 0; i < d.stamps.size() / 2; ++i) {
+      while (f < d.fixes.size() && d.fixes[f].stamp_ns <= d.stamps[i]) b.add_fix(d.fixes[f++]);
+      b.add_sweep(sweep(d, i));
+    }
+    const auto half = b.keyframe_corrections();
+    REQUIRE(half);
+    CHECK(half->stamp_ns.back() <= d.stamps[d.stamps.size() / 2]);
+    CHECK(half->at(d.stamps.back()).isApprox(pl::Pose(half->T_fused_odometry.back()), 1e-12));  // after its last: the last's
+    CHECK(half->revision < inline_b.keyframe_corrections()->revision);
+  }
+
   // stop(): a thread with a long queue ends at once, without working it off.
   pl::Backend stopped(config(), true);
   for (int lap = 0; lap < 20; ++lap) {

@@ -4,7 +4,7 @@
 # (map.correct_at_stop, the default) and once left as the odometry built it, then a second pass
 # over the same streets (its own noise and traffic) localised in each. Prints key=value lines:
 # the map-frame RMSE against the truth of the mapping odometry, of the back end's final estimate
-# (pceslam-run --out-final), of each localisation, and the correction's figures from the log.
+# (pceslam-run --out-final, and pceslamd's own, daemon_final), of each localisation, and the correction's figures from the log.
 # usage: tools/bench/map_correction.sh [SCENARIO=demo] [PROFILE=real] [DURATION=60 (0: the whole scenario)] [GPS=false]
 #        (more --set for pceslamd and pceslam-run's pipeline in MAP_CORRECTION_SET, space-separated)
 set -euo pipefail
@@ -34,7 +34,11 @@ daemon "$work/pass2/drive.pcap" "$work/corrected" "$work/localised.tum" --set ma
 daemon "$work/pass2/drive.pcap" "$work/raw" "$work/localised_raw.tum" --set map.mode=localize
 sed -nE "s/.*map: moved to the back end's estimate \(([0-9]+) loop closures\): ([0-9]+) sweeps, ([0-9]+) points moved \(at most ([0-9.]+) m\), ([0-9]+) dropped.*, ([0-9]+) tiles written, ([0-9]+) left empty, in ([0-9.]+) s/correction_closures=\1\ncorrection_sweeps=\2\ncorrection_points_moved=\3\ncorrection_max_shift_m=\4\ncorrection_points_dropped=\5\ncorrection_tiles_written=\6\ncorrection_tiles_emptied=\7\ncorrection_s=\8/p" \
   "$work/mapping.tum.log"
+# pceslamd's own final estimate (the one it moved the map to), from the map's corrections file: its
+# closures are not pceslam-run's to the centimetre (the map thread's timing differs), nor is its graph.
+python3 "$root/tools/bench/apply_corrections.py" "$work/corrected" "$work/mapping.tum" "$work/daemon_final.tum"
 python3 "$root/tools/bench/map_frame_error.py" "$work/pass1/groundtruth.tum" "$work/mapping.tum" \
   "$work/pass1/groundtruth.tum" "$work/mapping.tum" "$work/pass1/groundtruth.tum" "$work/final.tum" \
+  "$work/pass1/groundtruth.tum" "$work/daemon_final.tum" \
   "$work/pass2/groundtruth.tum" "$work/localised.tum" "$work/pass2/groundtruth.tum" "$work/localised_raw.tum"
 "$b/tools/map/pceslam-map" info "$work/corrected" --quiet | grep -E '^(sweeps|correction_revision|tiles|points)='
