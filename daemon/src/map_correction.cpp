@@ -10,6 +10,13 @@ namespace pceslam::daemon {
 
 namespace {
 
+/// The back end's estimate last kept with the map (keep_corrections()).
+struct KeptCorrections {
+  std::size_t solves = 0;
+  std::size_t loop_closures = 0;
+  std::chrono::steady_clock::time_point at{};
+};
+
 /// The progress of a move, logged every 5 s: "map: moving to WHAT: 12 of 340 tiles, ...".
 std::function<void(std::size_t, std::size_t)> move_progress(spdlog::logger& l, std::string what) {
   const auto t0 = std::chrono::steady_clock::now();
@@ -104,14 +111,14 @@ void Daemon::Impl::apply_pending_correction() {
 void Daemon::Impl::keep_corrections() {
   if (!corrects_map_at_stop() || cfg.map.keep_corrections_s <= 0.0) return;
   const auto period = std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(cfg.map.keep_corrections_s));
-  struct Kept {
-    std::uint64_t revision = 0;
-    std::size_t loop_closures = 0;
-    Clock::time_point at{};
-  };
-  map->keep_corrections_from([this, period, kept = Kept{}]() mutable -> std::optional<store::PendingCorrection> {
+  // What was kept last: the writer's thread alone reads and writes it (its saves are one at a
+  // time); the map service calls a copy of the function, so the state lives here.
+  auto kept_ptr = std::make_shared<KeptCorrections>();
+  map->keep_corrections_from([this, period, kept_ptr]() -> std::optional<store::PendingCorrection> {
+    KeptCorrections& kept = *kept_ptr;
     const auto table = backend->keyframe_corrections();
-    if (!table || (table->fixes == 0 && table->loop_closures == 0) || table->revision == kept.revision) return std::nullopt;
+    // Nothing solved since the last one kept: that one holds (its last correction carries on).
+    if (!table || (table->fixes == 0 && table->loop_closures == 0) || table->solves == kept.solves) return std::nullopt;
     const auto now = Clock::now();
     if (table->loop_closures == kept.loop_closures && now - kept.at < period) return std::nullopt;
     store::PendingCorrection p;
@@ -129,7 +136,7 @@ void Daemon::Impl::keep_corrections() {
       log.logger().info("map: the back end's estimate after {} loop closures kept with the map ({} sweeps), for a start after a crash",
                         table->loop_closures, stamps.size());
     }
-    kept = {table->revision, table->loop_closures, now};
+    kept = {table->solves, table->loop_closures, now};
     return p;
   });
 }

@@ -662,6 +662,7 @@ struct Backend::Impl {
       k->placement = placement;
       k->fixes = graph.fixes();
       k->loop_closures = graph.loops();
+      k->solves = stats.solves + (final_solved ? 1 : 0);
       k->revision = ++table_revision;
       table_loops = graph.loops();
       table_keyframes = keyframes.size();
@@ -713,6 +714,7 @@ struct Backend::Impl {
   std::size_t table_loops = 0, table_keyframes = 0;
   std::uint64_t table_revision = 0;
   bool final_table = false;  ///< finish(): the table of the final estimate
+  bool final_solved = false;  ///< finish() solved the whole graph
   std::mutex queue_mutex;
   std::condition_variable queue_cv;
   std::deque<Event> queue;
@@ -757,6 +759,7 @@ void Backend::finish() {
   if (m.graph.fixes() > 0 || m.graph.loops() > 0) {
     const PoseGraph::Report rep = m.graph.solve(1, 0, std::max<std::size_t>(100, m.cfg.backend.max_iterations));
     m.stats.final_solve_ms = rep.ms;
+    m.final_solved = true;
     m.stats.tilt_rate_deg_per_100m = m.graph.tilt_rate() * 100.0 / kDeg;
     m.stats.tilt_rate_chi2 = m.graph.tilt_rate_chi2();
     if (m.placement && m.graph.fixes() > 0) {

@@ -3,6 +3,7 @@
 #include <random>
 #include <cmath>
 #include <regex>
+#include <set>
 #include <sstream>
 
 #include "daemon_fixture.hpp"
@@ -819,8 +820,10 @@ TEST_CASE("pceslamd killed after a loop closure: the estimate it kept with the m
   const fs::path second = simulated_drive(dir / "pass2", 60.0, 2, 7);
   const fs::path map_dir = dir / "map";
   {
+    // Kept at every save if anything changed: without fixes only a closure changes the estimate.
     Child d(daemon_args({"source.type=pcap", "source.pcap.path=" + first.string(), "source.pcap.rate=3", "map.directory=" + map_dir.string(),
-                         "map.trajectory_tum=" + (dir / "map1.tum").string(), "map.save_period_s=0.2", "pipeline.gps.fusion=false"}),
+                         "map.trajectory_tum=" + (dir / "map1.tum").string(), "map.save_period_s=0.2", "map.keep_corrections_s=0.2",
+                         "pipeline.gps.fusion=false"}),
             dir / "map1.log");
     // The index names what is kept once the writer has kept it (a sealed index is read whole).
     const auto until = std::chrono::steady_clock::now() + 90s;
@@ -833,11 +836,25 @@ TEST_CASE("pceslamd killed after a loop closure: the estimate it kept with the m
     }
     INFO(d.output());
     REQUIRE(kept);
+    std::this_thread::sleep_for(1500ms);  // seven more saves
     d.signal(SIGKILL);
     REQUIRE(d.wait(5s) == 128 + SIGKILL);
     const std::string log = d.output();
     CHECK(log.find("map: the back end's estimate after 1 loop closures kept with the map") != std::string::npos);
     CHECK(log.find("stopped") == std::string::npos);  // killed before its stop
+    // Kept again only after a new closure (without fixes nothing else moves the estimate), not at
+    // every save: once per closure count logged.
+    std::ifstream in(map_dir / st::TileStore::kIndexName);
+    std::stringstream text;
+    text << in.rdbuf();
+    std::smatch m;
+    const std::string index = text.str();
+    REQUIRE(std::regex_search(index, m, std::regex(R"(\npending (\d+) )")));
+    std::set<std::string> closure_counts;
+    const std::regex kept_re(R"(the back end's estimate after (\d+) loop closures kept with the map)");
+    for (auto it = std::sregex_iterator(log.begin(), log.end(), kept_re); it != std::sregex_iterator(); ++it) closure_counts.insert((*it)[1]);
+    INFO(index);
+    CHECK(std::stoul(m[1]) == closure_counts.size());
   }
   std::size_t kept_sweeps = 0;
   {

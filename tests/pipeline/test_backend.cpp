@@ -596,6 +596,7 @@ TEST_CASE("back end: on its own thread it reaches the same result", "[backend]")
     CHECK(table->fixes > 0);
     CHECK(table->stamp_ns.size() == b->stats().keyframes);
     CHECK(table->revision > table->stamp_ns.size() / pl::KeyframeCorrections::kTableEvery);
+    CHECK(table->solves == b->stats().solves + 1);  // the window solves and the final one
     double apart = 0;
     for (std::size_t i = 0; i < d.stamps.size(); i += 7) {
       apart = std::max(apart, (table->at(d.stamps[i]).matrix() - b->correction_at(d.stamps[i]).matrix()).cwiseAbs().maxCoeff());
@@ -616,6 +617,7 @@ TEST_CASE("back end: on its own thread it reaches the same result", "[backend]")
     CHECK(half->stamp_ns.back() <= d.stamps[d.stamps.size() / 2]);
     CHECK(half->at(d.stamps.back()).isApprox(pl::Pose(half->T_fused_odometry.back()), 1e-12));  // after its last: the last's
     CHECK(half->revision < inline_b.keyframe_corrections()->revision);
+    CHECK(half->solves < inline_b.keyframe_corrections()->solves);
   }
 
   // stop(): a thread with a long queue ends at once, without working it off.

@@ -75,6 +75,9 @@ struct KeyframeCorrections {
   std::optional<Placement> placement;
   std::size_t fixes = 0;
   std::size_t loop_closures = 0;
+  /// The graph's solves so far (the final one counted too): a table with the same count as an
+  /// earlier one holds its corrections, and for the keyframes added since, the last of them.
+  std::size_t solves = 0;
   std::uint64_t revision = 0;  ///< counts up with each table published
   /// The correction at `stamp_ns`: between two keyframes interpolated, before the first the
   /// first's, after the last the last's; the identity for an empty table.
