@@ -132,9 +132,11 @@ void Daemon::Impl::keep_corrections() {
     p.target.T_corrected_odometry.reserve(stamps.size());
     for (const std::int64_t t : stamps) p.target.T_corrected_odometry.push_back(table->at(t));
     p.origin = corrected_origin(table->placement);
-    if (table->loop_closures != kept.loop_closures) {
-      log.logger().info("map: the back end's estimate after {} loop closures kept with the map ({} sweeps), for a start after a crash",
-                        table->loop_closures, stamps.size());
+    // Said the first time and after each closure (with fixes it is kept every period).
+    if (kept.solves == 0 || table->loop_closures != kept.loop_closures) {
+      log.logger().info("map: the back end's estimate ({} fixes, {} loop closures) kept with the map ({} sweeps), for a start after a crash; "
+                        "again after each closure and at most every {:.0f} s while it changes",
+                        table->fixes, table->loop_closures, stamps.size(), cfg.map.keep_corrections_s);
     }
     kept = {table->solves, table->loop_closures, now};
     return p;

@@ -840,7 +840,7 @@ TEST_CASE("pceslamd killed after a loop closure: the estimate it kept with the m
     d.signal(SIGKILL);
     REQUIRE(d.wait(5s) == 128 + SIGKILL);
     const std::string log = d.output();
-    CHECK(log.find("map: the back end's estimate after 1 loop closures kept with the map") != std::string::npos);
+    CHECK(log.find("map: the back end's estimate (0 fixes, 1 loop closures) kept with the map") != std::string::npos);
     CHECK(log.find("stopped") == std::string::npos);  // killed before its stop
     // Kept again only after a new closure (without fixes nothing else moves the estimate), not at
     // every save: once per closure count logged.
@@ -851,7 +851,7 @@ TEST_CASE("pceslamd killed after a loop closure: the estimate it kept with the m
     const std::string index = text.str();
     REQUIRE(std::regex_search(index, m, std::regex(R"(\npending (\d+) )")));
     std::set<std::string> closure_counts;
-    const std::regex kept_re(R"(the back end's estimate after (\d+) loop closures kept with the map)");
+    const std::regex kept_re(R"(the back end's estimate \(\d+ fixes, (\d+) loop closures\) kept with the map)");
     for (auto it = std::sregex_iterator(log.begin(), log.end(), kept_re); it != std::sregex_iterator(); ++it) closure_counts.insert((*it)[1]);
     INFO(index);
     CHECK(std::stoul(m[1]) == closure_counts.size());
