@@ -32,13 +32,16 @@ std::function<void(std::size_t, std::size_t)> move_progress(spdlog::logger& l, s
 
 /// "N sweeps, N points moved (at most X m), ...": what a move did, for the log.
 std::string moved(const store::CorrectionReport& r, std::chrono::steady_clock::time_point t0, const std::optional<pipeline::GeoFrame>& origin) {
-  return fmt::format("{} sweeps, {} points moved (at most {:.2f} m), {} dropped (their voxel held by an earlier sweep's point), {} tiles "
-                     "written, {} left empty, in {:.2f} s{}",
-                     r.sweeps_moved, r.points_moved, r.max_shift_m, r.points_dropped, r.tiles_written, r.tiles_removed,
-                     std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(),
+  std::string damaged;
+  for (const auto& [key, why] : r.damaged) damaged += fmt::format("; tile ({}, {}) left as it was: {}", key.x, key.y, why);
+  return fmt::format("{} sweeps, {} points moved (at most {:.2f} m), {} dropped (their voxel held by an earlier sweep's point{}), {} tiles "
+                     "written, {} left empty, in {:.2f} s{}{}",
+                     r.sweeps_moved, r.points_moved, r.max_shift_m, r.points_dropped, r.damaged.empty() ? "" : ", or their tile damaged",
+                     r.tiles_written, r.tiles_removed, std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(),
                      origin ? fmt::format("; origin {:.7f}, {:.7f}, {:.2f} m, x axis {:.2f} deg from east", origin->lat_deg, origin->lon_deg,
                                           origin->alt_m, origin->heading_deg)
-                            : "");
+                            : "",
+                     damaged);
 }
 
 /// A map on disk that this run writes, with a back end to move it to, and the key on.

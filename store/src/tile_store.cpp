@@ -469,10 +469,7 @@ CorrectionReport TileStore::correct(const SweepCorrections& target, const std::o
     return m ? &m : nullptr;
   };
   // A stored tile with every point where the target puts it.
-  const auto load_moved = [&](const TileEntry& e, bool* any_moved) {
-    auto t = load(e);
-    if (!t) throw std::runtime_error("cannot correct the map: " + t.error().what);
-    Tile tile = std::move(t).value();
+  const auto moved = [&](Tile tile, bool* any_moved) {
     for (std::size_t i = 0; i < tile.size(); ++i) {
       const auto* m = move_of(i < tile.sweep.size() ? tile.sweep[i] : pipeline::kNoSweep);
       if (m == nullptr) continue;
@@ -488,23 +485,45 @@ CorrectionReport TileStore::correct(const SweepCorrections& target, const std::o
     }
     return tile;
   };
-  // First pass: which tiles each stored tile's points go to.
+  // First pass: which tiles each stored tile's points go to. A tile that cannot be read is left
+  // as it is (its points are unknown, the map service skips it already), and the points that
+  // move into it are dropped.
   std::map<TileKey, std::set<TileKey>> outputs_of, inputs_of;
+  std::map<TileKey, std::size_t> arriving;  // points of moved tiles, by the tile they go to
   const std::size_t total = 2 * entries_.size();
   std::size_t done = 0;
   for (const auto& [key, e] : entries_) {
-    bool moved = false;
-    const Tile t = load_moved(e, &moved);
-    ++rep.tiles_read;
+    auto loaded = load(e);
     if (progress) progress(++done, total);
-    if (!moved) continue;
+    if (!loaded) {
+      rep.damaged.emplace_back(key, loaded.error().what);
+      continue;
+    }
+    bool any = false;
+    const Tile t = moved(std::move(loaded).value(), &any);
+    ++rep.tiles_read;
+    if (!any) continue;
     std::set<TileKey>& out = outputs_of[key];
     out.insert(key);  // what stays, or left empty
-    for (const auto& p : t.points) out.insert(pipeline::tile_of(p.x(), p.y(), info_.tile_m));
+    for (const auto& p : t.points) {
+      const TileKey k = pipeline::tile_of(p.x(), p.y(), info_.tile_m);
+      out.insert(k);
+      ++arriving[k];
+    }
   }
-  // A stored tile that points move into keeps its own (it is an input of itself).
-  std::set<TileKey> outputs;
-  for (const auto& [in, outs] : outputs_of) outputs.insert(outs.begin(), outs.end());
+  std::set<TileKey> damaged;
+  for (const auto& [k, why] : rep.damaged) {
+    damaged.insert(k);
+    rep.points_dropped += arriving[k];
+  }
+  // A stored tile that points move into keeps its own (it is an input of itself); a damaged one
+  // is no output.
+  std::set<TileKey> outputs, spread;  // spread: inputs with points going to other tiles
+  for (auto& [in, outs] : outputs_of) {
+    if (outs.size() > 1) spread.insert(in);
+    for (const TileKey& k : damaged) outs.erase(k);
+    outputs.insert(outs.begin(), outs.end());
+  }
   for (const TileKey& o : outputs) {
     if (entries_.count(o) != 0) outputs_of[o].insert(o);
   }
@@ -532,11 +551,13 @@ CorrectionReport TileStore::correct(const SweepCorrections& target, const std::o
       for (const TileKey& in : ins) {
         auto it = cache.find(in);
         if (it == cache.end()) {
-          it = cache.emplace(in, Cached{load_moved(entries_.at(in), nullptr), outputs_of.at(in).size()}).first;
+          auto t = load(entries_.at(in));
+          if (!t) throw std::runtime_error("cannot correct the map: " + t.error().what);
+          it = cache.emplace(in, Cached{moved(std::move(t).value(), nullptr), outputs_of.at(in).size()}).first;
         }
         const Tile& t = it->second.tile;
-        // A tile none of whose points moved keeps them all (load() takes a point on its edge).
-        const bool unmoved = in == o && outputs_of.at(in).size() == 1;
+        // A tile none of whose points leave it keeps them all (load() takes a point on its edge).
+        const bool unmoved = in == o && spread.count(in) == 0;
         for (std::size_t i = 0; i < t.size(); ++i) {
           if (!unmoved && pipeline::tile_of(t.points[i].x(), t.points[i].y(), info_.tile_m) != o) continue;
           points.push_back({t.points[i], i < t.intensity.size() ? t.intensity[i] : std::uint8_t{0},
@@ -580,7 +601,7 @@ CorrectionReport TileStore::correct(const SweepCorrections& target, const std::o
     for (const auto& w : written) fs::remove(dir_ / w.file, ec);
     throw;
   }
-  rep.points_dropped = offered_total - kept_total;
+  rep.points_dropped += offered_total - kept_total;
   rep.tiles_written = written.size();
   rep.tiles_removed = removed.size();
   // The corrections now applied: the target over its sweeps, the earlier ones elsewhere.

@@ -587,3 +587,69 @@ TEST_CASE("a run's estimate kept with the map is applied at the next open, its l
     CHECK_THAT(open_error(d), Catch::Contains("pending_v1.bin: missing, or its checksum differs from the index"));
   }
 }
+
+TEST_CASE("a correction leaves a tile it cannot read as it is, and moves the rest", "[tiles][store][correct]") {
+  const fs::path base = pceslam::test::scratch_dir("store-correct-one-damaged");
+  const fs::path sound = base / "sound", damaged = base / "damaged";
+  build_map(sound, 4, 40.0);  // 4 tiles of 10 m in a row
+  fs::copy(sound, damaged, fs::copy_options::recursive);
+  st::SweepCorrections c;
+  for (std::uint32_t s = 0; s < 4; ++s) c.T_corrected_odometry.push_back(pose(5.0, 0.0, 0.0, 0.0));  // half of each tile into the next
+  Points as_after;
+  {
+    st::TileStore store(sound, grid(), true);
+    store.correct(c);
+    as_after = stored_points(store);
+  }
+  const pl::TileKey broken{1, 0};  // x from 10 to 20 m
+  std::string file, bytes;
+  {
+    const st::TileStore store(damaged, grid(), false);
+    file = store.entries().at(broken).file;
+  }
+  {
+    std::fstream f(damaged / file, std::ios::in | std::ios::out | std::ios::binary);
+    f.seekp(-3, std::ios::end);
+    f.put('x');
+  }
+  {
+    std::ifstream in(damaged / file, std::ios::binary);
+    std::stringstream b;
+    b << in.rdbuf();
+    bytes = b.str();
+  }
+  st::TileStore store(damaged, grid(), true);
+  const st::CorrectionReport r = store.correct(c);
+  REQUIRE(r.damaged.size() == 1);
+  CHECK(r.damaged[0].first == broken);
+  CHECK_THAT(r.damaged[0].second, Catch::Contains("checksum differs from the index"));
+  CHECK(r.points_dropped == 4 * 5);  // the rows' points from 5 to 10 m: into the damaged tile
+  // The damaged tile is as it was, file and entry; what it held and what would move into it
+  // (x from 10 to 25 m after the move) is missing; everything else is where the sound map has it.
+  CHECK(store.entries().at(broken).file == file);
+  {
+    std::ifstream in(damaged / file, std::ios::binary);
+    std::stringstream b;
+    b << in.rdbuf();
+    CHECK(b.str() == bytes);
+  }
+  Points expected;
+  for (const auto& [sweep, p] : as_after) {
+    const double x = static_cast<double>(p.first[0]) * 1e-4;
+    if (x < 10.0 || x >= 25.0) expected.emplace(sweep, p);
+  }
+  Points now;
+  for (const auto& [key, e] : store.entries()) {
+    if (key == broken) continue;
+    const auto t = store.load(key);
+    INFO("tile " << key.x << " " << key.y << ": " << (t ? std::string() : t.error().what));
+    REQUIRE(t);
+    for (std::size_t i = 0; i < t.value().size(); ++i) {
+      const Eigen::Vector3d q = t.value().points[i].cast<double>() * 1e4;
+      now.emplace(t.value().sweep[i], std::make_pair(std::array<long, 3>{std::lround(q.x()), std::lround(q.y()), std::lround(q.z())},
+                                                     int{t.value().intensity[i]}));
+    }
+  }
+  CHECK(now == expected);
+  CHECK(store.info().correction_revision == 1);
+}

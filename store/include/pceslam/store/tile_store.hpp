@@ -71,11 +71,15 @@ struct PendingCorrection {
 struct CorrectionReport {
   std::size_t sweeps_moved = 0;    ///< sweeps whose correction changed (points a correction moves less than 1 mm stay)
   std::size_t points_moved = 0;
-  std::size_t points_dropped = 0;  ///< points whose voxel another point (the earlier sweep's) held after the move
+  /// Points whose voxel another point (the earlier sweep's) held after the move, or that moved
+  /// into a damaged tile.
+  std::size_t points_dropped = 0;
   std::size_t tiles_read = 0;
   std::size_t tiles_written = 0;
   std::size_t tiles_removed = 0;   ///< left empty: every point moved out
   double max_shift_m = 0.0;        ///< the farthest a point moved
+  /// Stored tiles that could not be read (why): left as they are, their points not moved.
+  std::vector<std::pair<pipeline::TileKey, std::string>> damaged;
 };
 
 /// The index's record of one tile.
@@ -128,7 +132,9 @@ class TileStore {
   /// Moves every stored point of a sweep that `target` covers from where its last correction put
   /// it (none at first: where the odometry put it) to where `target` puts it, into the tile it
   /// then falls in, one point per voxel (where two passes of a street now lie on one another,
-  /// the first stored keeps its voxel). What was pending (keep_pending) is cleared with it. The
+  /// the first stored keeps its voxel). A stored tile that cannot be read is left as it is and
+  /// the points that would move into it are dropped (CorrectionReport::damaged). What was
+  /// pending (keep_pending) is cleared with it. The
   /// tiles that change are written as new versions, then
   /// the corrections applied (a file the index names) and the index, once: a crash at any moment
   /// leaves the map as it was before or as it is after. `origin`, when given, is where the
