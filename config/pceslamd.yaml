@@ -304,6 +304,8 @@ map:
   correct_at_stop: true
   # with map.correct_at_stop, while the run goes on: the back end's estimate is kept with the map at the first save after each loop closure and at most this often otherwise, and a run killed before its stop has its map moved to it at the next start, s; 0: never (real [0, 3600])
   keep_corrections_s: 30
+  # ... and kept again only when it moves some sweep (its sensor) this far from the estimate kept before, m (real [0, 100])
+  keep_corrections_m: 0.05
   # publish the tiles on pceslam/map_tile (keyed, transient-local: late joiners get them all) (boolean)
   publish_tiles: true
   # changed tiles are published at most this often, s (real [0.05, 3600])

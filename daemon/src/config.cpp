@@ -94,6 +94,9 @@ const Table& table() {
            "with map.correct_at_stop, while the run goes on: the back end's estimate is kept with the map at the first save after each loop "
            "closure and at most this often otherwise, and a run killed before its stop has its map moved to it at the next start, s; 0: never",
            [](auto& c) -> auto& { return c.map.keep_corrections_s; });
+    t.real("map.keep_corrections_m", "", 0.0, 100.0,
+           "... and kept again only when it moves some sweep (its sensor) this far from the estimate kept before, m",
+           [](auto& c) -> auto& { return c.map.keep_corrections_m; });
     t.boolean("map.publish_tiles", "publish the tiles on pceslam/map_tile (keyed, transient-local: late joiners get them all)",
             [](auto& c) -> auto& { return c.map.publish_tiles; });
     t.real("map.publish_period_s", "", 0.05, 3600.0, "changed tiles are published at most this often, s",

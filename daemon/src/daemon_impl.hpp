@@ -52,8 +52,9 @@ struct Daemon::Impl {
   /// (SweepResult::map_sweep): the back end's correction of each is looked up by it when the map
   /// is moved to its estimate at the stop (correct_map()). Pipeline thread, then run().
   std::vector<std::int64_t> sweep_stamps;
+  std::vector<Eigen::Vector3f> sweep_positions;  ///< the odometry's sensor position of each of them
   std::uint32_t first_sweep = 0;
-  /// sweep_stamps and first_sweep while the map's writer reads them (keep_corrections()).
+  /// sweep_stamps, sweep_positions and first_sweep while the map's writer reads them (keep_corrections()).
   std::mutex stamps_mutex;
 
   std::atomic<bool> stop{false};

@@ -15,6 +15,7 @@ struct KeptCorrections {
   std::size_t solves = 0;
   std::size_t loop_closures = 0;
   std::chrono::steady_clock::time_point at{};
+  store::SweepCorrections target;
 };
 
 /// The progress of a move, logged every 5 s: "map: moving to WHAT: 12 of 340 tiles, ...".
@@ -126,14 +127,24 @@ void Daemon::Impl::keep_corrections() {
     if (table->loop_closures == kept.loop_closures && now - kept.at < period) return std::nullopt;
     store::PendingCorrection p;
     std::vector<std::int64_t> stamps;
+    std::vector<Eigen::Vector3f> positions;
     {
       const std::lock_guard lock(stamps_mutex);
       stamps = sweep_stamps;
+      positions = sweep_positions;
       p.target.first = first_sweep;
     }
     if (stamps.empty()) return std::nullopt;
     p.target.T_corrected_odometry.reserve(stamps.size());
     for (const std::int64_t t : stamps) p.target.T_corrected_odometry.push_back(table->at(t));
+    // Kept again only if it moves the map by more than the threshold (GPS moves it by
+    // centimetres at every fix): the one kept before, extended, is as good for a restart.
+    if (table->loop_closures == kept.loop_closures && kept.solves != 0 &&
+        store::largest_shift(kept.target, p.target, positions) < cfg.map.keep_corrections_m) {
+      kept.solves = table->solves;
+      kept.at = now;  // looked at again a period later
+      return std::nullopt;
+    }
     p.origin = corrected_origin(table->placement);
     // Said the first time and after each closure (with fixes it is kept every period).
     if (kept.solves == 0 || table->loop_closures != kept.loop_closures) {
@@ -141,7 +152,7 @@ void Daemon::Impl::keep_corrections() {
                         "again after each closure and at most every {:.0f} s while it changes",
                         table->fixes, table->loop_closures, stamps.size(), cfg.map.keep_corrections_s);
     }
-    kept = {table->solves, table->loop_closures, now};
+    kept = {table->solves, table->loop_closures, now, p.target};
     return p;
   });
 }

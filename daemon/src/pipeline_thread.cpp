@@ -85,6 +85,7 @@ void Daemon::Impl::process(const drv::Sweep& s, bool behind, std::size_t& loops_
       {
         const std::lock_guard lock(stamps_mutex);
         sweep_stamps.push_back(r.stamp_ns);
+        sweep_positions.push_back(r.pose.translation().cast<float>());
       }
       map->note_sweeps(r.map_sweep + 1);
     }

@@ -152,6 +152,18 @@ void write_geo(std::ostream& o, const GeoFrame& g) {
 
 }  // namespace
 
+double largest_shift(const SweepCorrections& from, const SweepCorrections& to, const std::vector<Eigen::Vector3f>& sensors) {
+  double largest = 0.0;
+  for (std::size_t i = 0; i < to.size() && i < sensors.size(); ++i) {
+    const std::size_t s = to.first + i;
+    pipeline::Pose before = pipeline::Pose::Identity();
+    if (from.size() > 0 && s >= from.first) before = from.T_corrected_odometry[std::min(s - from.first, from.size() - 1)];
+    const Eigen::Vector3d p = sensors[i].cast<double>();
+    largest = std::max(largest, (to.T_corrected_odometry[i] * p - before * p).norm());
+  }
+  return largest;
+}
+
 std::string sha256_file(const fs::path& path) {
   std::ifstream in(path, std::ios::binary);
   if (!in) throw std::runtime_error("cannot read " + path.string());

@@ -653,3 +653,21 @@ TEST_CASE("a correction leaves a tile it cannot read as it is, and moves the res
   CHECK(now == expected);
   CHECK(store.info().correction_revision == 1);
 }
+
+TEST_CASE("largest_shift: how far a new estimate moves each sweep's sensor from the one kept before", "[tiles][store][correct]") {
+  st::SweepCorrections before, after;
+  before.first = 2;
+  before.T_corrected_odometry = {pose(0.0, 0.0, 0.0, 0.0), pose(1.0, 0.0, 0.0, 0.0)};
+  after.first = 1;
+  // Sweep 1 is before `before`'s first (the identity), 4 beyond its last (its last's).
+  after.T_corrected_odometry = {pose(0.0, 0.02, 0.0, 0.0), pose(0.0, 0.0, 0.0, 0.0), pose(1.0, 0.0, 0.0, 0.0), pose(1.0, 0.0, 0.0, 0.0)};
+  const std::vector<Vector3f> sensors(4, Vector3f(100.0F, 0.0F, 0.0F));
+  CHECK(st::largest_shift(before, after, sensors) == Approx(0.02));
+  // A turn of 0.01 degrees about the origin moves a sensor 100 m off by 1.7 cm.
+  after.T_corrected_odometry[0] = pose(0.0, 0.0, 0.0, 0.0);
+  after.T_corrected_odometry[3] = pose(1.0, 0.0, 0.0, 0.01);
+  CHECK(st::largest_shift(before, after, sensors) == Approx(100.0 * 0.01 * M_PI / 180.0).epsilon(1e-3));
+  after.T_corrected_odometry[2] = pose(1.3, 0.0, 0.0, 0.0);
+  CHECK(st::largest_shift(before, after, sensors) == Approx(0.3));
+  CHECK(st::largest_shift({}, after, sensors) == Approx(std::hypot(1.3, 0.0)));  // nothing before: from the identity
+}

@@ -89,6 +89,8 @@ struct MapConfig {
   /// closure and at most this often otherwise (s; 0: never): a run killed before its stop has
   /// its map moved to it at the next start.
   double keep_corrections_s = 30.0;
+  /// ... and only when it moves some sweep this much from the one kept before (m).
+  double keep_corrections_m = 0.05;
   bool publish_tiles = true;              ///< pceslam/map_tile
   double publish_period_s = 2.0;          ///< changed tiles are published at most this often
   double cloud_period_s = 0.0;            ///< rt/pceslam/map (PointCloud2 of the tiles in RAM) this often; 0: off

@@ -67,6 +67,12 @@ struct PendingCorrection {
   std::optional<pipeline::GeoFrame> origin;  ///< where that estimate puts the map frame on the Earth
 };
 
+/// How far going from corrections `from` to `to` moves the sensor of each sweep `to` covers
+/// (`sensors`: where the odometry had it, by sweep number from to.first), a sweep beyond
+/// `from`'s last taking its last (as TileStore::apply_pending extends it) and one before its
+/// first the identity: the largest distance, in m.
+[[nodiscard]] double largest_shift(const SweepCorrections& from, const SweepCorrections& to, const std::vector<Eigen::Vector3f>& sensors);
+
 /// What TileStore::correct did.
 struct CorrectionReport {
   std::size_t sweeps_moved = 0;    ///< sweeps whose correction changed (points a correction moves less than 1 mm stay)
