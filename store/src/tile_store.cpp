@@ -183,7 +183,10 @@ std::string sha256_file(const fs::path& path) {
 
 TileStore::TileStore(fs::path dir, const MapInfo& expected, bool create) : dir_(std::move(dir)), info_(expected), writable_(create) {
   const fs::path index = dir_ / kIndexName;
-  if (create) fs::create_directories(dir_ / kTileDir);
+  if (create) {
+    fs::create_directories(dir_ / kTileDir);
+    lock_.emplace(dir_ / kLockName);
+  }
   std::ifstream in(index, std::ios::binary);
   if (in) {
     std::ostringstream bytes;

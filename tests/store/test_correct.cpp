@@ -671,3 +671,44 @@ TEST_CASE("largest_shift: how far a new estimate moves each sweep's sensor from 
   CHECK(st::largest_shift(before, after, sensors) == Approx(0.3));
   CHECK(st::largest_shift({}, after, sensors) == Approx(std::hypot(1.3, 0.0)));  // nothing before: from the identity
 }
+
+TEST_CASE("one writer per map: a second one is refused while the first holds it, readers are not", "[tiles][store]") {
+  const fs::path dir = pceslam::test::scratch_dir("store-lock") / "map";
+  build_map(dir, 2, 20.0);
+  {
+    st::TileStore first(dir, grid(), true);
+    CHECK_THROWS_WITH(st::TileStore(dir, grid(), true), Catch::Contains((dir / "lock").string() + " is locked by another writer (pid " +
+                                                                           std::to_string(getpid()) + ")"));
+    const st::TileStore reader(dir, grid(), false);
+    CHECK(reader.entries().size() == first.entries().size());
+    st::TileStore moved = std::move(first);  // the lock goes with the store
+    CHECK_THROWS(st::TileStore(dir, grid(), true));
+  }
+  CHECK_NOTHROW(st::TileStore(dir, grid(), true));  // released with it
+  // Another process: its lock holds until it dies, however it dies.
+  int ready[2];
+  REQUIRE(pipe(ready) == 0);
+  const pid_t child = fork();
+  REQUIRE(child >= 0);
+  if (child == 0) {
+    close(ready[0]);
+    try {
+      st::TileStore store(dir, grid(), true);
+      const char go = 1;
+      if (write(ready[1], &go, 1) != 1) _exit(3);
+      pause();
+    } catch (...) {
+      _exit(2);
+    }
+    _exit(0);
+  }
+  close(ready[1]);
+  char go = 0;
+  REQUIRE(read(ready[0], &go, 1) == 1);
+  close(ready[0]);
+  CHECK_THROWS_WITH(st::TileStore(dir, grid(), true), Catch::Contains("(pid " + std::to_string(child) + ")"));
+  kill(child, SIGKILL);
+  int status = 0;
+  REQUIRE(waitpid(child, &status, 0) == child);
+  CHECK_NOTHROW(st::TileStore(dir, grid(), true));
+}

@@ -4,6 +4,7 @@
 #include <catch2/catch.hpp>
 
 #include <filesystem>
+#include <optional>
 #include <fstream>
 #include <map>
 #include <random>
@@ -66,10 +67,11 @@ TEST_CASE("the tile store writes atomically, reads back exactly and refuses what
     CHECK(store.save(tiles) == tiles.size());
     CHECK(store.save(tiles) == 0);  // nothing newer
   }
-  st::TileStore store(dir, {}, true);
-  REQUIRE(store.entries().size() == tiles.size());
+  // An optional: the crash section lets it go, as a process that dies lets go of its lock.
+  std::optional<st::TileStore> store(std::in_place, dir, st::MapInfo{}, true);
+  REQUIRE(store->entries().size() == tiles.size());
   for (const auto& t : tiles) {
-    const auto back = store.load(t->key);
+    const auto back = store->load(t->key);
     REQUIRE(back);
     CHECK(same_tile(*back, *t));
   }
@@ -77,32 +79,33 @@ TEST_CASE("the tile store writes atomically, reads back exactly and refuses what
     map.insert({{1.01F, 1.01F, 7}, {-88, -88, 1}}, {200, 201});
     const auto newer = map.take_changed();
     REQUIRE(newer.size() == 2);
-    const std::string old_file = store.entries().at(newer[0]->key).file;
-    CHECK(store.save(newer) == 2);
+    const std::string old_file = store->entries().at(newer[0]->key).file;
+    CHECK(store->save(newer) == 2);
     CHECK_FALSE(fs::exists(dir / old_file));
     st::TileStore again(dir, {}, false);
     for (const auto& t : newer) CHECK(same_tile(*again.load(t->key), *t));
   }
   SECTION("a damaged tile is reported and skipped") {
-    const auto& e = store.entries().begin()->second;
+    const auto& e = store->entries().begin()->second;
     {
       std::fstream f(dir / e.file, std::ios::in | std::ios::out | std::ios::binary);
       f.seekp(-3, std::ios::end);
       f.put('\x7f');
     }
-    const auto damaged = store.load(e.key);
+    const auto damaged = store->load(e.key);
     CHECK_FALSE(damaged);
     CHECK_THAT(damaged.error().what, Catch::Contains("checksum"));
     fs::remove(dir / e.file);
-    CHECK_FALSE(store.load(e.key));
+    CHECK_FALSE(store->load(e.key));
   }
   SECTION("a foreign tile file under the right name is refused") {
-    const auto& e = store.entries().begin()->second;
+    const auto& e = store->entries().begin()->second;
     pl::Tile other = random_points(10, 1000, 9);
     st::write_tile_pcd(dir / e.file, other);
-    CHECK_FALSE(store.load(e.key));
+    CHECK_FALSE(store->load(e.key));
   }
   SECTION("files a crash left behind are removed; a damaged or foreign index stops the open") {
+    store.reset();
     std::ofstream(dir / "tiles" / "5_5_v3.pcd") << "half a file";
     std::ofstream(dir / "index.txt.tmp") << "half an index";
     std::ofstream(dir / "tiles" / "notes.txt") << "not ours: left alone";

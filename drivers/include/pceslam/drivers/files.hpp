@@ -23,4 +23,22 @@ void sync_directory(const std::filesystem::path& dir);
 /// later cures; false for the others (permissions, I/O errors, a read-only file system).
 [[nodiscard]] bool is_disk_full(const std::error_code& ec) noexcept;
 
+/// An exclusive lock (flock(2), advisory) on the file `path` (created; it holds the locking
+/// process's pid), held while the object lives and released by the kernel when the process dies,
+/// however it dies. Throws std::runtime_error naming the path and the pid holding it when another
+/// open holds it (another process, or another lock on it in this one), std::system_error when the
+/// file cannot be opened.
+class FileLock {
+ public:
+  explicit FileLock(const std::filesystem::path& path);
+  FileLock(FileLock&& other) noexcept;
+  FileLock& operator=(FileLock&& other) noexcept;
+  FileLock(const FileLock&) = delete;
+  FileLock& operator=(const FileLock&) = delete;
+  ~FileLock();
+
+ private:
+  int fd_ = -1;
+};
+
 }  // namespace pceslam::drivers

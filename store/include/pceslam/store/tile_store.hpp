@@ -16,6 +16,7 @@
 #include <string_view>
 #include <vector>
 
+#include "pceslam/drivers/files.hpp"
 #include "pceslam/drivers/result.hpp"
 #include "pceslam/pipeline/geo.hpp"
 #include "pceslam/pipeline/geometry.hpp"
@@ -102,7 +103,9 @@ struct TileEntry {
 /// empty map); tiles are read on demand. Not thread-safe: one owner.
 class TileStore {
  public:
-  /// Opens (creating the directory when `create`) the map in `dir`. `expected` is the grid the
+  /// Opens (creating the directory when `create`, and then holding its lock: a second writer of
+  /// the same map is refused with std::runtime_error naming the lock and its holder's pid) the
+  /// map in `dir`. `expected` is the grid the
   /// caller uses: a map with another tile size or voxel is refused (tile_m <= 0: any grid, the
   /// map's own; for tools that read maps). Throws std::runtime_error
   /// naming the file, the line and the reason when the index is damaged or foreign.
@@ -179,6 +182,8 @@ class TileStore {
 
   /// The index file's name inside the directory.
   static constexpr const char* kIndexName = "index.txt";
+  /// The file a store open for writing locks (drivers::FileLock): one writer per map, any readers.
+  static constexpr const char* kLockName = "lock";
 
  private:
   /// Writes the index: a temporary file, fsync, rename, fsync of the directory. `*replaced` is set
@@ -192,6 +197,7 @@ class TileStore {
   /// Removes a file the index no longer names, and its bytes from disk_bytes_.
   void forget_file(const std::string& name);
   std::filesystem::path dir_;
+  std::optional<drivers::FileLock> lock_;  ///< kLockName, while open for writing
   MapInfo info_;
   SweepCorrections applied_;
   std::string applied_sha256_;
