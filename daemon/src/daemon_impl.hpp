@@ -82,6 +82,10 @@ struct Daemon::Impl {
   const std::chrono::steady_clock::time_point started = std::chrono::steady_clock::now();
 
   Impl(DaemonConfig c, Log& l, Notifier& n) : cfg(std::move(c)), log(l), notifier(n) {}
+  /// The map's writer may still save (its destructor does) after the members its source reads.
+  ~Impl() {
+    if (map) map->keep_corrections_from({});
+  }
 
   /// Whether the first sweep must wait for a GPS fix (map.initial_pose gps in a placed map).
   [[nodiscard]] bool start_from_gps() const { return cfg.map.initial_pose == InitialPose::gps && map->had_map() && map->origin().has_value(); }

@@ -1,5 +1,7 @@
 // The map on disk moved to the back end's estimate when a run that began it stops.
 #include <chrono>
+#include <cmath>
+#include <limits>
 #include <functional>
 #include <string>
 
@@ -16,7 +18,16 @@ struct KeptCorrections {
   std::size_t loop_closures = 0;
   std::chrono::steady_clock::time_point at{};
   store::SweepCorrections target;
+  std::optional<pipeline::GeoFrame> origin;
 };
+
+/// How far moving the map frame on the Earth from `before` to `now` moves a point `radius_m`
+/// from the frame's origin (the origin's shift plus the turn at that radius), m.
+double origin_shift(const std::optional<pipeline::GeoFrame>& before, const std::optional<pipeline::GeoFrame>& now, double radius_m) {
+  if (!before || !now) return before.has_value() == now.has_value() ? 0.0 : std::numeric_limits<double>::infinity();
+  const double turn = std::abs(std::remainder(now->heading_deg - before->heading_deg, 360.0)) * M_PI / 180.0;
+  return pipeline::to_map(*before, {now->lat_deg, now->lon_deg, now->alt_m}).norm() + turn * radius_m;
+}
 
 /// The progress of a move, logged every 5 s: "map: moving to WHAT: 12 of 340 tiles, ...".
 std::function<void(std::size_t, std::size_t)> move_progress(spdlog::logger& l, std::string what) {
@@ -34,7 +45,7 @@ std::function<void(std::size_t, std::size_t)> move_progress(spdlog::logger& l, s
 /// "N sweeps, N points moved (at most X m), ...": what a move did, for the log.
 std::string moved(const store::CorrectionReport& r, std::chrono::steady_clock::time_point t0, const std::optional<pipeline::GeoFrame>& origin) {
   std::string damaged;
-  for (const auto& [key, why] : r.damaged) damaged += fmt::format("; tile ({}, {}) left as it was: {}", key.x, key.y, why);
+  for (const auto& [key, why] : r.damaged) damaged += fmt::format("; tile ({}, {}) set aside as .damaged, out of the map: {}", key.x, key.y, why);
   return fmt::format("{} sweeps, {} points moved (at most {:.2f} m), {} dropped (their voxel held by an earlier sweep's point{}), {} tiles "
                      "written, {} left empty, in {:.2f} s{}{}",
                      r.sweeps_moved, r.points_moved, r.max_shift_m, r.points_dropped, r.damaged.empty() ? "" : ", or their tile damaged",
@@ -84,7 +95,8 @@ void Daemon::Impl::correct_map() {
   const std::optional<pipeline::GeoFrame> origin = corrected_origin(backend->placement());
   const auto report = map->correct(target, origin, move_progress(l, "the back end's estimate"));
   if (!report) {
-    l.error("map: not moved to the back end's estimate (it stays as the odometry built it): {}", report.error().what);
+    l.error("map: not moved to the back end's estimate ({}): {}",
+            map->pending() ? "the estimate kept while it ran is applied at the next start" : "it stays as the odometry built it", report.error().what);
     return;
   }
   l.info("map: moved to the back end's estimate ({} loop closures): {}", backend->stats().loop_closures, moved(report.value(), t0, origin));
@@ -92,6 +104,9 @@ void Daemon::Impl::correct_map() {
 
 void Daemon::Impl::apply_pending_correction() {
   auto& l = log.logger();
+  if (const std::string why = map->pending_error(); !why.empty()) {
+    l.warn("map: the back end's estimate a run that did not stop left cannot be read, so the map stays as the odometry built it: {}", why);
+  }
   const auto pending = map->pending();
   if (!pending) return;
   if (map->read_only()) {
@@ -137,22 +152,25 @@ void Daemon::Impl::keep_corrections() {
     if (stamps.empty()) return std::nullopt;
     p.target.T_corrected_odometry.reserve(stamps.size());
     for (const std::int64_t t : stamps) p.target.T_corrected_odometry.push_back(table->at(t));
-    // Kept again only if it moves the map by more than the threshold (GPS moves it by
-    // centimetres at every fix): the one kept before, extended, is as good for a restart.
+    // Kept again only if it moves the map, or the map on the Earth, by more than the threshold
+    // (GPS moves it by centimetres at every fix): the one kept before, extended, is as good.
+    p.origin = corrected_origin(table->placement);
+    double radius = 0.0;
+    for (const auto& q : positions) radius = std::max(radius, static_cast<double>(q.norm()));
     if (table->loop_closures == kept.loop_closures && kept.solves != 0 &&
-        store::largest_shift(kept.target, p.target, positions) < cfg.map.keep_corrections_m) {
+        store::largest_shift(kept.target, p.target, positions) < cfg.map.keep_corrections_m &&
+        origin_shift(kept.origin, p.origin, radius) < cfg.map.keep_corrections_m) {
       kept.solves = table->solves;
       kept.at = now;  // looked at again a period later
       return std::nullopt;
     }
-    p.origin = corrected_origin(table->placement);
     // Said the first time and after each closure (with fixes it is kept every period).
     if (kept.solves == 0 || table->loop_closures != kept.loop_closures) {
       log.logger().info("map: the back end's estimate ({} fixes, {} loop closures) kept with the map ({} sweeps), for a start after a crash; "
                         "again after each closure and at most every {:.0f} s while it changes",
                         table->fixes, table->loop_closures, stamps.size(), cfg.map.keep_corrections_s);
     }
-    kept = {table->solves, table->loop_closures, now, p.target};
+    kept = {table->solves, table->loop_closures, now, p.target, p.origin};
     return p;
   });
 }

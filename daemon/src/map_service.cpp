@@ -106,29 +106,34 @@ void MapService::save_pending() {
     // write that fails stops the writing; what was written before it is committed.
     std::exception_ptr failure;
     const auto files = store_->write_files(batch, &failure);
+    // The back end's estimate, when it has a new one to keep: asked and its file written without
+    // the lock (it copies the sweeps' times and looks each up), named with the tiles.
     std::function<std::optional<store::PendingCorrection>()> source;
     {
       const std::lock_guard lock(mutex_);
+      source = keep_source_;
+    }
+    std::optional<store::TileStore::PendingFile> kept;
+    if (source && !failure) {
+      try {
+        if (const auto estimate = source()) kept = store_->write_pending_file(estimate->target, estimate->origin);
+      } catch (...) {
+        failure = std::current_exception();  // the tiles written are committed all the same
+      }
+    }
+    {
+      const std::lock_guard lock(mutex_);
       store_->note_sweeps(sweeps_);
-      store_->commit(files);
+      store_->commit(files, {}, kept ? &*kept : nullptr);
       for (const auto& f : files) {
         const auto it = pending_.find(f.key);
         if (it != pending_.end() && it->second->version <= f.version) pending_.erase(it);
       }
       stats_.tiles_written += files.size();
       written = files.size();
-      source = keep_source_;
+      if (kept) ++stats_.corrections_kept;
     }
     if (failure) std::rethrow_exception(failure);
-    // The back end's estimate, when it has a new one to keep: asked without the lock (it copies
-    // the sweeps' times and looks each up), written with it, after the tiles it moves.
-    if (source) {
-      if (const auto kept = source()) {
-        const std::lock_guard lock(mutex_);
-        store_->keep_pending(kept->target, kept->origin);
-        ++stats_.corrections_kept;
-      }
-    }
   } catch (const std::exception& e) {
     const auto* sys = dynamic_cast<const std::system_error*>(&e);
     const bool full = sys != nullptr && drivers::is_disk_full(sys->code());
@@ -246,6 +251,11 @@ void MapService::keep_corrections_from(std::function<std::optional<store::Pendin
 std::optional<store::PendingCorrection> MapService::pending() const {
   const std::lock_guard lock(mutex_);
   return store_ ? store_->pending() : std::nullopt;
+}
+
+std::string MapService::pending_error() const {
+  const std::lock_guard lock(mutex_);
+  return store_ ? store_->pending_error() : std::string();
 }
 
 drivers::Result<std::optional<store::CorrectionReport>, drivers::Error> MapService::apply_pending(

@@ -208,6 +208,7 @@ TileStore::TileStore(fs::path dir, const MapInfo& expected, bool create) : dir_(
     found.sweeps = 0;
     found.correction_revision = 0;
     std::optional<GeoFrame> pending_origin;
+    std::size_t pending_origin_line = 0;
     while (std::getline(ls, line)) {
       ++n;
       std::istringstream f(line);
@@ -262,6 +263,7 @@ TileStore::TileStore(fs::path dir, const MapInfo& expected, bool create) : dir_(
         std::string lat;
         f >> lat;
         pending_origin = parse_geo(f, index, n, lat);
+        pending_origin_line = n;
       } else if (word == "tile") {
         TileEntry e;
         f >> e.key.x >> e.key.y >> e.version >> e.points >> e.file >> e.sha256;
@@ -285,16 +287,22 @@ TileStore::TileStore(fs::path dir, const MapInfo& expected, bool create) : dir_(
     }
     info_ = found;
     disk_bytes_ = all.size();
-    if (pending_origin && pending_revision_ == 0) index_error(index, n, "a pending_origin line without a pending line");
+    if (pending_origin && pending_revision_ == 0) index_error(index, pending_origin_line, "a pending_origin line without a pending line");
     if (info_.correction_revision > 0) {
       std::uint64_t read = 0;
       applied_ = read_corrections(dir_ / corrections_file(info_.correction_revision), applied_sha256_, read);
       disk_bytes_ += read;
     }
     if (pending_revision_ > 0) {
-      std::uint64_t read = 0;
-      pending_ = PendingCorrection{read_corrections(dir_ / pending_file(pending_revision_), pending_sha256_, read), pending_origin};
-      disk_bytes_ += read;
+      // Expendable: a pending estimate that cannot be read leaves the map as it is, and the next
+      // index written leaves it out.
+      try {
+        std::uint64_t read = 0;
+        pending_ = PendingCorrection{read_corrections(dir_ / pending_file(pending_revision_), pending_sha256_, read), pending_origin};
+        disk_bytes_ += read;
+      } catch (const std::runtime_error& e) {
+        pending_error_ = e.what();
+      }
     }
     for (auto& [k, e] : entries_) {
       std::error_code ec;
@@ -389,15 +397,26 @@ std::vector<TileEntry> TileStore::write_files(const std::vector<std::shared_ptr<
   return out;
 }
 
-void TileStore::commit(const std::vector<TileEntry>& written, const std::vector<TileKey>& removed) {
-  if (written.empty() && removed.empty()) return;
+void TileStore::commit(const std::vector<TileEntry>& written, const std::vector<TileKey>& removed, PendingFile* pending) {
+  if (written.empty() && removed.empty() && pending == nullptr) return;
   bool replaced_index = false;
-  commit(written, removed, replaced_index);
+  commit(written, removed, replaced_index, pending);
 }
 
-void TileStore::commit(const std::vector<TileEntry>& written, const std::vector<TileKey>& removed, bool& index_replaced) {
+void TileStore::commit(const std::vector<TileEntry>& written, const std::vector<TileKey>& removed, bool& index_replaced, PendingFile* pending) {
   const auto entries_before = entries_;
   const auto bytes_before = disk_bytes_;
+  // A pending estimate written (write_pending_file) is named by this index, in place of the one before.
+  std::optional<PendingCorrection> pending_before;
+  const std::uint64_t pending_revision_before = pending_revision_;
+  const std::string pending_sha_before = pending_sha256_;
+  if (pending != nullptr) {
+    pending_before = std::move(pending_);
+    pending_ = std::move(pending->value);
+    pending_revision_ = pending->revision;
+    pending_sha256_ = pending->sha256;
+    disk_bytes_ += pending->bytes;
+  }
   std::vector<std::string> replaced;
   for (const TileKey& k : removed) {
     const auto it = entries_.find(k);
@@ -427,9 +446,17 @@ void TileStore::commit(const std::vector<TileEntry>& written, const std::vector<
       disk_bytes_ = bytes_before;
       std::error_code ec;
       for (const auto& e : written) fs::remove(dir_ / e.file, ec);
+      if (pending != nullptr) {
+        fs::remove(dir_ / pending_file(pending_revision_), ec);
+        pending_ = std::move(pending_before);
+        pending_revision_ = pending_revision_before;
+        pending_sha256_ = pending_sha_before;
+      }
     }
     throw;
   }
+  // The file before it (read or not) is named no more.
+  if (pending != nullptr && pending_revision_before > 0) forget_file(pending_file(pending_revision_before));
   // Only now, with the index naming the new files, the old versions may go (one that cannot is
   // left for the next open to remove).
   std::error_code ec;
@@ -619,6 +646,15 @@ CorrectionReport TileStore::correct(const SweepCorrections& target, const std::o
   rep.points_dropped += offered_total - kept_total;
   rep.tiles_written = written.size();
   rep.tiles_removed = removed.size();
+  // A damaged tile is set aside under FILE.damaged (never removed: what can be recovered from it
+  // is someone's to decide) and taken out of the index: its points could not be moved, and one
+  // read again later would lie where no correction put it. Its area is mapped anew.
+  for (const auto& [k, why] : rep.damaged) {
+    const std::string file = entries_.at(k).file;
+    std::error_code ec;
+    fs::rename(dir_ / file, dir_ / (file + ".damaged"), ec);
+    removed.push_back(k);
+  }
   // The corrections now applied: the target over its sweeps, the earlier ones elsewhere.
   SweepCorrections next;
   if (applied_.size() == 0) {
@@ -673,7 +709,7 @@ CorrectionReport TileStore::correct(const SweepCorrections& target, const std::o
     if (written.empty() && removed.empty()) {
       write_index(&replaced);
     } else {
-      commit(written, removed, replaced);
+      commit(written, removed, replaced, nullptr);
     }
   } catch (...) {
     if (!replaced) {
@@ -703,36 +739,22 @@ void TileStore::forget_file(const std::string& name) {
   fs::remove(dir_ / name, ec);
 }
 
-void TileStore::keep_pending(const SweepCorrections& target, const std::optional<GeoFrame>& origin) {
+TileStore::PendingFile TileStore::write_pending_file(const SweepCorrections& target, const std::optional<GeoFrame>& origin) const {
   if (!writable_) throw std::runtime_error(dir_.string() + ": the map is open read-only");
   if (target.size() > std::size_t{pipeline::kNoSweep} - target.first) throw std::runtime_error("corrections beyond the last sweep number");
+  PendingFile f;
   const std::string bytes = corrections_bytes(target);
-  const std::uint64_t revision = pending_revision_ + 1;
-  const std::string file = pending_file(revision);
-  drivers::write_file_atomic(dir_ / file, bytes);
-  auto before = std::move(pending_);
-  const std::uint64_t revision_before = pending_revision_;
-  const std::string sha_before = pending_sha256_;
-  const auto bytes_before = disk_bytes_;
-  pending_ = PendingCorrection{target, origin};
-  pending_revision_ = revision;
-  pending_sha256_ = sha256_bytes(bytes);
-  disk_bytes_ += bytes.size();
-  bool replaced = false;
-  try {
-    write_index(&replaced);
-  } catch (...) {
-    if (!replaced) {
-      pending_ = std::move(before);
-      pending_revision_ = revision_before;
-      pending_sha256_ = sha_before;
-      disk_bytes_ = bytes_before;
-      std::error_code ec;
-      fs::remove(dir_ / file, ec);
-    }
-    throw;
-  }
-  if (before) forget_file(pending_file(revision_before));
+  f.revision = pending_revision_ + 1;
+  drivers::write_file_atomic(dir_ / pending_file(f.revision), bytes);
+  f.sha256 = sha256_bytes(bytes);
+  f.bytes = bytes.size();
+  f.value = PendingCorrection{target, origin};
+  return f;
+}
+
+void TileStore::keep_pending(const SweepCorrections& target, const std::optional<GeoFrame>& origin) {
+  PendingFile f = write_pending_file(target, origin);
+  commit({}, {}, &f);
 }
 
 std::optional<CorrectionReport> TileStore::apply_pending(const std::function<void(std::size_t, std::size_t)>& progress) {
@@ -740,6 +762,13 @@ std::optional<CorrectionReport> TileStore::apply_pending(const std::function<voi
   // The sweeps stored after the estimate was kept (the run went on until it was killed) move
   // with its last correction: the back end's latest for them then.
   SweepCorrections target = pending_->target;
+  // 10^8 sweeps are 116 days at 10 Hz: more is a damaged index, not a run that went on.
+  constexpr std::uint64_t kStretchAtMost = 100'000'000;
+  if (std::uint64_t{info_.sweeps} > std::uint64_t{target.first} + target.size() + kStretchAtMost) {
+    throw std::runtime_error((dir_ / kIndexName).string() + ": sweeps " + std::to_string(info_.sweeps) + " is more than " +
+                             std::to_string(kStretchAtMost) + " beyond the " + std::to_string(target.first + target.size()) +
+                             " the pending estimate covers");
+  }
   if (target.size() > 0 && info_.sweeps > target.first + target.size()) {
     target.T_corrected_odometry.resize(info_.sweeps - target.first, target.T_corrected_odometry.back());
   }
@@ -750,15 +779,10 @@ std::optional<CorrectionReport> TileStore::apply_pending(const std::function<voi
 void TileStore::drop_pending() {
   if (!pending_) return;
   if (!writable_) throw std::runtime_error(dir_.string() + ": the map is open read-only");
-  auto before = std::move(pending_);
+  // Forgotten whether or not this index gets written: the next one written leaves it out, before
+  // any sweep it does not cover is added (apply_pending would move those with it).
   pending_.reset();
-  bool replaced = false;
-  try {
-    write_index(&replaced);
-  } catch (...) {
-    if (!replaced) pending_ = std::move(before);
-    throw;
-  }
+  write_index();
   forget_file(pending_file(pending_revision_));
 }
 

@@ -584,7 +584,21 @@ TEST_CASE("a run's estimate kept with the map is applied at the next open, its l
     f.seekp(30);
     f.put('x');
     f.close();
-    CHECK_THAT(open_error(d), Catch::Contains("pending_v1.bin: missing, or its checksum differs from the index"));
+    // Expendable: the map opens as if none were pending, saying why, and the next index leaves it out.
+    CHECK(open_error(d).empty());
+    {
+      st::TileStore store(d, grid(), true);
+      CHECK(!store.pending());
+      CHECK_THAT(store.pending_error(), Catch::Contains("pending_v1.bin: missing, or its checksum differs from the index"));
+      store.note_sweeps(store.info().sweeps + 1);
+      store.commit({}, {}, nullptr);  // nothing to write: no index
+      store.keep_pending(kept, std::nullopt);
+      CHECK(fs::exists(d / "pending_v2.bin"));
+    }
+    const st::TileStore again(d, grid(), false);
+    REQUIRE(again.pending());
+    CHECK(again.pending_error().empty());
+    CHECK(!fs::exists(d / "pending_v1.bin"));  // the unreadable one removed once the index left it out
   }
 }
 
@@ -624,11 +638,13 @@ TEST_CASE("a correction leaves a tile it cannot read as it is, and moves the res
   CHECK(r.damaged[0].first == broken);
   CHECK_THAT(r.damaged[0].second, Catch::Contains("checksum differs from the index"));
   CHECK(r.points_dropped == 4 * 5);  // the rows' points from 5 to 10 m: into the damaged tile
-  // The damaged tile is as it was, file and entry; what it held and what would move into it
-  // (x from 10 to 25 m after the move) is missing; everything else is where the sound map has it.
-  CHECK(store.entries().at(broken).file == file);
+  // The damaged tile is set aside, its bytes as they were, and out of the index; what it held and
+  // what would move into it (x from 10 to 25 m after the move) is missing; everything else is
+  // where the sound map has it.
+  CHECK(store.entries().count(broken) == 0);
+  CHECK(!fs::exists(damaged / file));
   {
-    std::ifstream in(damaged / file, std::ios::binary);
+    std::ifstream in(damaged / (file + ".damaged"), std::ios::binary);
     std::stringstream b;
     b << in.rdbuf();
     CHECK(b.str() == bytes);
@@ -652,6 +668,9 @@ TEST_CASE("a correction leaves a tile it cannot read as it is, and moves the res
   }
   CHECK(now == expected);
   CHECK(store.info().correction_revision == 1);
+  const st::TileStore again(damaged, grid(), false);
+  CHECK(again.entries().count(broken) == 0);
+  CHECK(again.entries().size() == store.entries().size());
 }
 
 TEST_CASE("largest_shift: how far a new estimate moves each sweep's sensor from the one kept before", "[tiles][store][correct]") {

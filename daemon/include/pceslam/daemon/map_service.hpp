@@ -96,6 +96,8 @@ class MapService final : public pipeline::TileBackend {
   void keep_corrections_from(std::function<std::optional<store::PendingCorrection>()> source);
   /// What a run that did not stop left pending in the map (store::TileStore::pending).
   [[nodiscard]] std::optional<store::PendingCorrection> pending() const;
+  /// Why what a run left pending could not be read (store::TileStore::pending_error).
+  [[nodiscard]] std::string pending_error() const;
   /// At start, before the pipeline: moves the map to what is pending (TileStore::apply_pending).
   /// None when nothing is pending; an Error when the move failed: what was pending is then dropped
   /// (the sweeps this run adds would otherwise be moved with it), and the map stays as it is.

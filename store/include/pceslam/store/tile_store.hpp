@@ -85,7 +85,8 @@ struct CorrectionReport {
   std::size_t tiles_written = 0;
   std::size_t tiles_removed = 0;   ///< left empty: every point moved out
   double max_shift_m = 0.0;        ///< the farthest a point moved
-  /// Stored tiles that could not be read (why): left as they are, their points not moved.
+  /// Stored tiles that could not be read (why): their points not moved, the file set aside as
+  /// FILE.damaged and the tile taken out of the index.
   std::vector<std::pair<pipeline::TileKey, std::string>> damaged;
 };
 
@@ -135,14 +136,24 @@ class TileStore {
   /// some tiles keeps those, and the versions they replace make room for the next try).
   [[nodiscard]] std::vector<TileEntry> write_files(const std::vector<std::shared_ptr<const pipeline::Tile>>& tiles,
                                                    std::exception_ptr* failure = nullptr) const;
+  /// A pending estimate's file written and synced, not yet named (write_pending_file): commit()
+  /// names it, so that the writing can go on without the lock the index is written under.
+  struct PendingFile {
+    std::uint64_t revision = 0;
+    std::string sha256;
+    std::uint64_t bytes = 0;
+    PendingCorrection value;
+  };
+  [[nodiscard]] PendingFile write_pending_file(const SweepCorrections& target, const std::optional<pipeline::GeoFrame>& origin) const;
   /// All or nothing: when the index cannot be written, the store is as before, the new files
-  /// are removed, and the error is thrown.
-  void commit(const std::vector<TileEntry>& written, const std::vector<pipeline::TileKey>& removed = {});
+  /// are removed, and the error is thrown. With `pending`, the index names it (keep_pending) in
+  /// place of the one before.
+  void commit(const std::vector<TileEntry>& written, const std::vector<pipeline::TileKey>& removed = {}, PendingFile* pending = nullptr);
   /// Moves every stored point of a sweep that `target` covers from where its last correction put
   /// it (none at first: where the odometry put it) to where `target` puts it, into the tile it
   /// then falls in, one point per voxel (where two passes of a street now lie on one another,
-  /// the first stored keeps its voxel). A stored tile that cannot be read is left as it is and
-  /// the points that would move into it are dropped (CorrectionReport::damaged). What was
+  /// the first stored keeps its voxel). A stored tile that cannot be read is set aside (FILE.damaged,
+  /// out of the index) and the points that would move into it are dropped (CorrectionReport::damaged). What was
   /// pending (keep_pending) is cleared with it. The
   /// tiles that change are written as new versions, then
   /// the corrections applied (a file the index names) and the index, once: a crash at any moment
@@ -161,10 +172,14 @@ class TileStore {
   void keep_pending(const SweepCorrections& target, const std::optional<pipeline::GeoFrame>& origin);
   /// What keep_pending() kept and no correct() has applied since.
   [[nodiscard]] const std::optional<PendingCorrection>& pending() const noexcept { return pending_; }
+  /// Why the pending estimate the index names could not be read (empty: it could, or there is
+  /// none): the map opens all the same, as if none were pending.
+  [[nodiscard]] const std::string& pending_error() const noexcept { return pending_error_; }
   /// correct() to what is pending (none: nothing), the sweeps stored after it was kept moved with
   /// its last correction; correct() clears it in the same index. Throws as correct().
   std::optional<CorrectionReport> apply_pending(const std::function<void(std::size_t done, std::size_t total)>& progress = {});
-  /// Forgets what is pending (the map stays as it is). Throws as keep_pending().
+  /// Forgets what is pending (the map stays as it is), at once in this store: when the index
+  /// cannot be written now (thrown as keep_pending()), the next index written leaves it out.
   void drop_pending();
   /// The corrections applied so far, by sweep number (the identity for a sweep never corrected).
   [[nodiscard]] const SweepCorrections& applied() const noexcept { return applied_; }
@@ -189,7 +204,7 @@ class TileStore {
   /// Writes the index: a temporary file, fsync, rename, fsync of the directory. `*replaced` is set
   /// once the rename is done (from then on the new index is the map, whatever is thrown after).
   void write_index(bool* replaced = nullptr);
-  void commit(const std::vector<TileEntry>& written, const std::vector<pipeline::TileKey>& removed, bool& index_replaced);
+  void commit(const std::vector<TileEntry>& written, const std::vector<pipeline::TileKey>& removed, bool& index_replaced, PendingFile* pending);
   /// The corrections file of revision `r`, relative to the directory.
   [[nodiscard]] static std::string corrections_file(std::uint64_t r);
   /// The pending corrections file of revision `r`, relative to the directory.
@@ -204,6 +219,7 @@ class TileStore {
   std::optional<PendingCorrection> pending_;
   std::uint64_t pending_revision_ = 0;  ///< counts up with each keep_pending() (its file's name)
   std::string pending_sha256_;
+  std::string pending_error_;
   bool writable_ = false;
   std::map<pipeline::TileKey, TileEntry> entries_;
   std::size_t orphans_removed_ = 0;
