@@ -916,3 +916,35 @@ TEST_CASE("pceslamd killed after a loop closure: the estimate it kept with the m
   CHECK(continued < 0.85 * odometry);
   CHECK(continued < 0.85 * in_unmoved);
 }
+
+TEST_CASE("a second pceslamd writing the same map does not start, and says which process holds it", "[daemon][integration][map]") {
+  const auto dir = pceslam::test::scratch_dir("daemon-map-lock");
+  const fs::path pcap = simulated_drive(dir / "sim", 10.0);
+  const fs::path map_dir = dir / "map";
+  const std::vector<std::string> sets{"source.type=pcap", "source.pcap.path=" + pcap.string(), "source.pcap.rate=1", "source.pcap.loop=true",
+                                      "map.directory=" + map_dir.string(), "map.publish_tiles=false", "map.save_period_s=0.2"};
+  NotifySocket notify(dir / "notify.sock");
+  Child first(daemon_args(sets), {notify.env()}, dir / "first.log");
+  std::vector<std::string> seen;
+  REQUIRE(wait_ready(notify, seen, 15s));
+  Child second(daemon_args(sets), dir / "second.log");
+  REQUIRE(second.wait(30s) == 1);  // kExitStartFailed
+  const std::string log = second.output();
+  INFO(log);
+  CHECK(log.find("cannot open the map: " + (map_dir / "lock").string() + " is locked by another writer (pid " + std::to_string(first.pid()) +
+                 ")") != std::string::npos);
+  // Localising in it meanwhile only reads: it starts (once there is a map to localise in).
+  const auto until = std::chrono::steady_clock::now() + 20s;
+  while (!fs::exists(map_dir / st::TileStore::kIndexName) && std::chrono::steady_clock::now() < until) std::this_thread::sleep_for(100ms);
+  std::vector<std::string> reading = sets;
+  reading.push_back("map.mode=localize");
+  reading.push_back("dds.domain_id=71");
+  NotifySocket notify2(dir / "notify2.sock");
+  Child reader(daemon_args(reading), {notify2.env()}, dir / "reader.log");
+  std::vector<std::string> seen2;
+  CHECK(wait_ready(notify2, seen2, 15s));
+  reader.signal(SIGTERM);
+  CHECK(reader.wait(10s) == 0);
+  first.signal(SIGTERM);
+  CHECK(first.wait(10s) == 0);
+}
