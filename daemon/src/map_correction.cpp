@@ -56,6 +56,15 @@ std::string moved(const store::CorrectionReport& r, std::chrono::steady_clock::t
                      damaged);
 }
 
+/// Each sweep's correction (from sweep number `first` on, at the sweeps' `stamps`) by the back end's table.
+store::SweepCorrections corrections_of(const pipeline::KeyframeCorrections& table, std::uint32_t first, const std::vector<std::int64_t>& stamps) {
+  store::SweepCorrections c;
+  c.first = first;
+  c.T_corrected_odometry.reserve(stamps.size());
+  for (const std::int64_t t : stamps) c.T_corrected_odometry.push_back(table.at(t));
+  return c;
+}
+
 /// A map on disk that this run writes, with a back end to move it to, and the key on.
 bool movable(const std::unique_ptr<pipeline::Backend>& backend, const std::unique_ptr<MapService>& map, const DaemonConfig& cfg) {
   return backend && map && map->persistent() && !map->read_only() && cfg.map.correct_at_stop;
@@ -85,10 +94,10 @@ void Daemon::Impl::correct_map() {
   }
   if (!corrects_map_at_stop() || sweep_stamps.empty()) return;
   if (!backend->corrects()) return;  // no fix and no closure: the map is the back end's estimate already
-  store::SweepCorrections target;
-  target.first = first_sweep;
-  target.T_corrected_odometry.reserve(sweep_stamps.size());
-  for (const std::int64_t t : sweep_stamps) target.T_corrected_odometry.push_back(backend->correction_at(t));
+  // After finish(): the final estimate's table.
+  const auto table = backend->keyframe_corrections();
+  if (!table) return;
+  const store::SweepCorrections target = corrections_of(*table, first_sweep, sweep_stamps);
   const auto t0 = std::chrono::steady_clock::now();
   // The tiles go into the back end's frame: where it put that frame on the Earth goes with them,
   // in the same index (none placed it: the origin stays).
@@ -143,15 +152,15 @@ void Daemon::Impl::keep_corrections() {
     store::PendingCorrection p;
     std::vector<std::int64_t> stamps;
     std::vector<Eigen::Vector3f> positions;
+    std::uint32_t first = 0;
     {
       const std::lock_guard lock(stamps_mutex);
       stamps = sweep_stamps;
       positions = sweep_positions;
-      p.target.first = first_sweep;
+      first = first_sweep;
     }
     if (stamps.empty()) return std::nullopt;
-    p.target.T_corrected_odometry.reserve(stamps.size());
-    for (const std::int64_t t : stamps) p.target.T_corrected_odometry.push_back(table->at(t));
+    p.target = corrections_of(*table, first, stamps);
     // Kept again only if it moves the map, or the map on the Earth, by more than the threshold
     // (GPS moves it by centimetres at every fix): the one kept before, extended, is as good.
     p.origin = corrected_origin(table->placement);
