@@ -14,6 +14,7 @@
 #include <mutex>
 #include <numbers>
 #include <thread>
+#include <utility>
 #include <variant>
 
 #include "pceslam/pipeline/pose_graph.hpp"
@@ -106,6 +107,7 @@ struct SweepEvent {
   Pose pose = Pose::Identity();
   Matrix6d icp_cov = Matrix6d::Zero();
   std::shared_ptr<const std::vector<Eigen::Vector3f>> cloud;  ///< SweepResult::cloud (loop closure)
+  std::uint32_t map_sweep = kNoSweep;  ///< SweepResult::map_sweep
 };
 using Event = std::variant<SweepEvent, drivers::GpsFix>;
 
@@ -189,13 +191,16 @@ Pose enu_to_enu(const Geodetic& from, const Geodetic& to) {
 }
 
 struct Backend::Impl {
-  Impl(const PipelineConfig& c, bool threaded) : cfg(c), loops(c.backend, c.mapping) {
+  Impl(const PipelineConfig& c, bool threaded, const std::vector<KeptKeyframe>& stored) : cfg(c), loops(c.backend, c.mapping) {
     graph.set_tilt_rate_prior(cfg.backend.tilt_rate_deg_per_100m * kDeg / 100.0, cfg.backend.tilt_rate_gate_chi2);
     const Pose T_vehicle_sensor = mount_pose(c.mount);
     lever_sensor = T_vehicle_sensor.inverse() * Eigen::Vector3d(c.gps.antenna_x_m, c.gps.antenna_y_m, c.gps.antenna_z_m);
     // The map frame is the first sweep's sensor frame: up in it is the vehicle's up, if the
     // vehicle stood level, seen through the mount.
     up_in_map = T_vehicle_sensor.linear().transpose() * Eigen::Vector3d::UnitZ();
+    if (cfg.backend.loop_closure) {
+      for (const KeptKeyframe& k : stored) loops.add_stored(k, up_in_map);
+    }
     if (threaded) worker = std::thread([this] { run(); });
   }
 
@@ -246,6 +251,7 @@ struct Backend::Impl {
   void on_sweep(const SweepEvent& s) {
     if (!odometry.empty() && s.stamp_ns <= odometry.back().first) return;  // out of order
     odometry.emplace_back(s.stamp_ns, s.pose);
+    if (s.map_sweep != kNoSweep) last_map_sweep = s.map_sweep;
     while (odometry.size() > 2 && odometry.back().first - odometry.front().first > kKeepOdometry_ns) odometry.pop_front();
     if (keyframes.empty()) {
       keyframes.push_back({s.stamp_ns, s.pose, 0.0});
@@ -318,13 +324,37 @@ struct Backend::Impl {
     last_loop_keyframe_m = k.travelled_m;
     const double sigma = placement ? current_sigma() : std::numeric_limits<double>::infinity();
     loops.add(keyframes.size() - 1, k.stamp_ns, k.travelled_m, sigma, *s.cloud, s.pose.linear().transpose() * up_in_map);
+    {
+      std::lock_guard lock(out_mutex);
+      kept_out.push_back({last_map_sweep, k.stamp_ns, s.pose, loops.last_points()});
+    }
     return true;
   }
 
-  /// The last keyframe kept for loops against its candidates; the first verified joins the
-  /// graph, which is then solved from the closure's older end on.
+  /// The last keyframe kept for loops against its candidates, among this run's keyframes and
+  /// among those stored with the map: the first verified of each joins the graph, which is then
+  /// solved from the closure's older end on (from the last tie to the stored map on, for one
+  /// against it).
   void close_loop() {
-    for (const LoopCandidate& c : loops.candidates(graph)) {
+    if (const auto l = first_verified(loops.candidates(graph))) {
+      closures.push_back({keyframes[l->from].stamp_ns, keyframes[l->to].stamp_ns, l->T_from_to, l->overlap, l->residual_m, l->offset_m, false});
+      graph.add_loop({l->from, l->to, l->T_from_to, l->information});
+      loops.closed(l->from, l->to);
+      solve_from(l->from);
+    }
+    if (loops.stored() == 0) return;
+    const double travelled = keyframes.back().travelled_m;
+    if (const auto l = first_verified(loops.stored_candidates(graph, travelled - last_tie_m))) {
+      closures.push_back({loops.stored_stamp(l->from), keyframes[l->to].stamp_ns, l->T_from_to, l->overlap, l->residual_m, l->offset_m, true});
+      graph.add_tie({l->to, l->T_map_from, l->T_from_to, l->information});
+      solve_from(last_tie_keyframe);
+      last_tie_m = travelled;
+      last_tie_keyframe = l->to;
+    }
+  }
+
+  std::optional<LoopClosure> first_verified(const std::vector<LoopCandidate>& candidates) {
+    for (const LoopCandidate& c : candidates) {
       ++stats.loop_candidates;
       const auto t0 = std::chrono::steady_clock::now();
       const auto verdict = loops.verify(c, graph);
@@ -333,17 +363,14 @@ struct Backend::Impl {
         ++stats.loop_rejected[static_cast<std::size_t>(*r)];
         continue;
       }
-      const LoopClosure& l = std::get<LoopClosure>(verdict);
-      closures.push_back({keyframes[l.from].stamp_ns, keyframes[l.to].stamp_ns, l.T_from_to, l.overlap, l.residual_m, l.offset_m});
-      add_loop(l.from, l.to, l.T_from_to, l.information);
-      loops.closed(l.from, l.to);
-      return;
+      return std::get<LoopClosure>(verdict);
     }
+    return std::nullopt;
   }
 
-  void add_loop(std::size_t from, std::size_t to, const Pose& T_from_to, const Matrix6d& information) {
-    graph.add_loop({from, to, T_from_to, information});
-    // The fixes that hang from keyframes from `from` on are solved with them.
+  /// The graph solved from keyframe `from` on (held up to it), with the fixes that hang from
+  /// keyframes from there on.
+  void solve_from(std::size_t from) {
     std::size_t first_fix = graph.fixes();
     while (first_fix > 0 && graph.fix(first_fix - 1).keyframe >= from) --first_fix;
     const PoseGraph::Report rep = graph.solve(from + 1, first_fix, std::max<std::size_t>(50, cfg.backend.max_iterations));
@@ -357,6 +384,9 @@ struct Backend::Impl {
       placement = pl;
     }
   }
+
+  /// Closures in the graph: among this run's keyframes, and against the stored map's.
+  [[nodiscard]] std::size_t closures_in_graph() const { return graph.loops() + graph.ties(); }
 
   /// The odometry's pose at `t` (interpolated), if it covers t without a gap of over a second.
   std::optional<Pose> odometry_at(std::int64_t t) const {
@@ -620,6 +650,8 @@ struct Backend::Impl {
 
   void loop_counts(BackendStats& s) const {
     s.loop_closures = graph.loops();
+    s.map_closures = graph.ties();
+    s.loop_stored = loops.stored();
     s.loop_keyframes = loops.size();
     s.loop_bytes = loops.bytes();
     s.loop_forgotten = loops.forgotten();
@@ -645,13 +677,13 @@ struct Backend::Impl {
       c.basis = since <= cfg.gps.outage_s ? Basis::gps : Basis::outage;
       c.sigma_m = current_sigma();
     }
-    c.loop_closures = graph.loops();
+    c.loop_closures = closures_in_graph();
     BackendStats counts = stats;  // the solve times (solve_ms) only after finish()
     counts.keyframes = keyframes.size();
     loop_counts(counts);
     // The whole table only now and then: after a closure, every kTableEvery keyframes, at the end.
     std::shared_ptr<const KeyframeCorrections> t;
-    if (final_table || graph.loops() != table_loops || keyframes.size() >= table_keyframes + KeyframeCorrections::kTableEvery) {
+    if (final_table || closures_in_graph() != table_loops || keyframes.size() >= table_keyframes + KeyframeCorrections::kTableEvery) {
       auto k = std::make_shared<KeyframeCorrections>();
       k->stamp_ns.reserve(keyframes.size());
       k->T_fused_odometry.reserve(keyframes.size());
@@ -661,10 +693,10 @@ struct Backend::Impl {
       }
       k->placement = placement;
       k->fixes = graph.fixes();
-      k->loop_closures = graph.loops();
+      k->loop_closures = closures_in_graph();
       k->solves = stats.solves + (final_solved ? 1 : 0);
       k->revision = ++table_revision;
-      table_loops = graph.loops();
+      table_loops = closures_in_graph();
       table_keyframes = keyframes.size();
       t = std::move(k);
     }
@@ -682,6 +714,9 @@ struct Backend::Impl {
   PoseGraph graph;
   LoopDetector loops;
   double last_loop_keyframe_m = 0.0;  ///< the travel to the last keyframe kept for loops
+  std::uint32_t last_map_sweep = kNoSweep;  ///< the last sweep the map numbered
+  double last_tie_m = 0.0;  ///< the travel to the last closure against the stored map (a continued map starts in it)
+  std::size_t last_tie_keyframe = 0;
   std::vector<double> loop_ms;        ///< each candidate's verification (BackendStats::loop_ms after finish())
   std::vector<Closure> closures;
   std::vector<Keyframe> keyframes;
@@ -710,6 +745,7 @@ struct Backend::Impl {
   Correction current;
   BackendStats snapshot;  ///< the counts as of the last publish()
   std::shared_ptr<const KeyframeCorrections> table;  ///< Backend::keyframe_corrections()
+  std::vector<KeptKeyframe> kept_out;  ///< Backend::take_kept_keyframes()
   // publish()'s bookkeeping of the table (the graph's side).
   std::size_t table_loops = 0, table_keyframes = 0;
   std::uint64_t table_revision = 0;
@@ -724,7 +760,8 @@ struct Backend::Impl {
   bool finished = false;
 };
 
-Backend::Backend(const PipelineConfig& config, bool threaded) : impl_(std::make_unique<Impl>(config, threaded)) {}
+Backend::Backend(const PipelineConfig& config, bool threaded, const std::vector<KeptKeyframe>& stored)
+    : impl_(std::make_unique<Impl>(config, threaded, stored)) {}
 Backend::~Backend() = default;
 
 void Backend::add_sweep(const SweepResult& r) {
@@ -732,6 +769,7 @@ void Backend::add_sweep(const SweepResult& r) {
   e.stamp_ns = r.stamp_ns;
   e.pose = r.pose;
   e.cloud = r.cloud;
+  e.map_sweep = r.map_sweep;
   if (!r.still) e.icp_cov = icp_covariance(r, impl_->cfg);
   impl_->push(std::move(e));
 }
@@ -756,7 +794,7 @@ void Backend::finish() {
     m.pending.pop_front();
     m.take(p);
   }
-  if (m.graph.fixes() > 0 || m.graph.loops() > 0) {
+  if (m.graph.fixes() > 0 || m.closures_in_graph() > 0) {
     const PoseGraph::Report rep = m.graph.solve(1, 0, std::max<std::size_t>(100, m.cfg.backend.max_iterations));
     m.stats.final_solve_ms = rep.ms;
     m.final_solved = true;
@@ -789,7 +827,7 @@ void Backend::stop() {
 Pose Backend::final_pose(std::int64_t stamp_ns, const Pose& odometry) const {
   const Impl& m = *impl_;
   // No fix and no closure in the graph: nothing has moved, and the odometry stays as it is, to the bit.
-  if (m.keyframes.empty() || (m.graph.fixes() == 0 && m.graph.loops() == 0)) return odometry;
+  if (m.keyframes.empty() || (m.graph.fixes() == 0 && m.closures_in_graph() == 0)) return odometry;
   return correction_in_time(
              m.keyframes.size(), stamp_ns, [&](std::size_t i) { return m.keyframes[i].stamp_ns; },
              [&](std::size_t i) { return m.graph.keyframe(i) * m.keyframes[i].odometry.inverse(); }) *
@@ -807,7 +845,12 @@ std::shared_ptr<const KeyframeCorrections> Backend::keyframe_corrections() const
   return impl_->table;
 }
 
-bool Backend::corrects() const { return impl_->graph.fixes() > 0 || impl_->graph.loops() > 0; }
+bool Backend::corrects() const { return impl_->graph.fixes() > 0 || impl_->closures_in_graph() > 0; }
+
+std::vector<KeptKeyframe> Backend::take_kept_keyframes() {
+  std::lock_guard lock(impl_->out_mutex);
+  return std::exchange(impl_->kept_out, {});
+}
 
 std::optional<Placement> Backend::placement() const {
   if (!impl_->finished && impl_->worker.joinable()) return correction().placement;

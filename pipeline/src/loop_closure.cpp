@@ -84,6 +84,19 @@ void LoopDetector::add(std::size_t id, std::int64_t stamp_ns, double travelled_m
   index_.forget_oldest(forgotten_ - first);
 }
 
+void LoopDetector::add_stored(const KeptKeyframe& keyframe, const Eigen::Vector3d& up_in_map) {
+  Stored k;
+  k.keyframe = keyframe;
+  const Eigen::Vector3d up = keyframe.pose.linear().transpose() * up_in_map;
+  k.level = Eigen::Quaterniond::FromTwoVectors(up.normalized(), Eigen::Vector3d::UnitZ()).toRotationMatrix();
+  const std::vector<Eigen::Vector3f> kept = unpack(k.keyframe.points);
+  std::vector<Eigen::Vector3f> level(kept.size());
+  const Eigen::Matrix3f r = k.level.cast<float>();
+  for (std::size_t i = 0; i < kept.size(); ++i) level[i] = r * kept[i];
+  stored_index_.add(stored_.size(), ScanContext(level, descriptor_));
+  stored_.push_back(std::move(k));
+}
+
 std::vector<LoopDetector::Packed> LoopDetector::pack(const std::vector<Eigen::Vector3f>& points) {
   std::vector<Packed> out;
   out.reserve(points.size());
@@ -115,6 +128,13 @@ const LoopDetector::Keyframe& LoopDetector::entry(std::size_t id) const {
   return *it;
 }
 
+std::pair<double, double> LoopDetector::drift_sigma(double d) const {
+  // The odometry's drift over that travel, as the back end's edges model it (BackendConfig).
+  const double s = std::hypot(0.5, config_.across_drift_m(d), config_.up_drift_m(d));
+  const double yaw = std::max(1.0, std::hypot(config_.drift_floor_deg, config_.heading_sigma_rad(d) / kDeg));
+  return {s, yaw};
+}
+
 std::pair<double, double> LoopDetector::sigma(const Keyframe& a, const Keyframe& b, bool through_closures) const {
   // The travel between the two along the graph: directly, or through a closure near both.
   double d = std::abs(b.travelled_m - a.travelled_m);
@@ -124,11 +144,9 @@ std::pair<double, double> LoopDetector::sigma(const Keyframe& a, const Keyframe&
     const double via_reversed = std::abs(b.travelled_m - keyframes_[f].travelled_m) + std::abs(a.travelled_m - keyframes_[t].travelled_m);
     d = std::min({d, via, via_reversed});
   }
-  // The odometry's drift over that travel, as the back end's edges model it (BackendConfig).
-  double s = std::hypot(0.5, config_.across_drift_m(d), config_.up_drift_m(d));
+  auto [s, yaw] = drift_sigma(d);
   // Both on the Earth by the fixes: at most the two positions' own uncertainty.
   if (std::isfinite(a.sigma_m) && std::isfinite(b.sigma_m)) s = std::min(s, std::hypot(0.5, a.sigma_m, b.sigma_m));
-  const double yaw = std::max(1.0, std::hypot(config_.drift_floor_deg, config_.heading_sigma_rad(d) / kDeg));
   return {s, yaw};
 }
 
@@ -198,22 +216,94 @@ std::vector<LoopCandidate> LoopDetector::candidates(const PoseGraph& graph) cons
   return out;
 }
 
-std::variant<LoopClosure, LoopRejection> LoopDetector::verify(const LoopCandidate& c, const PoseGraph& graph) const {
+std::vector<LoopCandidate> LoopDetector::stored_candidates(const PoseGraph& graph, double since_tie_m) const {
+  std::vector<LoopCandidate> out;
+  if (keyframes_.empty() || stored_.empty()) return out;
   const Keyframe& q = keyframes_.back();
+  const Pose T_q = graph.keyframe(q.id);
+  const auto [s, s_yaw] = drift_sigma(since_tie_m);
+  // By position: the nearest stored keyframe within the radius plus 3 sigma, horizontally.
+  std::optional<std::size_t> near;
+  double near_dist = config_.loop_radius_m + 3.0 * s;
+  for (std::size_t i = 0; i < stored_.size(); ++i) {
+    const double dist = (stored_[i].keyframe.pose.translation() - T_q.translation()).head<2>().norm();
+    if (dist <= near_dist) {
+      near = i;
+      near_dist = dist;
+    }
+  }
+  if (near) {
+    LoopCandidate c;
+    c.keyframe = *near;
+    c.stored = true;
+    c.guess = stored_[*near].keyframe.pose.inverse() * T_q;
+    c.sigma_m = s;
+    c.sigma_yaw_deg = s_yaw;
+    c.radius_m = std::min(3.0 * s, config_.loop_max_search_m);
+    c.yaw_range_deg = std::min(3.0 * s_yaw, 30.0);
+    out.push_back(c);
+  }
+  // By descriptor: the best match, unless it is near the position's candidate.
+  if (const auto m = stored_index_.query(last_descriptor_, 0, 10, config_.loop_descriptor_distance)) {
+    const Stored& k = stored_[m->id];
+    const bool same = near && (k.keyframe.pose.translation() - stored_[*near].keyframe.pose.translation()).norm() <= config_.loop_submap_m;
+    if (!same) {
+      LoopCandidate c;
+      c.keyframe = m->id;
+      c.stored = true;
+      c.from_descriptor = true;
+      c.descriptor_distance = m->match.distance;
+      c.guess.linear() = k.level.transpose() * Eigen::AngleAxisd(match_yaw_rad(m->match, descriptor_.sectors), Eigen::Vector3d::UnitZ()) * q.level;
+      c.sigma_m = s;
+      c.sigma_yaw_deg = s_yaw;
+      c.radius_m = std::min(kDescriptorSearch_m, config_.loop_max_search_m);
+      c.yaw_range_deg = kDescriptorYawRange_deg;
+      out.push_back(c);
+    }
+  }
+  return out;
+}
+
+std::variant<LoopClosure, LoopRejection> LoopDetector::verify(const LoopCandidate& c, const PoseGraph& graph) const {
+  std::vector<Eigen::Vector3f> map;
+  const auto add = [&map](const Pose& T, const std::vector<Packed>& points) {
+    const Eigen::Matrix3f r = T.linear().cast<float>();
+    const Eigen::Vector3f t = T.translation().cast<float>();
+    for (const auto& p : points) map.push_back(r * (p.cast<float>() * 0.01F) + t);
+  };
+  if (c.stored) {
+    // The stored keyframes within loop_submap_m of it, in its frame where the map has them.
+    const Pose T_map_c = stored_[c.keyframe].keyframe.pose;
+    for (const Stored& k : stored_) {
+      if ((k.keyframe.pose.translation() - T_map_c.translation()).norm() > config_.loop_submap_m) continue;
+      add(T_map_c.inverse() * k.keyframe.pose, k.keyframe.points);
+    }
+    auto verdict = fit(c, T_map_c, std::move(map), graph);
+    if (auto* l = std::get_if<LoopClosure>(&verdict)) {
+      l->from = c.keyframe;
+      l->stored = true;
+      l->T_map_from = T_map_c;
+    }
+    return verdict;
+  }
   const auto centre = std::lower_bound(keyframes_.begin(), keyframes_.end(), c.keyframe, [](const Keyframe& k, std::size_t i) { return k.id < i; });
   const std::size_t searchable = keyframes_.size() - recent();
   // The candidate's map: the kept keyframes within loop_submap_m of travel of it (a stretch of
   // the older drive), put in its frame where the graph has them.
   const Pose T_map_c = graph.keyframe(centre->id);
-  std::vector<Eigen::Vector3f> map;
   for (std::size_t i = forgotten_; i < searchable; ++i) {
     const Keyframe& k = keyframes_[i];
     if (std::abs(k.travelled_m - centre->travelled_m) > config_.loop_submap_m) continue;
-    const Pose T = T_map_c.inverse() * graph.keyframe(k.id);
-    const Eigen::Matrix3f r = T.linear().cast<float>();
-    const Eigen::Vector3f t = T.translation().cast<float>();
-    for (const auto& p : k.points) map.push_back(r * (p.cast<float>() * 0.01F) + t);
+    add(T_map_c.inverse() * graph.keyframe(k.id), k.points);
   }
+  auto verdict = fit(c, T_map_c, std::move(map), graph);
+  if (auto* l = std::get_if<LoopClosure>(&verdict)) l->from = centre->id;
+  return verdict;
+}
+
+std::variant<LoopClosure, LoopRejection> LoopDetector::fit(const LoopCandidate& c, const Pose& T_map_c, std::vector<Eigen::Vector3f> map,
+                                                           const PoseGraph& graph) const {
+  const Keyframe& q = keyframes_.back();
   MapSnapshot snap;
   snap.base = std::make_shared<const KdTree>(voxel_filter(map, mapping_.voxel_m));
   PoseSearch search;
@@ -239,7 +329,6 @@ std::variant<LoopClosure, LoopRejection> LoopDetector::verify(const LoopCandidat
   const Pose graph_rel = T_map_c.inverse() * graph.keyframe(q.id);
   const Pose delta = graph_rel.inverse() * icp.pose;
   LoopClosure out;
-  out.from = centre->id;
   out.to = q.id;
   out.T_from_to = icp.pose;
   out.overlap = overlap;

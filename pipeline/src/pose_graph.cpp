@@ -188,6 +188,12 @@ std::size_t PoseGraph::add_loop(const Loop& loop) {
   return loops_.size() - 1;
 }
 
+std::size_t PoseGraph::add_tie(const Tie& tie) {
+  ties_.push_back(tie);
+  tie_ends_.push_back(to_state(tie.T_map_stored));
+  return ties_.size() - 1;
+}
+
 void PoseGraph::relax(std::size_t first, std::size_t last, double sigma_m) {
   last = std::min(last, edges_.size() - 1);
   if (last <= first) return;
@@ -259,6 +265,18 @@ PoseGraph::Report PoseGraph::solve(std::size_t first_keyframe, std::size_t first
     const Matrix6d L = l.information.llt().matrixU();
     problem.AddResidualBlock(new ceres::AutoDiffCostFunction<LoopCost, 6, 4, 3, 4, 3>(new LoopCost(l.measured, L)), &cauchy, poses_[l.from].q,
                              poses_[l.from].t, poses_[l.to].q, poses_[l.to].t);
+  }
+  for (std::size_t i = 0; i < ties_.size(); ++i) {
+    const Tie& t = ties_[i];
+    if (t.keyframe < from) continue;
+    State& end = tie_ends_[i];
+    problem.AddParameterBlock(end.q, 4, &quaternion);
+    problem.AddParameterBlock(end.t, 3);
+    problem.SetParameterBlockConstant(end.q);
+    problem.SetParameterBlockConstant(end.t);
+    const Matrix6d L = t.information.llt().matrixU();
+    problem.AddResidualBlock(new ceres::AutoDiffCostFunction<LoopCost, 6, 4, 3, 4, 3>(new LoopCost(t.measured, L)), &cauchy, end.q, end.t,
+                             poses_[t.keyframe].q, poses_[t.keyframe].t);
   }
   bool any_fix = false;
   for (std::size_t k = first_fix; k < fixes_.size(); ++k) {

@@ -144,12 +144,15 @@ std::vector<pl::Pose> poses(const pl::PoseGraph& g) {
 
 /// The back end on a lap of the town, a sweep every metre (10 m/s at 10 Hz) with the town's
 /// points seen from the true pose and the odometry's pose: its final estimate of each sweep.
+/// `stored`: keyframes stored with the map; `kept`: this run's kept for loops, to store.
 std::vector<pl::Pose> closed_lap(const pl::PipelineConfig& cfg, const std::vector<Eigen::Vector3f>& world, const std::vector<pl::Pose>& truth,
-                                 const std::vector<pl::Pose>& odometry, pl::BackendStats& stats) {
-  pl::Backend b(cfg, false);
+                                 const std::vector<pl::Pose>& odometry, pl::BackendStats& stats,
+                                 const std::vector<pl::KeptKeyframe>& stored = {}, std::vector<pl::KeptKeyframe>* kept = nullptr) {
+  pl::Backend b(cfg, false, stored);
   for (std::size_t i = 0; i < truth.size(); ++i) {
     pl::SweepResult r;
     r.index = i;
+    r.map_sweep = static_cast<std::uint32_t>(i);
     r.stamp_ns = kT0 + static_cast<std::int64_t>(i) * 100'000'000;
     r.pose = odometry[i];
     r.registered = true;
@@ -160,6 +163,7 @@ std::vector<pl::Pose> closed_lap(const pl::PipelineConfig& cfg, const std::vecto
   }
   b.finish();
   stats = b.stats();
+  if (kept != nullptr) *kept = b.take_kept_keyframes();
   std::vector<pl::Pose> out;
   for (std::size_t i = 0; i < truth.size(); ++i) out.push_back(b.final_pose(kT0 + static_cast<std::int64_t>(i) * 100'000'000, odometry[i]));
   return out;
@@ -350,4 +354,51 @@ TEST_CASE("back end: a tilt the odometry took in the map's first metres is put b
   CHECK(open > 1.0);
   CHECK(young < 0.5 * open);
   CHECK(young < 0.6 * spread);
+}
+
+TEST_CASE("back end: a continued map closes loops against the keyframes stored with it", "[loop]") {
+  // The first run drove the lap's first 150 m with an exact odometry and kept its keyframes (as
+  // the map stores them). The second starts 200 m into the lap, where that map has it, and
+  // drives on round it with a drifting odometry to 70 m past the start: it never comes back to
+  // a place of its own, only into the first run's streets.
+  const std::vector<Eigen::Vector3f> world = town(5);
+  std::vector<pl::Pose> first;
+  for (double s = 0.0; s <= 150.0; s += 1.0) first.push_back(lap(s));
+  pl::PipelineConfig cfg;
+  pl::BackendStats first_stats;
+  std::vector<pl::KeptKeyframe> kept;
+  closed_lap(cfg, world, first, first, first_stats, {}, &kept);
+  REQUIRE(kept.size() >= 25);  // every 5 m
+  for (const auto& k : kept) {
+    // The sweep numbered and the odometry's pose at it.
+    REQUIRE(k.sweep < first.size());
+    CHECK(k.stamp_ns == kT0 + static_cast<std::int64_t>(k.sweep) * 100'000'000);
+    CHECK((k.pose.matrix() - first[k.sweep].matrix()).cwiseAbs().maxCoeff() < 1e-12);
+    CHECK(k.points.size() > 500);
+  }
+  std::vector<pl::Pose> truth;
+  for (double s = 200.0; s <= kDrive_m; s += 1.0) truth.push_back(lap(s));
+  const std::vector<pl::Pose> odometry = drifting(truth, 0.3);
+  // The second run's last 70 m, in the first run's streets.
+  const auto tail_rms = [&](const std::vector<pl::Pose>& est) {
+    const std::size_t from = truth.size() - 70;
+    return rms(std::vector<pl::Pose>(est.begin() + static_cast<std::ptrdiff_t>(from), est.end()),
+               std::vector<pl::Pose>(truth.begin() + static_cast<std::ptrdiff_t>(from), truth.end()));
+  };
+  pl::BackendStats alone_stats, tied_stats;
+  const std::vector<pl::Pose> alone = closed_lap(cfg, world, truth, odometry, alone_stats);
+  const std::vector<pl::Pose> tied = closed_lap(cfg, world, truth, odometry, tied_stats, kept);
+  INFO("odometry " << rms(odometry, truth) << " m (last 70 m " << tail_rms(odometry) << "), with the stored keyframes " << rms(tied, truth)
+                   << " m (" << tail_rms(tied) << "); candidates " << tied_stats.loop_candidates << ", closures to the map "
+                   << tied_stats.map_closures << ", rejected " << tied_stats.loop_rejected[0] << " + " << tied_stats.loop_rejected[1]);
+  CHECK(alone_stats.loop_closures == 0);
+  CHECK(alone_stats.map_closures == 0);
+  for (std::size_t i = 0; i < alone.size(); ++i) REQUIRE(alone[i].matrix() == odometry[i].matrix());
+  CHECK(tied_stats.loop_stored == kept.size());
+  CHECK(tied_stats.loop_closures == 0);
+  CHECK(tied_stats.map_closures >= 3);
+  CHECK(tied_stats.loop_rejected[1] == 0);
+  CHECK(tail_rms(odometry) > 1.0);
+  CHECK(tail_rms(tied) < tail_rms(odometry) / 5.0);
+  CHECK(rms(tied, truth) < rms(odometry, truth) / 2.0);
 }

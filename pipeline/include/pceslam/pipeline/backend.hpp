@@ -62,7 +62,7 @@ struct Correction {
   /// Refitted every 30 fixes used; `map_georeference_fixes` says after how many.
   std::optional<GeoFrame> map_georeference;
   std::size_t map_georeference_fixes = 0;
-  std::size_t loop_closures = 0;  ///< in the graph so far: the correction rests on them too
+  std::size_t loop_closures = 0;  ///< in the graph so far (those against the stored map too): the correction rests on them too
 };
 
 /// The back end's estimate as it stands, for keeping with the map while the run goes on: each
@@ -107,6 +107,10 @@ struct BackendStats {
   std::size_t loop_closures = 0;
   std::array<std::size_t, kLoopRejections> loop_rejected{};
   std::vector<double> loop_ms;  ///< each candidate's verification time (after finish())
+  /// Closures against the keyframes stored with the map (PoseGraph::Tie; candidates and
+  /// rejections counted with the others), and how many stored keyframes there are.
+  std::size_t map_closures = 0;
+  std::size_t loop_stored = 0;
   std::size_t loop_keyframes = 0;   ///< keyframes kept for loops
   std::size_t loop_bytes = 0;       ///< the RAM their points take
   std::size_t loop_forgotten = 0;   ///< keyframes whose points were let go (BackendConfig::loop_memory_mb)
@@ -117,7 +121,9 @@ class Backend {
   /// `threaded`: the graph works on a thread of its own (live); else inside add_*() calls, in
   /// the same order, so that a replay gives the same result on any machine (the thread's
   /// results are the same too, but the real-time correction arrives later).
-  Backend(const PipelineConfig& config, bool threaded);
+  /// `stored`: the keyframes stored with a continued map (store::TileStore::keyframes, in the
+  /// map frame, this run's odometry's): with loop closure on, this run closes loops against them too.
+  Backend(const PipelineConfig& config, bool threaded, const std::vector<KeptKeyframe>& stored = {});
   ~Backend();
   Backend(const Backend&) = delete;
   Backend& operator=(const Backend&) = delete;
@@ -145,6 +151,9 @@ class Backend {
   /// The latest KeyframeCorrections (null before the first keyframe): safe from any thread
   /// while the graph works; after finish(), the final estimate's.
   [[nodiscard]] std::shared_ptr<const KeyframeCorrections> keyframe_corrections() const;
+  /// The keyframes kept for loops since the last call (with the odometry's poses), for storing
+  /// with the map; safe from any thread.
+  [[nodiscard]] std::vector<KeptKeyframe> take_kept_keyframes();
   /// Whether anything (a fix or a closure) moved the graph away from the odometry.
   [[nodiscard]] bool corrects() const;
   /// After finish(): the map's final placement on the Earth (none without usable fixes).
@@ -158,6 +167,7 @@ class Backend {
     std::int64_t from_ns = 0, to_ns = 0;
     Pose T_from_to = Pose::Identity();
     double overlap = 0.0, residual_m = 0.0, offset_m = 0.0;  ///< LoopClosure's
+    bool to_map = false;  ///< against a keyframe stored with the map (from_ns is its time)
   };
   /// After finish() or stop(): the closures in the order they were found.
   [[nodiscard]] std::vector<Closure> closures() const;

@@ -29,6 +29,23 @@ namespace pceslam::pipeline {
 
 class PoseGraph;
 
+/// A point at 1 cm in its keyframe's sensor frame (the features reach 100 m; int16 holds
+/// +-327 m): half a float point's RAM, and below the map's 0.5 m voxels.
+using PackedPoint = Eigen::Matrix<std::int16_t, 3, 1>;
+
+/// A keyframe kept for loops as the map stores it, so that a map continued on a later day
+/// closes loops against its earlier runs: the map's number of its sweep (or of the last
+/// numbered before it), its time, its pose and its points (voxel-filtered, in its sensor frame).
+/// Backend::kept_keyframes gives them with the odometry's pose; store::TileStore::keyframes
+/// reads them back in the map frame as the map then stands (the corrections applied to that
+/// sweep since, as to its points).
+struct KeptKeyframe {
+  std::uint32_t sweep = 0xFFFFFFFFU;
+  std::int64_t stamp_ns = 0;
+  Pose pose = Pose::Identity();  ///< T_frame_sensor
+  std::vector<PackedPoint> points;
+};
+
 /// Why a candidate was not taken.
 enum class LoopRejection : std::uint8_t {
   fit,           ///< ICP found no fit: too few of the points paired, or their residual too high
@@ -47,6 +64,7 @@ struct LoopCandidate {
   double sigma_yaw_deg = 0.0;
   bool from_descriptor = false;  ///< proposed by the place descriptor (else by the graph's positions)
   double descriptor_distance = 1.0;
+  bool stored = false;  ///< `keyframe` is a stored keyframe's number (LoopDetector::add_stored), not the graph's
 };
 
 struct LoopClosure {
@@ -56,6 +74,10 @@ struct LoopClosure {
   double overlap = 0.0;          ///< the share of the keyframe's points paired with the map
   double residual_m = 0.0;       ///< their mean residual
   double offset_m = 0.0;         ///< how far the closure moves the newer keyframe from where the graph had it
+  /// `from` is a stored keyframe's number (LoopDetector::add_stored), fixed at `T_map_from`: the
+  /// closure ties the graph to the stored map (PoseGraph::Tie).
+  bool stored = false;
+  Pose T_map_from = Pose::Identity();
 };
 
 class LoopDetector {
@@ -77,17 +99,29 @@ class LoopDetector {
   [[nodiscard]] std::size_t bytes() const noexcept { return bytes_; }
   [[nodiscard]] std::size_t forgotten() const noexcept { return forgotten_; }
 
+  /// A keyframe of an earlier run, stored with the map (KeptKeyframe, in the map frame, which
+  /// is this run's: a continued map's odometry starts in it), `up_in_map` the vertical there. It
+  /// stays where it is: a closure against it ties the graph to the stored map.
+  void add_stored(const KeptKeyframe& keyframe, const Eigen::Vector3d& up_in_map);
+  [[nodiscard]] std::size_t stored() const noexcept { return stored_.size(); }
+  [[nodiscard]] std::int64_t stored_stamp(std::size_t i) const { return stored_[i].keyframe.stamp_ns; }
+  /// The last keyframe added's points as kept (for KeptKeyframe).
+  [[nodiscard]] const std::vector<PackedPoint>& last_points() const { return keyframes_.back().points; }
+
   /// The candidates for the last keyframe added (at most two: by position, by descriptor).
   [[nodiscard]] std::vector<LoopCandidate> candidates(const PoseGraph& graph) const;
+  /// The same among the stored keyframes: `since_tie_m` is the odometry's travel since the graph
+  /// was last tied to the stored map (a continued map's start is in it), the uncertainty's
+  /// reach.
+  [[nodiscard]] std::vector<LoopCandidate> stored_candidates(const PoseGraph& graph, double since_tie_m) const;
   /// Verifies a candidate of the last keyframe added against the map around it.
   [[nodiscard]] std::variant<LoopClosure, LoopRejection> verify(const LoopCandidate& candidate, const PoseGraph& graph) const;
 
+  [[nodiscard]] static std::vector<PackedPoint> pack(const std::vector<Eigen::Vector3f>& points);
+  [[nodiscard]] static std::vector<Eigen::Vector3f> unpack(const std::vector<PackedPoint>& points);
+
  private:
-  /// A point at 1 cm in its keyframe's sensor frame (the features reach 100 m; int16 holds
-  /// +-327 m): half a float point's RAM, and below the map's 0.5 m voxels.
-  using Packed = Eigen::Matrix<std::int16_t, 3, 1>;
-  [[nodiscard]] static std::vector<Packed> pack(const std::vector<Eigen::Vector3f>& points);
-  [[nodiscard]] static std::vector<Eigen::Vector3f> unpack(const std::vector<Packed>& points);
+  using Packed = PackedPoint;
 
   struct Keyframe {
     std::size_t id = 0;
@@ -104,6 +138,17 @@ class LoopDetector {
   [[nodiscard]] std::pair<double, double> sigma(const Keyframe& a, const Keyframe& b, bool through_closures = true) const;
   /// How many of the last added are too recent to be candidates of the last one.
   [[nodiscard]] std::size_t recent() const;
+  /// The drift's reach over `travelled_m` of odometry: position (m) and heading (deg), one sigma.
+  [[nodiscard]] std::pair<double, double> drift_sigma(double travelled_m) const;
+  /// The candidate's check: the last keyframe's points against `map` (in the candidate's
+  /// frame, which the graph has at T_map_c), searched around c.guess.
+  [[nodiscard]] std::variant<LoopClosure, LoopRejection> fit(const LoopCandidate& c, const Pose& T_map_c, std::vector<Eigen::Vector3f> map,
+                                                             const PoseGraph& graph) const;
+  /// A stored keyframe: its pose in the map frame, its points, its levelling.
+  struct Stored {
+    KeptKeyframe keyframe;
+    Eigen::Matrix3d level = Eigen::Matrix3d::Identity();
+  };
 
   BackendConfig config_;
   MappingConfig mapping_;
@@ -114,6 +159,8 @@ class LoopDetector {
   std::vector<std::pair<std::size_t, std::size_t>> closures_;  ///< (from, to) entry positions, the last ones
   std::size_t bytes_ = 0;
   std::size_t forgotten_ = 0;  ///< keyframes_[0, forgotten_) have let their points go
+  std::vector<Stored> stored_;
+  PlaceIndex stored_index_;  ///< the stored keyframes' descriptors, by their number
 };
 
 }  // namespace pceslam::pipeline

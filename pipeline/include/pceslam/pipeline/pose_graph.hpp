@@ -47,6 +47,15 @@ class PoseGraph {
     Pose measured = Pose::Identity();
     Matrix6d information = Matrix6d::Identity();
   };
+  /// A closure against a keyframe stored with the map (loop_closure.hpp, KeptKeyframe): keyframe
+  /// `keyframe` seen from the stored one, which stays at `T_map_stored`. It ties the graph to the
+  /// stored map as a Loop with a fixed end, behind the same Cauchy loss.
+  struct Tie {
+    std::size_t keyframe = 0;
+    Pose T_map_stored = Pose::Identity();
+    Pose measured = Pose::Identity();  ///< T_stored_keyframe
+    Matrix6d information = Matrix6d::Identity();
+  };
   struct Report {
     std::size_t iterations = 0;
     double initial_cost = 0.0, final_cost = 0.0;
@@ -59,6 +68,7 @@ class PoseGraph {
   std::size_t add_keyframe(const Pose& initial, const Edge& from_previous);
   std::size_t add_fix(const Fix& fix);
   std::size_t add_loop(const Loop& loop);
+  std::size_t add_tie(const Tie& tie);
   /// Loosens the edges into keyframes first + 1 .. last: each one's translation variance grows by
   /// sigma_m^2 / n and its rotation's by (sigma_m / 20 m)^2 / n (n edges), so that together they
   /// can take a break of about sigma_m that the odometry did not report.
@@ -103,6 +113,8 @@ class PoseGraph {
   [[nodiscard]] const Fix& fix(std::size_t i) const { return fixes_[i]; }
   [[nodiscard]] std::size_t loops() const noexcept { return loops_.size(); }
   [[nodiscard]] const Loop& loop(std::size_t i) const { return loops_[i]; }
+  [[nodiscard]] std::size_t ties() const noexcept { return ties_.size(); }
+  [[nodiscard]] const Tie& tie(std::size_t i) const { return ties_[i]; }
   [[nodiscard]] Eigen::Vector3d bias(std::size_t i) const { return Eigen::Vector3d(biases_[i].data()); }
   [[nodiscard]] Pose placement() const;
   /// Where the graph puts fix i's antenna (ENU, without the bias).
@@ -120,6 +132,8 @@ class PoseGraph {
   std::vector<Edge> edges_;  ///< edges_[i]: from keyframe i - 1 to i (edges_[0] unused)
   std::vector<Fix> fixes_;
   std::vector<Loop> loops_;
+  std::vector<Tie> ties_;
+  std::vector<State> tie_ends_;  ///< ties_[i]'s stored end, as a block held in every solve
   std::vector<std::array<double, 3>> biases_;
   State placement_ = to_state(Pose::Identity());
   Eigen::Vector3d up_in_map_ = Eigen::Vector3d::UnitZ();
