@@ -28,6 +28,9 @@ namespace {
 constexpr const char* kMagic = "pceslam-map 1";
 constexpr const char* kTileDir = "tiles";
 constexpr const char* kCorrectionsMagic = "pceslam-corrections 1";
+constexpr const char* kKeyframesMagic = "pceslam-keyframes 1";
+/// A keyframe holds at most this many points (a VLP-16 sweep voxel-filtered holds some 10^4).
+constexpr std::uint64_t kMaxKeyframePoints = 1'000'000;
 /// A point that a correction moves less than this stays where it is.
 constexpr double kStill_m = 1e-3;
 
@@ -79,17 +82,31 @@ std::uint64_t parse_count(const fs::path& file, std::size_t line, const std::str
   }
 }
 
+/// A pose as x y z qw qx qy qz (float64), the corrections file's record.
+void append_pose(std::string& bytes, const pipeline::Pose& T) {
+  const Eigen::Quaterniond q(T.linear());
+  const double v[7] = {T.translation().x(), T.translation().y(), T.translation().z(), q.w(), q.x(), q.y(), q.z()};
+  bytes.append(reinterpret_cast<const char*>(v), sizeof v);
+}
+
+/// The pose of a record append_pose() wrote, if it is finite and a rotation.
+std::optional<pipeline::Pose> pose_of(const double (&v)[7]) {
+  if (!std::all_of(std::begin(v), std::end(v), [](double x) { return std::isfinite(x); }) || std::abs(v[3]) + std::abs(v[4]) + std::abs(v[5]) + std::abs(v[6]) < 0.5) {
+    return std::nullopt;
+  }
+  pipeline::Pose T = pipeline::Pose::Identity();
+  T.translation() = Eigen::Vector3d(v[0], v[1], v[2]);
+  T.linear() = Eigen::Quaterniond(v[3], v[4], v[5], v[6]).normalized().toRotationMatrix();
+  return T;
+}
+
 /// A corrections file's bytes: "pceslam-corrections 1 FIRST COUNT\n", then COUNT times x y z qw
 /// qx qy qz (float64).
 std::string corrections_bytes(const SweepCorrections& c) {
   std::ostringstream head;
   head << kCorrectionsMagic << " " << c.first << " " << c.size() << "\n";
   std::string bytes = head.str();
-  for (const auto& T : c.T_corrected_odometry) {
-    const Eigen::Quaterniond q(T.linear());
-    const double v[7] = {T.translation().x(), T.translation().y(), T.translation().z(), q.w(), q.x(), q.y(), q.z()};
-    bytes.append(reinterpret_cast<const char*>(v), sizeof v);
-  }
+  for (const auto& T : c.T_corrected_odometry) append_pose(bytes, T);
   return bytes;
 }
 
@@ -119,15 +136,66 @@ SweepCorrections read_corrections(const fs::path& file, const std::string& sha25
   for (std::size_t i = 0; i < count; ++i) {
     double v[7];
     std::memcpy(v, c.data() + at + i * sizeof v, sizeof v);
-    if (!std::all_of(std::begin(v), std::end(v), [](double x) { return std::isfinite(x); }) || std::abs(v[3]) + std::abs(v[4]) + std::abs(v[5]) + std::abs(v[6]) < 0.5) {
-      bad("sweep " + std::to_string(out.first + i) + "'s correction is not finite or not a rotation");
-    }
-    pipeline::Pose T = pipeline::Pose::Identity();
-    T.translation() = Eigen::Vector3d(v[0], v[1], v[2]);
-    T.linear() = Eigen::Quaterniond(v[3], v[4], v[5], v[6]).normalized().toRotationMatrix();
-    out.T_corrected_odometry[i] = T;
+    const auto T = pose_of(v);
+    if (!T) bad("sweep " + std::to_string(out.first + i) + "'s correction is not finite or not a rotation");
+    out.T_corrected_odometry[i] = *T;
   }
   bytes_read = c.size();
+  return out;
+}
+
+/// A keyframes file's bytes: "pceslam-keyframes 1 COUNT\n", then per keyframe its sweep (uint32),
+/// time (int64 ns), pose (append_pose), point count (uint32) and points (int16 x y z, 1 cm).
+std::string keyframes_bytes(const std::vector<pipeline::KeptKeyframe>& keyframes) {
+  std::string bytes = std::string(kKeyframesMagic) + " " + std::to_string(keyframes.size()) + "\n";
+  for (const auto& k : keyframes) {
+    if (k.points.size() > kMaxKeyframePoints) throw std::runtime_error("a keyframe of " + std::to_string(k.points.size()) + " points");
+    const auto n = static_cast<std::uint32_t>(k.points.size());
+    bytes.append(reinterpret_cast<const char*>(&k.sweep), sizeof k.sweep);
+    bytes.append(reinterpret_cast<const char*>(&k.stamp_ns), sizeof k.stamp_ns);
+    append_pose(bytes, k.pose);
+    bytes.append(reinterpret_cast<const char*>(&n), sizeof n);
+    for (const auto& p : k.points) bytes.append(reinterpret_cast<const char*>(p.data()), 3 * sizeof(std::int16_t));
+  }
+  return bytes;
+}
+
+/// A keyframes file that the index names with `sha256` and `count`; throws std::runtime_error
+/// naming it and what is wrong.
+std::vector<pipeline::KeptKeyframe> read_keyframes(const fs::path& file, const std::string& sha256, std::uint64_t count) {
+  std::ifstream in(file, std::ios::binary);
+  std::ostringstream buf;
+  buf << in.rdbuf();
+  const std::string c = buf.str();
+  if (!in || sha256_bytes(c) != sha256) throw std::runtime_error(file.string() + ": missing, or its checksum differs from the index");
+  const auto bad = [&](const std::string& why) { throw std::runtime_error(file.string() + ": not a pceslam keyframes file: " + why); };
+  const auto eol = c.find('\n');
+  if (eol == std::string::npos || c.substr(0, eol) != std::string(kKeyframesMagic) + " " + std::to_string(count)) {
+    bad("no \"" + std::string(kKeyframesMagic) + " " + std::to_string(count) + "\" line");
+  }
+  std::size_t at = eol + 1;
+  const auto take = [&](void* out, std::size_t n, std::size_t keyframe) {
+    if (c.size() - at < n) bad("keyframe " + std::to_string(keyframe) + " is cut short at byte " + std::to_string(c.size()));
+    std::memcpy(out, c.data() + at, n);
+    at += n;
+  };
+  std::vector<pipeline::KeptKeyframe> out(count);
+  for (std::size_t i = 0; i < count; ++i) {
+    pipeline::KeptKeyframe& k = out[i];
+    double v[7];
+    std::uint32_t n = 0;
+    take(&k.sweep, sizeof k.sweep, i);
+    take(&k.stamp_ns, sizeof k.stamp_ns, i);
+    take(v, sizeof v, i);
+    take(&n, sizeof n, i);
+    const auto pose = pose_of(v);
+    if (!pose) bad("keyframe " + std::to_string(i) + "'s pose is not finite or not a rotation");
+    k.pose = *pose;
+    if (n > kMaxKeyframePoints) bad("keyframe " + std::to_string(i) + " claims " + std::to_string(n) + " points");
+    k.points.resize(n);
+    for (auto& p : k.points) take(p.data(), 3 * sizeof(std::int16_t), i);
+  }
+  if (at != c.size()) bad(std::to_string(c.size() - at) + " bytes after the last keyframe");
   return out;
 }
 
@@ -264,6 +332,17 @@ TileStore::TileStore(fs::path dir, const MapInfo& expected, bool create) : dir_(
         f >> lat;
         pending_origin = parse_geo(f, index, n, lat);
         pending_origin_line = n;
+      } else if (word == "keyframes") {
+        // keyframes CHUNK FILE SHA-256 COUNT: keyframes kept for loops (TileStore::write_keyframes_file)
+        std::string chunk, file, count;
+        Chunk k;
+        f >> chunk >> file >> k.sha256 >> count;
+        if (!f || k.sha256.size() != 64) index_error(index, n, "malformed keyframes line");
+        k.n = parse_count(index, n, chunk, std::uint64_t{1} << 53);
+        k.count = parse_count(index, n, count, std::uint64_t{1} << 32);
+        if (k.n == 0 || (!chunks_.empty() && k.n <= chunks_.back().n)) index_error(index, n, "keyframes chunk " + chunk + " is not after the one before");
+        if (file != keyframes_file(k.n)) index_error(index, n, "keyframes file \"" + file + "\" is not " + keyframes_file(k.n));
+        chunks_.push_back(k);
       } else if (word == "tile") {
         TileEntry e;
         f >> e.key.x >> e.key.y >> e.version >> e.points >> e.file >> e.sha256;
@@ -304,6 +383,11 @@ TileStore::TileStore(fs::path dir, const MapInfo& expected, bool create) : dir_(
         pending_error_ = e.what();
       }
     }
+    for (const Chunk& k : chunks_) {
+      std::error_code ec;
+      const auto size = fs::file_size(dir_ / keyframes_file(k.n), ec);
+      disk_bytes_ += ec ? 0 : size;
+    }
     for (auto& [k, e] : entries_) {
       std::error_code ec;
       const auto size = fs::file_size(dir_ / e.file, ec);
@@ -325,13 +409,17 @@ TileStore::TileStore(fs::path dir, const MapInfo& expected, bool create) : dir_(
     if (named.count(std::string(kTileDir) + "/" + name) == 0) stale.push_back(de.path());
   }
   // Corrections files the index does not name: a crash during a correction.
-  static const std::regex kCorrections(R"(corrections_v\d+\.bin(\.tmp)?)"), kPending(R"(pending_v\d+\.bin(\.tmp)?)");
+  static const std::regex kCorrections(R"(corrections_v\d+\.bin(\.tmp)?)"), kPending(R"(pending_v\d+\.bin(\.tmp)?)"),
+      kKeyframes(R"(keyframes_\d+\.bin(\.tmp)?)");
+  std::unordered_set<std::string> chunk_files;
+  for (const Chunk& k : chunks_) chunk_files.insert(keyframes_file(k.n));
   for (const auto& de : fs::directory_iterator(dir_)) {
     const std::string name = de.path().filename().string();
     if (std::regex_match(name, kCorrections) && (info_.correction_revision == 0 || name != corrections_file(info_.correction_revision))) {
       stale.push_back(de.path());
     }
     if (std::regex_match(name, kPending) && (pending_revision_ == 0 || name != pending_file(pending_revision_))) stale.push_back(de.path());
+    if (std::regex_match(name, kKeyframes) && chunk_files.count(name) == 0) stale.push_back(de.path());
   }
   for (const auto& p : stale) fs::remove(p);
   fs::remove(dir_ / (std::string(kIndexName) + ".tmp"));
@@ -397,15 +485,21 @@ std::vector<TileEntry> TileStore::write_files(const std::vector<std::shared_ptr<
   return out;
 }
 
-void TileStore::commit(const std::vector<TileEntry>& written, const std::vector<TileKey>& removed, PendingFile* pending) {
-  if (written.empty() && removed.empty() && pending == nullptr) return;
+void TileStore::commit(const std::vector<TileEntry>& written, const std::vector<TileKey>& removed, PendingFile* pending,
+                       const KeyframesFile* keyframes) {
+  if (written.empty() && removed.empty() && pending == nullptr && keyframes == nullptr) return;
   bool replaced_index = false;
-  commit(written, removed, replaced_index, pending);
+  commit(written, removed, replaced_index, pending, keyframes);
 }
 
-void TileStore::commit(const std::vector<TileEntry>& written, const std::vector<TileKey>& removed, bool& index_replaced, PendingFile* pending) {
+void TileStore::commit(const std::vector<TileEntry>& written, const std::vector<TileKey>& removed, bool& index_replaced, PendingFile* pending,
+                       const KeyframesFile* keyframes) {
   const auto entries_before = entries_;
   const auto bytes_before = disk_bytes_;
+  if (keyframes != nullptr) {
+    chunks_.push_back({keyframes->chunk, keyframes->sha256, keyframes->count});
+    disk_bytes_ += keyframes->bytes;
+  }
   // A pending estimate written (write_pending_file) is named by this index, in place of the one before.
   std::optional<PendingCorrection> pending_before;
   const std::uint64_t pending_revision_before = pending_revision_;
@@ -446,6 +540,10 @@ void TileStore::commit(const std::vector<TileEntry>& written, const std::vector<
       disk_bytes_ = bytes_before;
       std::error_code ec;
       for (const auto& e : written) fs::remove(dir_ / e.file, ec);
+      if (keyframes != nullptr) {
+        chunks_.pop_back();
+        fs::remove(dir_ / keyframes_file(keyframes->chunk), ec);
+      }
       if (pending != nullptr) {
         fs::remove(dir_ / pending_file(pending_revision_), ec);
         pending_ = std::move(pending_before);
@@ -491,14 +589,10 @@ CorrectionReport TileStore::correct(const SweepCorrections& target, const std::o
   if (target.size() > std::size_t{pipeline::kNoSweep} - target.first) throw std::runtime_error("corrections beyond the last sweep number");
   CorrectionReport rep;
   // Each sweep's move: from where its last correction put its points to where the target does.
-  const auto applied = [&](std::uint32_t s) {
-    const std::size_t i = s - applied_.first;
-    return s >= applied_.first && i < applied_.size() ? applied_.T_corrected_odometry[i] : pipeline::Pose::Identity();
-  };
   std::vector<std::optional<pipeline::Pose>> move(target.size());
   for (std::size_t i = 0; i < target.size(); ++i) {
     const auto s = static_cast<std::uint32_t>(target.first + i);
-    const pipeline::Pose D = target.T_corrected_odometry[i] * applied(s).inverse();
+    const pipeline::Pose D = target.T_corrected_odometry[i] * applied_at(s).inverse();
     if (!D.matrix().allFinite()) throw std::runtime_error("correction of sweep " + std::to_string(s) + " is not finite");
     if ((D.matrix() - Eigen::Matrix4d::Identity()).cwiseAbs().maxCoeff() > 1e-12) {
       move[i] = D;
@@ -663,7 +757,7 @@ CorrectionReport TileStore::correct(const SweepCorrections& target, const std::o
     next.first = std::min(applied_.first, target.first);
     const std::size_t end = std::max<std::size_t>(applied_.first + applied_.size(), target.first + target.size());
     next.T_corrected_odometry.assign(end - next.first, pipeline::Pose::Identity());
-    for (std::size_t i = 0; i < next.size(); ++i) next.T_corrected_odometry[i] = applied(static_cast<std::uint32_t>(next.first + i));
+    for (std::size_t i = 0; i < next.size(); ++i) next.T_corrected_odometry[i] = applied_at(static_cast<std::uint32_t>(next.first + i));
     for (std::size_t i = 0; i < target.size(); ++i) next.T_corrected_odometry[target.first - next.first + i] = target.T_corrected_odometry[i];
   }
   const std::string bytes = corrections_bytes(next);
@@ -709,7 +803,7 @@ CorrectionReport TileStore::correct(const SweepCorrections& target, const std::o
     if (written.empty() && removed.empty()) {
       write_index(&replaced);
     } else {
-      commit(written, removed, replaced, nullptr);
+      commit(written, removed, replaced, nullptr, nullptr);
     }
   } catch (...) {
     if (!replaced) {
@@ -731,6 +825,42 @@ CorrectionReport TileStore::correct(const SweepCorrections& target, const std::o
 }
 
 std::string TileStore::pending_file(std::uint64_t r) { return "pending_v" + std::to_string(r) + ".bin"; }
+
+std::string TileStore::keyframes_file(std::uint64_t n) { return "keyframes_" + std::to_string(n) + ".bin"; }
+
+TileStore::KeyframesFile TileStore::write_keyframes_file(const std::vector<pipeline::KeptKeyframe>& keyframes) const {
+  if (!writable_) throw std::runtime_error(dir_.string() + ": the map is open read-only");
+  KeyframesFile f;
+  const std::string bytes = keyframes_bytes(keyframes);
+  f.chunk = chunks_.empty() ? 1 : chunks_.back().n + 1;
+  drivers::write_file_atomic(dir_ / keyframes_file(f.chunk), bytes);
+  f.sha256 = sha256_bytes(bytes);
+  f.bytes = bytes.size();
+  f.count = keyframes.size();
+  return f;
+}
+
+std::vector<pipeline::KeptKeyframe> TileStore::keyframes() const {
+  std::vector<pipeline::KeptKeyframe> out;
+  for (const Chunk& c : chunks_) {
+    for (auto& k : read_keyframes(dir_ / keyframes_file(c.n), c.sha256, c.count)) {
+      k.pose = applied_at(k.sweep) * k.pose;  // where the map's corrections put that sweep
+      out.push_back(std::move(k));
+    }
+  }
+  return out;
+}
+
+std::uint64_t TileStore::keyframe_count() const noexcept {
+  std::uint64_t n = 0;
+  for (const Chunk& c : chunks_) n += c.count;
+  return n;
+}
+
+pipeline::Pose TileStore::applied_at(std::uint32_t sweep) const {
+  const std::size_t i = sweep - applied_.first;
+  return sweep != pipeline::kNoSweep && sweep >= applied_.first && i < applied_.size() ? applied_.T_corrected_odometry[i] : pipeline::Pose::Identity();
+}
 
 void TileStore::forget_file(const std::string& name) {
   std::error_code ec;
@@ -814,6 +944,7 @@ void TileStore::write_index(bool* replaced) {
       o << "\n";
     }
   }
+  for (const Chunk& k : chunks_) o << "keyframes " << k.n << " " << keyframes_file(k.n) << " " << k.sha256 << " " << k.count << "\n";
   for (const auto& [k, e] : entries_) {
     o << "tile " << k.x << " " << k.y << " " << e.version << " " << e.points << " " << e.file << " " << e.sha256 << "\n";
   }

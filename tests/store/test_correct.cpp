@@ -731,3 +731,126 @@ TEST_CASE("one writer per map: a second one is refused while the first holds it,
   REQUIRE(waitpid(child, &status, 0) == child);
   CHECK_NOTHROW(st::TileStore(dir, grid(), true));
 }
+
+TEST_CASE("keyframes stored with the map: appended in chunks, read back where the map's corrections put their sweeps", "[tiles][store][correct]") {
+  const fs::path base = pceslam::test::scratch_dir("store-keyframes");
+  const fs::path dir = base / "map";
+  build_map(dir, 3, 20.0);
+  const auto keyframe = [](std::uint32_t sweep, const pl::Pose& T, int seed) {
+    pl::KeptKeyframe k;
+    k.sweep = sweep;
+    k.stamp_ns = 1'780'308'000'000'000'000 + sweep * 100'000'000LL;
+    k.pose = T;
+    for (int i = 0; i < 50 + seed; ++i) k.points.emplace_back(static_cast<std::int16_t>(i * seed), static_cast<std::int16_t>(-i), static_cast<std::int16_t>(32767 - i));
+    return k;
+  };
+  const pl::KeptKeyframe a = keyframe(0, pose(1.0, 2.0, 3.0, 10.0), 1), b = keyframe(2, pose(-4.0, 0.5, 0.0, -30.0), 2),
+                         c = keyframe(pl::kNoSweep, pose(7.0, 0.0, 0.0, 0.0), 3);
+  const auto same = [](const pl::KeptKeyframe& x, const pl::KeptKeyframe& y, const pl::Pose& T) {
+    CHECK(x.sweep == y.sweep);
+    CHECK(x.stamp_ns == y.stamp_ns);
+    CHECK(x.pose.isApprox(T, 1e-12));
+    CHECK(x.points == y.points);
+  };
+  std::uint64_t bytes_before = 0;
+  {
+    st::TileStore store(dir, grid(), true);
+    CHECK(store.keyframe_count() == 0);
+    CHECK(store.keyframes().empty());
+    bytes_before = store.disk_bytes();
+    const auto f = store.write_keyframes_file({a, b});
+    CHECK(f.chunk == 1);
+    store.commit({}, {}, nullptr, &f);
+    CHECK(store.disk_bytes() > bytes_before + (51 + 52) * 6);  // the points at 6 bytes, and the index line
+  }
+  {
+    st::TileStore store(dir, grid(), true);
+    CHECK(store.keyframe_count() == 2);
+    CHECK(store.keyframe_chunks() == 1);
+    const auto read = store.keyframes();
+    REQUIRE(read.size() == 2);
+    same(read[0], a, a.pose);
+    same(read[1], b, b.pose);
+    // Moved with their sweeps: sweep 2 turned and shifted, sweep 0 not.
+    st::SweepCorrections move;
+    move.first = 1;
+    move.T_corrected_odometry = {pose(0.0, 1.0, 0.0, 0.0), pose(1.0, 0.0, 0.0, 5.0)};
+    store.correct(move);
+    const auto moved = store.keyframes();
+    REQUIRE(moved.size() == 2);
+    same(moved[0], a, a.pose);
+    same(moved[1], b, pose(1.0, 0.0, 0.0, 5.0) * b.pose);
+    // A second run appends its own chunk; a keyframe before any numbered sweep is not moved.
+    const auto f = store.write_keyframes_file({c});
+    CHECK(f.chunk == 2);
+    store.commit({}, {}, nullptr, &f);
+  }
+  // A file of keyframes that no index names (a crash before the index was written) goes at the
+  // next open for writing.
+  std::ofstream(dir / "keyframes_9.bin") << "left over";
+  {
+    st::TileStore store(dir, grid(), true);
+    CHECK(!fs::exists(dir / "keyframes_9.bin"));
+    const auto read = store.keyframes();
+    REQUIRE(read.size() == 3);
+    same(read[1], b, pose(1.0, 0.0, 0.0, 5.0) * b.pose);
+    same(read[2], c, c.pose);
+  }
+  const auto copy = [&](const std::string& name) {
+    const fs::path d = base / name;
+    fs::remove_all(d);
+    fs::copy(dir, d, fs::copy_options::recursive);
+    return d;
+  };
+  const auto read_error = [&](const fs::path& d) -> std::string {
+    try {
+      const st::TileStore store(d, grid(), false);  // opens: the keyframes are read when asked for
+      (void)store.keyframes();
+    } catch (const std::runtime_error& e) {
+      return e.what();
+    }
+    return "";
+  };
+  {
+    const fs::path d = copy("kf-other-file");
+    edit_index(d, "keyframes 1 keyframes_1.bin", "keyframes 1 ../keyframes_1.bin");
+    CHECK_THAT(open_error(d), Catch::Contains("index.txt:") && Catch::Contains("keyframes file \"../keyframes_1.bin\" is not keyframes_1.bin"));
+  }
+  {
+    const fs::path d = copy("kf-order");
+    edit_index(d, "keyframes 2 keyframes_2.bin", "keyframes 1 keyframes_2.bin");
+    CHECK_THAT(open_error(d), Catch::Contains("keyframes chunk 1 is not after the one before"));
+  }
+  {
+    const fs::path d = copy("kf-damaged");
+    std::fstream f(d / "keyframes_1.bin", std::ios::in | std::ios::out | std::ios::binary);
+    f.seekp(60);
+    f.put('x');
+    f.close();
+    CHECK(open_error(d).empty());
+    CHECK_THAT(read_error(d), Catch::Contains("keyframes_1.bin: missing, or its checksum differs from the index"));
+  }
+  // Files whose checksum the index has, but whose contents are wrong.
+  const auto forged = [&](const std::string& name, const std::string& bytes, const std::string& count = "2") {
+    const fs::path d = copy(name);
+    const std::string old_sha = st::sha256_file(d / "keyframes_1.bin");
+    std::ofstream(d / "keyframes_1.bin", std::ios::binary | std::ios::trunc) << bytes;
+    edit_index(d, old_sha + " 2", st::sha256_file(d / "keyframes_1.bin") + " " + count);
+    return read_error(d);
+  };
+  std::string one(4 + 8 + 56 + 4, '\0');
+  const double identity[7] = {0, 0, 0, 1, 0, 0, 0};
+  std::memcpy(one.data() + 12, identity, sizeof identity);
+  CHECK(forged("kf-fine", "pceslam-keyframes 1 1\n" + one, "1").empty());
+  CHECK_THAT(forged("kf-count", "pceslam-keyframes 1 1\n" + one, "2"), Catch::Contains("no \"pceslam-keyframes 1 2\" line"));
+  CHECK_THAT(forged("kf-short", "pceslam-keyframes 1 1\n" + one.substr(0, 40), "1"), Catch::Contains("keyframe 0 is cut short"));
+  CHECK_THAT(forged("kf-trailing", "pceslam-keyframes 1 1\n" + one + "xy", "1"), Catch::Contains("2 bytes after the last keyframe"));
+  std::string many = one;
+  const std::uint32_t lots = 4'000'000'000U;
+  std::memcpy(many.data() + 68, &lots, sizeof lots);
+  CHECK_THAT(forged("kf-many", "pceslam-keyframes 1 1\n" + many, "1"), Catch::Contains("keyframe 0 claims 4000000000 points"));
+  std::string nan_pose = one;
+  const double nan = std::numeric_limits<double>::quiet_NaN();
+  std::memcpy(nan_pose.data() + 12, &nan, sizeof nan);
+  CHECK_THAT(forged("kf-nan", "pceslam-keyframes 1 1\n" + nan_pose, "1"), Catch::Contains("keyframe 0's pose is not finite"));
+}

@@ -38,6 +38,7 @@ struct Loaded {
   std::vector<Eigen::Vector3f> points;
   std::vector<std::uint8_t> intensity;
   std::size_t tiles = 0, damaged = 0;
+  bool keyframes_damaged = false;
 };
 
 /// Every tile, with a progress line (rate and ETA) on a terminal; damaged ones reported, skipped.
@@ -63,6 +64,12 @@ Loaded load_all(const st::TileStore& store, bool quiet) {
     }
   }
   if (!quiet && tty) std::fputc('\n', stderr);
+  try {
+    (void)store.keyframes();
+  } catch (const std::runtime_error& e) {
+    out.keyframes_damaged = true;
+    std::fprintf(stderr, "pceslam-map: the keyframes stored with the map cannot be read (a continued map closes no loop against them): %s\n", e.what());
+  }
   return out;
 }
 
@@ -83,6 +90,9 @@ void print_info(const st::TileStore& store, const Loaded& l) {
   // The back end's estimate a run that did not stop left, to apply at the next start in map mode
   // (0: none).
   std::printf("pending_sweeps=%zu\n", store.pending() ? store.pending()->target.size() : std::size_t{0});
+  // The keyframes kept for loops, stored for a continued map's closures against them.
+  std::printf("keyframes=%llu\nkeyframe_chunks=%zu\nkeyframes_damaged=%d\n", static_cast<unsigned long long>(store.keyframe_count()),
+              store.keyframe_chunks(), l.keyframes_damaged ? 1 : 0);
   std::printf("tiles=%zu\ntiles_damaged=%zu\npoints=%zu\ndisk_bytes=%llu\n", l.tiles, l.damaged, l.points.size(),
               static_cast<unsigned long long>(store.disk_bytes()));
   if (!store.entries().empty()) {
@@ -136,7 +146,7 @@ int main(int argc, char** argv) {
   bool quiet = false;
   auto* info = app.add_subcommand("info", "the map's grid, origin, tile and point counts, size on disk (key=value lines)");
   info->add_option("STATE_DIR", dir, "the map directory (or a state directory holding map/)")->required();
-  auto* check = app.add_subcommand("check", "reads every tile; exit 1 when any is damaged or foreign");
+  auto* check = app.add_subcommand("check", "reads every tile and the stored keyframes; exit 1 when any is damaged or foreign");
   check->add_option("STATE_DIR", dir, "the map directory (or a state directory holding map/)")->required();
   auto* exp = app.add_subcommand("export", "the whole map as one PCD, a top-down PNG, or its tiles on the Earth as GeoJSON");
   exp->add_option("STATE_DIR", dir, "the map directory (or a state directory holding map/)")->required();
@@ -160,7 +170,7 @@ int main(int argc, char** argv) {
     const st::TileStore store = open_store(map_directory(dir));
     const Loaded all = load_all(store, quiet);
     if (info->parsed() || check->parsed()) print_info(store, all);
-    if (check->parsed()) return all.damaged == 0 ? 0 : 1;
+    if (check->parsed()) return all.damaged == 0 && !all.keyframes_damaged ? 0 : 1;
     if (!pcd.empty()) {
       pl::Tile cloud;
       cloud.points = all.points;

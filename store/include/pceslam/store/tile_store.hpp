@@ -20,6 +20,7 @@
 #include "pceslam/drivers/result.hpp"
 #include "pceslam/pipeline/geo.hpp"
 #include "pceslam/pipeline/geometry.hpp"
+#include "pceslam/pipeline/loop_closure.hpp"
 #include "pceslam/pipeline/tiles.hpp"
 
 namespace pceslam::store {
@@ -145,10 +146,30 @@ class TileStore {
     PendingCorrection value;
   };
   [[nodiscard]] PendingFile write_pending_file(const SweepCorrections& target, const std::optional<pipeline::GeoFrame>& origin) const;
+  /// A chunk of keyframes written and synced, not yet named (write_keyframes_file): commit()
+  /// names it with the chunks before it.
+  struct KeyframesFile {
+    std::uint64_t chunk = 0;
+    std::string sha256;
+    std::uint64_t bytes = 0;
+    std::uint64_t count = 0;
+  };
+  /// Writes `keyframes` (KeptKeyframe with the odometry's pose of a sweep of this map: the
+  /// corrections applied to that sweep, now or later, move it as they move its points) as the
+  /// next chunk. Throws std::system_error (ENOSPC on a full disk) or std::runtime_error.
+  [[nodiscard]] KeyframesFile write_keyframes_file(const std::vector<pipeline::KeptKeyframe>& keyframes) const;
   /// All or nothing: when the index cannot be written, the store is as before, the new files
   /// are removed, and the error is thrown. With `pending`, the index names it (keep_pending) in
   /// place of the one before.
-  void commit(const std::vector<TileEntry>& written, const std::vector<pipeline::TileKey>& removed = {}, PendingFile* pending = nullptr);
+  void commit(const std::vector<TileEntry>& written, const std::vector<pipeline::TileKey>& removed = {}, PendingFile* pending = nullptr,
+              const KeyframesFile* keyframes = nullptr);
+  /// The keyframes stored with the map (every chunk the index names), each in the map frame as
+  /// the map now stands: its odometry pose with the correction applied to its sweep. Throws
+  /// std::runtime_error naming the file and what is wrong.
+  [[nodiscard]] std::vector<pipeline::KeptKeyframe> keyframes() const;
+  /// How many keyframes the index names, in how many chunks.
+  [[nodiscard]] std::uint64_t keyframe_count() const noexcept;
+  [[nodiscard]] std::size_t keyframe_chunks() const noexcept { return chunks_.size(); }
   /// Moves every stored point of a sweep that `target` covers from where its last correction put
   /// it (none at first: where the odometry put it) to where `target` puts it, into the tile it
   /// then falls in, one point per voxel (where two passes of a street now lie on one another,
@@ -183,9 +204,11 @@ class TileStore {
   void drop_pending();
   /// The corrections applied so far, by sweep number (the identity for a sweep never corrected).
   [[nodiscard]] const SweepCorrections& applied() const noexcept { return applied_; }
+  /// The correction applied to sweep `sweep` (the identity for one never corrected, or kNoSweep).
+  [[nodiscard]] pipeline::Pose applied_at(std::uint32_t sweep) const;
   /// Sets MapInfo::sweeps to at least `count` (written with the next index).
   void note_sweeps(std::uint32_t count) noexcept { info_.sweeps = std::max(info_.sweeps, count); }
-  /// Bytes of the index and the files it names (tiles, corrections).
+  /// Bytes of the index and the files it names (tiles, corrections, keyframes).
   [[nodiscard]] std::uint64_t disk_bytes() const noexcept { return disk_bytes_; }
   /// Sets where the map is on the Earth (written with the next save, or now when `write_now`):
   /// the origin's revision counts up, `source` says what placed it (MapInfo::origin_source).
@@ -204,11 +227,14 @@ class TileStore {
   /// Writes the index: a temporary file, fsync, rename, fsync of the directory. `*replaced` is set
   /// once the rename is done (from then on the new index is the map, whatever is thrown after).
   void write_index(bool* replaced = nullptr);
-  void commit(const std::vector<TileEntry>& written, const std::vector<pipeline::TileKey>& removed, bool& index_replaced, PendingFile* pending);
+  void commit(const std::vector<TileEntry>& written, const std::vector<pipeline::TileKey>& removed, bool& index_replaced, PendingFile* pending,
+              const KeyframesFile* keyframes);
   /// The corrections file of revision `r`, relative to the directory.
   [[nodiscard]] static std::string corrections_file(std::uint64_t r);
   /// The pending corrections file of revision `r`, relative to the directory.
   [[nodiscard]] static std::string pending_file(std::uint64_t r);
+  /// The keyframes file of chunk `n`, relative to the directory.
+  [[nodiscard]] static std::string keyframes_file(std::uint64_t n);
   /// Removes a file the index no longer names, and its bytes from disk_bytes_.
   void forget_file(const std::string& name);
   std::filesystem::path dir_;
@@ -220,6 +246,13 @@ class TileStore {
   std::uint64_t pending_revision_ = 0;  ///< counts up with each keep_pending() (its file's name)
   std::string pending_sha256_;
   std::string pending_error_;
+  /// The keyframe chunks the index names, in order.
+  struct Chunk {
+    std::uint64_t n = 0;
+    std::string sha256;
+    std::uint64_t count = 0;
+  };
+  std::vector<Chunk> chunks_;
   bool writable_ = false;
   std::map<pipeline::TileKey, TileEntry> entries_;
   std::size_t orphans_removed_ = 0;
