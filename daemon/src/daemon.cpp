@@ -113,8 +113,18 @@ void Daemon::Impl::open() {
     throw std::runtime_error(std::string("cannot open the map: ") + e.what());
   }
   T_sensor_vehicle = pipeline::mount_pose(cfg.pipeline.mount).inverse();
-  if (cfg.pipeline.gps.fusion || cfg.pipeline.backend.loop_closure) backend = std::make_unique<pipeline::Backend>(cfg.pipeline, true);
+  if (cfg.pipeline.gps.fusion || cfg.pipeline.backend.loop_closure) {
+    // A map continued: its keyframes stored by the runs before, for closures against them.
+    std::vector<pipeline::KeptKeyframe> stored;
+    if (cfg.pipeline.backend.loop_closure && !map->read_only() && map->had_map()) {
+      stored = map->stored_keyframes();
+      stored_keyframes = stored.size();
+      if (!stored.empty()) l.info("map: {} keyframes stored with it: this run closes loops against them too", stored.size());
+    }
+    backend = std::make_unique<pipeline::Backend>(cfg.pipeline, true, stored);
+  }
   keep_corrections();
+  keep_keyframes();
   if (!map->read_only() && map->persistent() && !map->origin() && cfg.gps.georeference) {
     georeference = std::make_unique<MapGeoreference>(*map, backend.get(), l);
   }
@@ -219,6 +229,7 @@ int Daemon::run() {
   }
   // From here the map is moved to the back end's estimate, or stays: nothing more to keep.
   d.map->keep_corrections_from({});
+  d.map->keep_keyframes_from({});
   d.correct_map();
   extender.reset();
   log.info("stopped: {}", d.summary());

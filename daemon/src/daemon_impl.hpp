@@ -84,7 +84,10 @@ struct Daemon::Impl {
   Impl(DaemonConfig c, Log& l, Notifier& n) : cfg(std::move(c)), log(l), notifier(n) {}
   /// The map's writer may still save (its destructor does) after the members its source reads.
   ~Impl() {
-    if (map) map->keep_corrections_from({});
+    if (map) {
+      map->keep_corrections_from({});
+      map->keep_keyframes_from({});
+    }
   }
 
   /// Whether the first sweep must wait for a GPS fix (map.initial_pose gps in a placed map).
@@ -114,6 +117,10 @@ struct Daemon::Impl {
   /// From a run that began the map on (map.keep_corrections_s): what the map's writer keeps of the
   /// back end's estimate at each save (MapService::keep_corrections_from).
   void keep_corrections();
+  /// With loop closure and a map on disk: the keyframes the back end keeps for loops stored with
+  /// the map (MapService::keep_keyframes_from), for a later run continuing it.
+  void keep_keyframes();
+  std::size_t stored_keyframes = 0;  ///< stored with the map this run continues, given to the back end
   /// Where the back end puts the map frame on the Earth, as the map's origin: its placement, with
   /// what only the map's origin knows (the fit's residual and the course's offset). None without one.
   [[nodiscard]] std::optional<pipeline::GeoFrame> corrected_origin(const std::optional<pipeline::Placement>& placement) const;

@@ -82,14 +82,17 @@ std::optional<pipeline::GeoFrame> Daemon::Impl::corrected_origin(const std::opti
   return origin;
 }
 
-bool Daemon::Impl::corrects_map_at_stop() const { return movable(backend, map, cfg) && !map->had_map(); }
+bool Daemon::Impl::corrects_map_at_stop() const { return movable(backend, map, cfg) && (!map->had_map() || stored_keyframes > 0); }
 
 void Daemon::Impl::correct_map() {
   auto& l = log.logger();
-  if (movable(backend, map, cfg) && map->had_map()) {
-    // The back end of a continued run holds its own sweeps only: the stored map's frame is not in
-    // its graph, and moving the new sweeps alone could set them apart from the old ones.
-    l.info("map: continued, so its new sweeps stay where the odometry put them (the back end corrects the sweeps of a map it began)");
+  const bool continued = map && map->had_map();
+  if (movable(backend, map, cfg) && continued && backend->stats().map_closures == 0) {
+    // The back end of a continued run that closed no loop against the stored keyframes holds its
+    // own sweeps only: the stored map's frame is not in its graph, and moving the new sweeps
+    // alone could set them apart from the old ones.
+    l.info("map: continued{}, so its new sweeps stay where the odometry put them",
+           stored_keyframes == 0 ? " without keyframes stored with it" : ", and no loop closed against its stored keyframes");
     return;
   }
   if (!corrects_map_at_stop() || sweep_stamps.empty()) return;
@@ -101,14 +104,18 @@ void Daemon::Impl::correct_map() {
   const auto t0 = std::chrono::steady_clock::now();
   // The tiles go into the back end's frame: where it put that frame on the Earth goes with them,
   // in the same index (none placed it: the origin stays).
-  const std::optional<pipeline::GeoFrame> origin = corrected_origin(backend->placement());
+  // A continued map's frame is the stored one, which the closures against its keyframes hold:
+  // its origin stays.
+  const std::optional<pipeline::GeoFrame> origin = continued ? std::nullopt : corrected_origin(backend->placement());
   const auto report = map->correct(target, origin, move_progress(l, "the back end's estimate"));
   if (!report) {
     l.error("map: not moved to the back end's estimate ({}): {}",
             map->pending() ? "the estimate kept while it ran is applied at the next start" : "it stays as the odometry built it", report.error().what);
     return;
   }
-  l.info("map: moved to the back end's estimate ({} loop closures): {}", backend->stats().loop_closures, moved(report.value(), t0, origin));
+  const pipeline::BackendStats b = backend->stats();
+  l.info("map: {}moved to the back end's estimate ({} loop closures, {} against the stored keyframes): {}", continued ? "the new sweeps " : "",
+         b.loop_closures, b.map_closures, moved(report.value(), t0, origin));
 }
 
 void Daemon::Impl::apply_pending_correction() {
@@ -142,11 +149,15 @@ void Daemon::Impl::keep_corrections() {
   // What was kept last: the writer's thread alone reads and writes it (its saves are one at a
   // time); the map service calls a copy of the function, so the state lives here.
   auto kept_ptr = std::make_shared<KeptCorrections>();
-  map->keep_corrections_from([this, period, kept_ptr]() -> std::optional<store::PendingCorrection> {
+  const bool continued = map->had_map();
+  map->keep_corrections_from([this, period, kept_ptr, continued]() -> std::optional<store::PendingCorrection> {
     KeptCorrections& kept = *kept_ptr;
     const auto table = backend->keyframe_corrections();
     // Nothing solved since the last one kept: that one holds (its last correction carries on).
     if (!table || (table->fixes == 0 && table->loop_closures == 0) || table->solves == kept.solves) return std::nullopt;
+    // A continued map's new sweeps move only once a loop closed against its stored keyframes
+    // (correct_map()).
+    if (continued && backend->stats().map_closures == 0) return std::nullopt;
     const auto now = Clock::now();
     if (table->loop_closures == kept.loop_closures && now - kept.at < period) return std::nullopt;
     store::PendingCorrection p;
@@ -163,7 +174,7 @@ void Daemon::Impl::keep_corrections() {
     p.target = corrections_of(*table, first, stamps);
     // Kept again only if it moves the map, or the map on the Earth, by more than the threshold
     // (GPS moves it by centimetres at every fix): the one kept before, extended, is as good.
-    p.origin = corrected_origin(table->placement);
+    p.origin = continued ? std::nullopt : corrected_origin(table->placement);
     double radius = 0.0;
     for (const auto& q : positions) radius = std::max(radius, static_cast<double>(q.norm()));
     if (table->loop_closures == kept.loop_closures && kept.solves != 0 &&
@@ -182,6 +193,11 @@ void Daemon::Impl::keep_corrections() {
     kept = {table->solves, table->loop_closures, now, p.target, p.origin};
     return p;
   });
+}
+
+void Daemon::Impl::keep_keyframes() {
+  if (!backend || !cfg.pipeline.backend.loop_closure || !map->persistent() || map->read_only()) return;
+  map->keep_keyframes_from([b = backend.get()] { return b->take_kept_keyframes(); });
 }
 
 }  // namespace pceslam::daemon

@@ -36,6 +36,10 @@ MapService::~MapService() {
       log_.error("map: {} changed tiles could not be saved to {} before stopping ({}): they are lost", pending_.size(),
                  config_.directory.string(), stats_.not_saving);
     }
+    if (!keyframes_waiting_.empty()) {
+      log_.error("map: {} keyframes could not be stored with the map in {} before stopping ({}): a continued run closes no loop against them",
+                 keyframes_waiting_.size(), config_.directory.string(), stats_.not_saving);
+    }
   }
 }
 
@@ -93,12 +97,18 @@ std::string free_space(const std::filesystem::path& dir) {
 
 }  // namespace
 
-void MapService::save_pending() {
+void MapService::save_pending(bool last) {
   const std::lock_guard one(save_mutex_);
   std::vector<std::shared_ptr<const pl::Tile>> batch;
+  std::function<std::vector<pl::KeptKeyframe>()> keyframes;
   {
     const std::lock_guard lock(mutex_);
     for (const auto& [k, t] : pending_) batch.push_back(t);
+    keyframes = keyframe_source_;
+  }
+  if (keyframes) {
+    auto more = keyframes();
+    keyframes_waiting_.insert(keyframes_waiting_.end(), std::make_move_iterator(more.begin()), std::make_move_iterator(more.end()));
   }
   std::size_t written = 0;
   try {
@@ -121,10 +131,24 @@ void MapService::save_pending() {
         failure = std::current_exception();  // the tiles written are committed all the same
       }
     }
+    // The keyframes, a chunk of them at a time (the last save: all that are left); kept for the
+    // next save when they cannot be written.
+    std::optional<store::TileStore::KeyframesFile> chunk;
+    if (!failure && !keyframes_waiting_.empty() && (last || keyframes_waiting_.size() >= kKeyframesPerChunk)) {
+      try {
+        chunk = store_->write_keyframes_file(keyframes_waiting_);
+      } catch (...) {
+        failure = std::current_exception();
+      }
+    }
     {
       const std::lock_guard lock(mutex_);
       store_->note_sweeps(sweeps_);
-      store_->commit(files, {}, kept ? &*kept : nullptr);
+      store_->commit(files, {}, kept ? &*kept : nullptr, chunk ? &*chunk : nullptr);
+      if (chunk) {
+        stats_.keyframes_stored += chunk->count;
+        keyframes_waiting_.clear();
+      }
       for (const auto& f : files) {
         const auto it = pending_.find(f.key);
         if (it != pending_.end() && it->second->version <= f.version) pending_.erase(it);
@@ -177,7 +201,7 @@ std::chrono::milliseconds MapService::next_wait() const {
 }
 
 void MapService::save_now() {
-  if (store_ && !config_.read_only) save_pending();
+  if (store_ && !config_.read_only) save_pending(true);
 }
 
 void MapService::writer(std::stop_token stop) {
@@ -246,6 +270,23 @@ drivers::Result<store::CorrectionReport, drivers::Error> MapService::correct(con
 void MapService::keep_corrections_from(std::function<std::optional<store::PendingCorrection>()> source) {
   const std::lock_guard lock(mutex_);
   keep_source_ = std::move(source);
+}
+
+void MapService::keep_keyframes_from(std::function<std::vector<pl::KeptKeyframe>()> source) {
+  const std::lock_guard lock(mutex_);
+  keyframe_source_ = std::move(source);
+}
+
+std::vector<pl::KeptKeyframe> MapService::stored_keyframes() const {
+  const std::lock_guard lock(mutex_);
+  if (!store_ || store_->keyframe_count() == 0) return {};
+  try {
+    return store_->keyframes();
+  } catch (const std::runtime_error& e) {
+    log_.warn("map: the {} keyframes stored with it cannot be read, so this run closes no loop against them: {}", store_->keyframe_count(),
+              e.what());
+    return {};
+  }
 }
 
 std::optional<store::PendingCorrection> MapService::pending() const {

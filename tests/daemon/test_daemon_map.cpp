@@ -736,7 +736,7 @@ TEST_CASE("pceslamd moves the map it began to the loop-closed estimate when it s
   // The back end worked off its queue and solved the whole graph first (a replay outruns it).
   CHECK(log.find("back end: what was queued worked off and the whole graph solved for the map") != std::string::npos);
   std::smatch m;
-  REQUIRE(std::regex_search(log, m, std::regex(R"(map: moved to the back end's estimate \(1 loop closures\): (\d+) sweeps, (\d+) points moved \(at most ([0-9.]+) m\))")));
+  REQUIRE(std::regex_search(log, m, std::regex(R"(map: moved to the back end's estimate \(1 loop closures, 0 against the stored keyframes\): (\d+) sweeps, (\d+) points moved \(at most ([0-9.]+) m\))")));
   CHECK(std::stoi(m[1]) > 500);
   CHECK(std::stoi(m[2]) > 10000);
   CHECK(std::stod(m[3]) > 0.05);  // the loop's correction, some decimetres at its end
@@ -796,17 +796,55 @@ TEST_CASE("pceslamd moves the map it began to the loop-closed estimate when it s
     check_consistent(placed_map);
   }
 
-  // Continued on another day: its sweeps are numbered on, and stay as its odometry put them.
+  // Continued on another day: its sweeps are numbered on, it closes loops against the keyframes
+  // the first pass stored with the map (one every backend.loop_every_m, 5 m), and its new sweeps
+  // are moved to its back end's estimate, which those closures tie to the stored map.
   const std::size_t tiles = open_map(corrected).entries().size();
+  const std::uint64_t stored = open_map(corrected).keyframe_count();
+  CHECK(open_map(corrected).keyframe_chunks() == 1);
+  CHECK(stored > 40);
+  CHECK(stored < 120);
+  CHECK(open_map(corrected).keyframes().size() == stored);
+  // A copy whose stored keyframes cannot be read: the run goes on without them, its sweeps stay.
+  const fs::path damaged = dir / "damaged";
+  fs::copy(corrected, damaged, fs::copy_options::recursive);
+  fs::remove(damaged / st::TileStore::kLockName);
+  {
+    std::fstream f(damaged / "keyframes_1.bin", std::ios::in | std::ios::out | std::ios::binary);
+    f.seekp(100);
+    f.put('x');
+  }
+  REQUIRE(run_daemon_on(second, damaged, dir / "damaged.tum", {"pipeline.gps.fusion=false"}, dir / "damaged.log") == 0);
+  {
+    const std::string log2 = pceslam::test::read_text(dir / "damaged.log");
+    INFO(log2);
+    CHECK(log2.find("keyframes stored with it cannot be read, so this run closes no loop against them: " + (damaged / "keyframes_1.bin").string() +
+                    ": missing, or its checksum differs") != std::string::npos);
+    CHECK(log2.find("map: continued without keyframes stored with it, so its new sweeps stay where the odometry put them") != std::string::npos);
+    CHECK(open_map(damaged).info().correction_revision == 1);
+    check_consistent(damaged);
+  }
   REQUIRE(run_daemon_on(second, corrected, dir / "more.tum", {"pipeline.gps.fusion=false"}, dir / "more.log") == 0);
-  std::ifstream more_in(dir / "more.log");
-  std::stringstream more;
-  more << more_in.rdbuf();
-  CHECK(more.str().find("map: continued, so its new sweeps stay where the odometry put them") != std::string::npos);
+  const std::string more = pceslam::test::read_text(dir / "more.log");
+  INFO(more);
+  CHECK(more.find("map: " + std::to_string(stored) + " keyframes stored with it: this run closes loops against them too") != std::string::npos);
+  std::smatch c;
+  REQUIRE(std::regex_search(more, c, std::regex(R"(loops: (\d+) candidates, (\d+) closures, (\d+) against the (\d+) keyframes stored with the map)")));
+  CHECK(std::stoul(c[4]) == stored);
+  CHECK(std::stoul(c[3]) > 10);  // over the streets the first pass stored, about one per keyframe
+  REQUIRE(std::regex_search(more, c, std::regex(R"(map: the new sweeps moved to the back end's estimate \(\d+ loop closures, (\d+) against the stored keyframes\): (\d+) sweeps, \d+ points moved \(at most ([0-9.]+) m\))")));
+  const std::size_t more_sweeps = ev::read_trajectory(dir / "more.tum").size();
+  CHECK(std::stoul(c[2]) > more_sweeps / 2);
+  CHECK(std::stod(c[3]) < 1.0);  // tied to the stored map: decimetres at most
   const st::TileStore store = open_map(corrected);
-  CHECK(store.info().sweeps == mapped.size() + ev::read_trajectory(dir / "more.tum").size());
-  CHECK(store.info().correction_revision == 1);
+  CHECK(store.info().sweeps == mapped.size() + more_sweeps);
+  CHECK(store.info().correction_revision == 2);
+  CHECK(store.applied().first + store.applied().size() == store.info().sweeps);
   CHECK(store.entries().size() >= tiles);
+  // The second pass's keyframes appended as a chunk of their own.
+  CHECK(store.keyframe_chunks() == 2);
+  CHECK(store.keyframe_count() > stored + 40);
+  CHECK(store.keyframes().size() == store.keyframe_count());
   check_consistent(corrected);
 }
 

@@ -56,6 +56,9 @@ void send_datagrams(std::uint16_t port, std::size_t n, std::size_t size);
 /// A fresh empty directory under the build tree's test scratch area, named after `name`.
 std::filesystem::path scratch_dir(const std::string& name);
 
+/// The whole of a file's bytes (empty when it cannot be read).
+std::string read_text(const std::filesystem::path& file);
+
 /// Root mean square of `v` (0 for none).
 double rms(const std::vector<double>& v);
 

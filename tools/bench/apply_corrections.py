@@ -3,8 +3,11 @@
 # pceslamd's own final estimate of the sweeps of a map it began and moved at its stop: each pose of
 # MAPPING_TUM (map.trajectory_tum, one pose per sweep, numbered from 0) taken by the correction
 # the map's corrections file holds for that sweep (the one the index names), written as TUM.
+# FIRST_SWEEP: the number of MAPPING_TUM's first sweep (a run that continued a map numbers on
+# from the sweeps stored before it: pceslam-map info's sweeps= before that run).
 import sys, struct, re, os
-if len(sys.argv) != 4: sys.exit("usage: apply_corrections.py MAP_DIR MAPPING_TUM OUT_TUM")
+if len(sys.argv) not in (4, 5): sys.exit("usage: apply_corrections.py MAP_DIR MAPPING_TUM OUT_TUM [FIRST_SWEEP=0]")
+first_sweep = int(sys.argv[4]) if len(sys.argv) == 5 else 0
 index = open(os.path.join(sys.argv[1], "index.txt")).read()
 m = re.search(r"^correction \d+ (\S+) ", index, re.M)
 if not m: sys.exit(sys.argv[1] + ": never moved (no correction line)")
@@ -17,7 +20,8 @@ def qmul(a, c):  # (w, x, y, z)
 def rotate(q, v):
     w, x, y, z = qmul(qmul(q, (0.0, *v)), (q[0], -q[1], -q[2], -q[3])); return (x, y, z)
 with open(sys.argv[3], "w") as out:
-    for s, line in enumerate(l for l in open(sys.argv[2]) if l.strip() and not l.startswith("#")):
+    for n, line in enumerate(l for l in open(sys.argv[2]) if l.strip() and not l.startswith("#")):
+        s = first_sweep + n
         if s < first or s - first >= count: continue
         t, x, y, z, qx, qy, qz, qw = (float(v) for v in line.split())
         c = struct.unpack_from("<7d", b, h + 56 * (s - first))

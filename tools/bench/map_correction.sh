@@ -32,7 +32,7 @@ daemon "$work/pass1/drive.pcap" "$work/corrected" "$work/mapping.tum"
 daemon "$work/pass1/drive.pcap" "$work/raw" "$work/raw.tum" --set map.correct_at_stop=false
 daemon "$work/pass2/drive.pcap" "$work/corrected" "$work/localised.tum" --set map.mode=localize
 daemon "$work/pass2/drive.pcap" "$work/raw" "$work/localised_raw.tum" --set map.mode=localize
-sed -nE "s/.*map: moved to the back end's estimate \(([0-9]+) loop closures\): ([0-9]+) sweeps, ([0-9]+) points moved \(at most ([0-9.]+) m\), ([0-9]+) dropped.*, ([0-9]+) tiles written, ([0-9]+) left empty, in ([0-9.]+) s/correction_closures=\1\ncorrection_sweeps=\2\ncorrection_points_moved=\3\ncorrection_max_shift_m=\4\ncorrection_points_dropped=\5\ncorrection_tiles_written=\6\ncorrection_tiles_emptied=\7\ncorrection_s=\8/p" \
+sed -nE "s/.*map: moved to the back end's estimate \(([0-9]+) loop closures, [0-9]+ against the stored keyframes\): ([0-9]+) sweeps, ([0-9]+) points moved \(at most ([0-9.]+) m\), ([0-9]+) dropped.*, ([0-9]+) tiles written, ([0-9]+) left empty, in ([0-9.]+) s/correction_closures=\1\ncorrection_sweeps=\2\ncorrection_points_moved=\3\ncorrection_max_shift_m=\4\ncorrection_points_dropped=\5\ncorrection_tiles_written=\6\ncorrection_tiles_emptied=\7\ncorrection_s=\8/p" \
   "$work/mapping.tum.log"
 # pceslamd's own final estimate (the one it moved the map to), from the map's corrections file: its
 # closures are not pceslam-run's to the centimetre (the map thread's timing differs), nor is its graph.

@@ -94,6 +94,16 @@ class MapService final : public pipeline::TileBackend {
   /// run killed before its stop leaves a map that apply_pending() moves at the next start. The
   /// source runs on the writer's thread. Empty: nothing is kept.
   void keep_corrections_from(std::function<std::optional<store::PendingCorrection>()> source);
+  /// While a run goes on: at each save the writer asks `source` for the keyframes the back end
+  /// kept for loops since (pipeline::Backend::take_kept_keyframes) and stores them with the map
+  /// once kKeyframesPerChunk have come, and at the last save (save_now) all that are left, as a
+  /// chunk the index names (store::TileStore::write_keyframes_file). Empty: none are stored.
+  void keep_keyframes_from(std::function<std::vector<pipeline::KeptKeyframe>()> source);
+  static constexpr std::size_t kKeyframesPerChunk = 50;
+  /// The keyframes stored with the map, in its frame (store::TileStore::keyframes); none when
+  /// there are none, the map is in RAM only, or they cannot be read (logged: the map is used
+  /// all the same, and a continued run closes no loop against them).
+  [[nodiscard]] std::vector<pipeline::KeptKeyframe> stored_keyframes() const;
   /// What a run that did not stop left pending in the map (store::TileStore::pending).
   [[nodiscard]] std::optional<store::PendingCorrection> pending() const;
   /// Why what a run left pending could not be read (store::TileStore::pending_error).
@@ -119,6 +129,7 @@ class MapService final : public pipeline::TileBackend {
     double retry_in_s = 0;
     std::uint64_t tiles_damaged = 0; ///< stored tiles that could not be read (skipped)
     std::uint64_t corrections_kept = 0;  ///< the back end's estimates kept with the map (keep_corrections_from)
+    std::uint64_t keyframes_stored = 0;  ///< keyframes this run stored with the map (keep_keyframes_from)
     std::uint64_t disk_bytes = 0;
   };
   [[nodiscard]] Stats stats() const;
@@ -128,7 +139,7 @@ class MapService final : public pipeline::TileBackend {
   /// One save of every pending tile; a write that fails stops it and what was written before is
   /// committed (a disk with room for some tiles keeps those). A failure is logged once until a
   /// save succeeds again (or fails for another reason), and tried again after a back-off.
-  void save_pending();
+  void save_pending(bool last = false);
   /// How long the writer waits before the next save: the save period, doubled for each save that
   /// failed in a row up to kMaxBackoff or 16 periods.
   [[nodiscard]] std::chrono::milliseconds next_wait() const;
@@ -152,6 +163,9 @@ class MapService final : public pipeline::TileBackend {
   std::set<pipeline::TileKey> damaged_;
   std::uint32_t sweeps_ = 0;  ///< note_sweeps()
   std::function<std::optional<store::PendingCorrection>()> keep_source_;  ///< keep_corrections_from()
+  std::function<std::vector<pipeline::KeptKeyframe>()> keyframe_source_;  ///< keep_keyframes_from()
+  /// Keyframes taken from the source and not stored yet (save_mutex_: the saves' alone).
+  std::vector<pipeline::KeptKeyframe> keyframes_waiting_;
   Stats stats_;
   std::uint64_t failed_in_row_ = 0;
   std::chrono::steady_clock::time_point failing_since_{};
