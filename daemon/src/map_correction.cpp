@@ -154,10 +154,11 @@ void Daemon::Impl::keep_corrections() {
     KeptCorrections& kept = *kept_ptr;
     const auto table = backend->keyframe_corrections();
     // Nothing solved since the last one kept: that one holds (its last correction carries on).
-    if (!table || (table->fixes == 0 && table->loop_closures == 0) || table->solves == kept.solves) return std::nullopt;
+    if (!table || (table->fixes == 0 && table->loop_closures == 0 && table->map_closures == 0) || table->solves == kept.solves) return std::nullopt;
     // A continued map's new sweeps move only once a loop closed against its stored keyframes
-    // (correct_map()).
-    if (continued && backend->stats().map_closures == 0) return std::nullopt;
+    // (correct_map()). Those closures come about once per keyframe over the stored streets:
+    // kept by the period and the threshold, as the fixes' solves are.
+    if (continued && table->map_closures == 0) return std::nullopt;
     const auto now = Clock::now();
     if (table->loop_closures == kept.loop_closures && now - kept.at < period) return std::nullopt;
     store::PendingCorrection p;
@@ -197,6 +198,7 @@ void Daemon::Impl::keep_corrections() {
 
 void Daemon::Impl::keep_keyframes() {
   if (!backend || !cfg.pipeline.backend.loop_closure || !map->persistent() || map->read_only()) return;
+  backend->hand_out_keyframes();
   map->keep_keyframes_from([b = backend.get()] { return b->take_kept_keyframes(); });
 }
 

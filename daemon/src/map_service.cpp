@@ -109,7 +109,16 @@ void MapService::save_pending(bool last) {
   if (keyframes) {
     auto more = keyframes();
     keyframes_waiting_.insert(keyframes_waiting_.end(), std::make_move_iterator(more.begin()), std::make_move_iterator(more.end()));
+    // While the saves fail (a full disk), at most kKeyframesWaiting wait: the oldest go first.
+    if (keyframes_waiting_.size() > kKeyframesWaiting) {
+      const std::size_t drop = keyframes_waiting_.size() - kKeyframesWaiting;
+      keyframes_waiting_.erase(keyframes_waiting_.begin(), keyframes_waiting_.begin() + static_cast<std::ptrdiff_t>(drop));
+      const std::lock_guard lock(mutex_);
+      stats_.keyframes_dropped += drop;
+    }
   }
+  // A commit that fails after its index was renamed has named the chunk all the same.
+  const std::size_t chunks_before = store_->keyframe_chunks();
   std::size_t written = 0;
   try {
     // The files without the lock (the map thread may load meanwhile), the index with it. A
@@ -162,6 +171,7 @@ void MapService::save_pending(bool last) {
     const auto* sys = dynamic_cast<const std::system_error*>(&e);
     const bool full = sys != nullptr && drivers::is_disk_full(sys->code());
     const std::lock_guard lock(mutex_);
+    if (store_->keyframe_chunks() > chunks_before) keyframes_waiting_.clear();
     ++stats_.save_errors;
     const std::string why = full ? "no space left on the disk" : e.what();
     const auto now = std::chrono::steady_clock::now();

@@ -95,8 +95,9 @@ void log_backend(spdlog::logger& log, const pl::BackendStats& b) {
   }
   log.info("gps: {} fixes, {} used{}{}; {} keyframes, {} solves", b.fixes, b.used, rejected.empty() ? "" : ", rejected:", rejected, b.keyframes,
            b.solves);
-  log.info("loops: {} candidates, {} closures, {} against the {} keyframes stored with the map, rejected: fit {} inconsistent {}",
-           b.loop_candidates, b.loop_closures, b.map_closures, b.loop_stored, b.loop_rejected[static_cast<std::size_t>(pl::LoopRejection::fit)],
+  log.info("loops: {} candidates, {} closures, {} against the {} keyframes stored with the map{}, rejected: fit {} inconsistent {}",
+           b.loop_candidates, b.loop_closures, b.map_closures, b.loop_stored,
+           b.loop_stored_left_out > 0 ? fmt::format(" ({} older ones left out: backend.loop_memory_mb)", b.loop_stored_left_out) : "", b.loop_rejected[static_cast<std::size_t>(pl::LoopRejection::fit)],
            b.loop_rejected[static_cast<std::size_t>(pl::LoopRejection::inconsistent)]);
 }
 

@@ -5,6 +5,7 @@
 #include <Eigen/Eigenvalues>
 
 #include <algorithm>
+#include <atomic>
 #include <chrono>
 #include <limits>
 #include <cmath>
@@ -199,7 +200,10 @@ struct Backend::Impl {
     // vehicle stood level, seen through the mount.
     up_in_map = T_vehicle_sensor.linear().transpose() * Eigen::Vector3d::UnitZ();
     if (cfg.backend.loop_closure) {
-      for (const KeptKeyframe& k : stored) loops.add_stored(k, up_in_map);
+      // The newest first: beyond the stored keyframes' share of loop_memory_mb the oldest are left out.
+      for (auto k = stored.rbegin(); k != stored.rend(); ++k) {
+        if (!loops.add_stored(*k, up_in_map)) ++stats.loop_stored_left_out;
+      }
     }
     if (threaded) worker = std::thread([this] { run(); });
   }
@@ -324,7 +328,9 @@ struct Backend::Impl {
     last_loop_keyframe_m = k.travelled_m;
     const double sigma = placement ? current_sigma() : std::numeric_limits<double>::infinity();
     loops.add(keyframes.size() - 1, k.stamp_ns, k.travelled_m, sigma, *s.cloud, s.pose.linear().transpose() * up_in_map);
-    {
+    // For the map (Backend::hand_out_keyframes): not where the map stores one already (a street
+    // driven again on another day), so that its keyframes grow with the streets, not the days.
+    if (hand_out.load() && !loops.near_stored(graph.keyframe(keyframes.size() - 1).translation(), 0.5 * b.loop_every_m)) {
       std::lock_guard lock(out_mutex);
       kept_out.push_back({last_map_sweep, k.stamp_ns, s.pose, loops.last_points()});
     }
@@ -347,7 +353,13 @@ struct Backend::Impl {
     if (const auto l = first_verified(loops.stored_candidates(graph, travelled - last_tie_m))) {
       closures.push_back({loops.stored_stamp(l->from), keyframes[l->to].stamp_ns, l->T_from_to, l->overlap, l->residual_m, l->offset_m, true});
       graph.add_tie({l->to, l->T_map_from, l->T_from_to, l->information});
-      solve_from(last_tie_keyframe);
+      // From the last tie on, and from the older end of a closure of this run that reaches
+      // across it (held outside the window, it would be left out of it).
+      std::size_t from = last_tie_keyframe;
+      for (std::size_t i = 0; i < graph.loops(); ++i) {
+        if (graph.loop(i).to > from && graph.loop(i).from < from) from = graph.loop(i).from;
+      }
+      solve_from(from);
       last_tie_m = travelled;
       last_tie_keyframe = l->to;
     }
@@ -693,7 +705,8 @@ struct Backend::Impl {
       }
       k->placement = placement;
       k->fixes = graph.fixes();
-      k->loop_closures = closures_in_graph();
+      k->loop_closures = graph.loops();
+      k->map_closures = graph.ties();
       k->solves = stats.solves + (final_solved ? 1 : 0);
       k->revision = ++table_revision;
       table_loops = closures_in_graph();
@@ -746,6 +759,7 @@ struct Backend::Impl {
   BackendStats snapshot;  ///< the counts as of the last publish()
   std::shared_ptr<const KeyframeCorrections> table;  ///< Backend::keyframe_corrections()
   std::vector<KeptKeyframe> kept_out;  ///< Backend::take_kept_keyframes()
+  std::atomic<bool> hand_out{false};   ///< Backend::hand_out_keyframes()
   // publish()'s bookkeeping of the table (the graph's side).
   std::size_t table_loops = 0, table_keyframes = 0;
   std::uint64_t table_revision = 0;
@@ -846,6 +860,8 @@ std::shared_ptr<const KeyframeCorrections> Backend::keyframe_corrections() const
 }
 
 bool Backend::corrects() const { return impl_->graph.fixes() > 0 || impl_->closures_in_graph() > 0; }
+
+void Backend::hand_out_keyframes() { impl_->hand_out = true; }
 
 std::vector<KeptKeyframe> Backend::take_kept_keyframes() {
   std::lock_guard lock(impl_->out_mutex);

@@ -73,7 +73,9 @@ void LoopDetector::add(std::size_t id, std::int64_t stamp_ns, double travelled_m
   // Over the budget: the oldest let their points and their descriptors go (the last one always
   // stays), down to 95 % of it, so that the index is built again once per such step, not at
   // every keyframe.
-  const auto budget = static_cast<std::size_t>(config_.loop_memory_mb * 1e6);
+  // The stored keyframes' share (add_stored) is the run's no more.
+  const auto whole = static_cast<std::size_t>(config_.loop_memory_mb * 1e6);
+  const std::size_t budget = whole - std::min(whole, stored_bytes_);
   if (bytes_ <= budget) return;
   const std::size_t first = forgotten_;
   while (bytes_ > budget - budget / 20 && forgotten_ + 1 < keyframes_.size()) {
@@ -84,7 +86,11 @@ void LoopDetector::add(std::size_t id, std::int64_t stamp_ns, double travelled_m
   index_.forget_oldest(forgotten_ - first);
 }
 
-void LoopDetector::add_stored(const KeptKeyframe& keyframe, const Eigen::Vector3d& up_in_map) {
+bool LoopDetector::add_stored(const KeptKeyframe& keyframe, const Eigen::Vector3d& up_in_map) {
+  // At most half of BackendConfig::loop_memory_mb: its points and its descriptor (as ScanContext::bytes()).
+  const std::size_t size = keyframe.points.size() * sizeof(Packed) +
+                           (descriptor_.rings * descriptor_.sectors + descriptor_.rings + descriptor_.sectors) * sizeof(float);
+  if (static_cast<double>(stored_bytes_ + size) > 0.5e6 * config_.loop_memory_mb) return false;
   Stored k;
   k.keyframe = keyframe;
   const Eigen::Vector3d up = keyframe.pose.linear().transpose() * up_in_map;
@@ -93,8 +99,15 @@ void LoopDetector::add_stored(const KeptKeyframe& keyframe, const Eigen::Vector3
   std::vector<Eigen::Vector3f> level(kept.size());
   const Eigen::Matrix3f r = k.level.cast<float>();
   for (std::size_t i = 0; i < kept.size(); ++i) level[i] = r * kept[i];
-  stored_index_.add(stored_.size(), ScanContext(level, descriptor_));
+  ScanContext descriptor(level, descriptor_);
+  stored_bytes_ += k.keyframe.points.size() * sizeof(Packed) + descriptor.bytes();
+  stored_index_.add(stored_.size(), std::move(descriptor));
   stored_.push_back(std::move(k));
+  return true;
+}
+
+bool LoopDetector::near_stored(const Eigen::Vector3d& p, double radius_m) const {
+  return std::any_of(stored_.begin(), stored_.end(), [&](const Stored& k) { return (k.keyframe.pose.translation() - p).norm() <= radius_m; });
 }
 
 std::vector<LoopDetector::Packed> LoopDetector::pack(const std::vector<Eigen::Vector3f>& points) {

@@ -179,6 +179,11 @@ std::vector<pipeline::KeptKeyframe> read_keyframes(const fs::path& file, const s
     std::memcpy(out, c.data() + at, n);
     at += n;
   };
+  // Allocated only as far as the bytes are there: a count or a size the file cannot hold is
+  // refused before any of it is.
+  constexpr std::size_t kHead = sizeof(std::uint32_t) + sizeof(std::int64_t) + 7 * sizeof(double) + sizeof(std::uint32_t);
+  constexpr std::size_t kPoint = 3 * sizeof(std::int16_t);
+  if (count > (c.size() - at) / kHead) bad(std::to_string(count) + " keyframes cannot be in " + std::to_string(c.size() - at) + " bytes");
   std::vector<pipeline::KeptKeyframe> out(count);
   for (std::size_t i = 0; i < count; ++i) {
     pipeline::KeptKeyframe& k = out[i];
@@ -192,8 +197,9 @@ std::vector<pipeline::KeptKeyframe> read_keyframes(const fs::path& file, const s
     if (!pose) bad("keyframe " + std::to_string(i) + "'s pose is not finite or not a rotation");
     k.pose = *pose;
     if (n > kMaxKeyframePoints) bad("keyframe " + std::to_string(i) + " claims " + std::to_string(n) + " points");
+    if (c.size() - at < n * kPoint) bad("keyframe " + std::to_string(i) + " is cut short at byte " + std::to_string(c.size()));
     k.points.resize(n);
-    for (auto& p : k.points) take(p.data(), 3 * sizeof(std::int16_t), i);
+    for (auto& p : k.points) take(p.data(), kPoint, i);
   }
   if (at != c.size()) bad(std::to_string(c.size() - at) + " bytes after the last keyframe");
   return out;

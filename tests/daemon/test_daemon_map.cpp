@@ -801,7 +801,7 @@ TEST_CASE("pceslamd moves the map it began to the loop-closed estimate when it s
   // are moved to its back end's estimate, which those closures tie to the stored map.
   const std::size_t tiles = open_map(corrected).entries().size();
   const std::uint64_t stored = open_map(corrected).keyframe_count();
-  CHECK(open_map(corrected).keyframe_chunks() == 1);
+  CHECK(open_map(corrected).keyframe_chunks() >= 1);  // 50 a chunk, at a save (and the rest at the stop)
   CHECK(stored > 40);
   CHECK(stored < 120);
   CHECK(open_map(corrected).keyframes().size() == stored);
@@ -841,9 +841,10 @@ TEST_CASE("pceslamd moves the map it began to the loop-closed estimate when it s
   CHECK(store.info().correction_revision == 2);
   CHECK(store.applied().first + store.applied().size() == store.info().sweeps);
   CHECK(store.entries().size() >= tiles);
-  // The second pass's keyframes appended as a chunk of their own.
-  CHECK(store.keyframe_chunks() == 2);
-  CHECK(store.keyframe_count() > stored + 40);
+  // The second pass drove the same streets: next to every keyframe of it one is stored already, so
+  // it stores (nearly) none of its own, and the map's keyframes grow with the streets, not the days.
+  CHECK(store.keyframe_count() >= stored);
+  CHECK(store.keyframe_count() < stored + 10);
   CHECK(store.keyframes().size() == store.keyframe_count());
   check_consistent(corrected);
 }

@@ -149,6 +149,7 @@ std::vector<pl::Pose> closed_lap(const pl::PipelineConfig& cfg, const std::vecto
                                  const std::vector<pl::Pose>& odometry, pl::BackendStats& stats,
                                  const std::vector<pl::KeptKeyframe>& stored = {}, std::vector<pl::KeptKeyframe>* kept = nullptr) {
   pl::Backend b(cfg, false, stored);
+  if (kept != nullptr) b.hand_out_keyframes();
   for (std::size_t i = 0; i < truth.size(); ++i) {
     pl::SweepResult r;
     r.index = i;
@@ -387,7 +388,8 @@ TEST_CASE("back end: a continued map closes loops against the keyframes stored w
   };
   pl::BackendStats alone_stats, tied_stats;
   const std::vector<pl::Pose> alone = closed_lap(cfg, world, truth, odometry, alone_stats);
-  const std::vector<pl::Pose> tied = closed_lap(cfg, world, truth, odometry, tied_stats, kept);
+  std::vector<pl::KeptKeyframe> second_kept;
+  const std::vector<pl::Pose> tied = closed_lap(cfg, world, truth, odometry, tied_stats, kept, &second_kept);
   INFO("odometry " << rms(odometry, truth) << " m (last 70 m " << tail_rms(odometry) << "), with the stored keyframes " << rms(tied, truth)
                    << " m (" << tail_rms(tied) << "); candidates " << tied_stats.loop_candidates << ", closures to the map "
                    << tied_stats.map_closures << ", rejected " << tied_stats.loop_rejected[0] << " + " << tied_stats.loop_rejected[1]);
@@ -401,4 +403,47 @@ TEST_CASE("back end: a continued map closes loops against the keyframes stored w
   CHECK(tail_rms(odometry) > 1.0);
   CHECK(tail_rms(tied) < tail_rms(odometry) / 5.0);
   CHECK(rms(tied, truth) < rms(odometry, truth) / 2.0);
+
+  // The second run's keyframes handed out for the map: none where the map stores one already.
+  CHECK(second_kept.size() + 10 < tied_stats.loop_keyframes);
+  CHECK(second_kept.size() > 40);
+  for (const auto& k : second_kept) {
+    double nearest = 1e9;
+    for (const auto& f : kept) nearest = std::min(nearest, (f.pose.translation() - tied[k.sweep].translation()).norm());
+    CHECK(nearest > 2.0);
+  }
+  // A back end not asked to hand them out keeps none for it.
+  pl::BackendStats quiet_stats;
+  std::vector<pl::KeptKeyframe> none{kept.front()};
+  {
+    pl::Backend b(cfg, false);
+    for (std::size_t i = 0; i < 200; ++i) {
+      pl::SweepResult r;
+      r.index = i;
+      r.stamp_ns = kT0 + static_cast<std::int64_t>(i) * 100'000'000;
+      r.pose = first[std::min<std::size_t>(i, first.size() - 1)];
+      r.registered = true;
+      r.icp.converged = true;
+      r.icp.information = 1e6 * pl::Matrix6d::Identity();
+      r.cloud = seen(world, r.pose);
+      b.add_sweep(r);
+    }
+    b.finish();
+    CHECK(b.stats().loop_keyframes > 20);
+    none = b.take_kept_keyframes();
+  }
+  CHECK(none.empty());
+
+  // The stored keyframes take at most half of loop_memory_mb: beyond it the oldest are left out
+  // (the first run's start), and the newest still tie the drive's start.
+  pl::PipelineConfig small = cfg;
+  double stored_bytes = 0.0;
+  for (const auto& k : kept) stored_bytes += static_cast<double>(k.points.size() * 6 + (20 * 60 + 20 + 60) * 4);
+  small.backend.loop_memory_mb = 2.0 * 1e-6 * stored_bytes / 3.0;  // room for a third of them
+  pl::BackendStats small_stats;
+  closed_lap(small, world, truth, odometry, small_stats, kept);
+  INFO("kept " << small_stats.loop_stored << ", left out " << small_stats.loop_stored_left_out << "; closures to the map " << small_stats.map_closures);
+  CHECK(small_stats.loop_stored + small_stats.loop_stored_left_out == kept.size());
+  CHECK(small_stats.loop_stored_left_out > kept.size() / 3);
+  CHECK(small_stats.loop_stored > 3);
 }

@@ -843,7 +843,14 @@ TEST_CASE("keyframes stored with the map: appended in chunks, read back where th
   std::memcpy(one.data() + 12, identity, sizeof identity);
   CHECK(forged("kf-fine", "pceslam-keyframes 1 1\n" + one, "1").empty());
   CHECK_THAT(forged("kf-count", "pceslam-keyframes 1 1\n" + one, "2"), Catch::Contains("no \"pceslam-keyframes 1 2\" line"));
-  CHECK_THAT(forged("kf-short", "pceslam-keyframes 1 1\n" + one.substr(0, 40), "1"), Catch::Contains("keyframe 0 is cut short"));
+  // A count the bytes cannot hold: refused before anything is allocated for it.
+  CHECK_THAT(forged("kf-huge-count", "pceslam-keyframes 1 4000000000\n" + one, "4000000000"),
+             Catch::Contains("4000000000 keyframes cannot be in 72 bytes"));
+  std::string big = one;
+  const std::uint32_t points = 900'000;
+  std::memcpy(big.data() + 68, &points, sizeof points);
+  CHECK_THAT(forged("kf-big", "pceslam-keyframes 1 1\n" + big, "1"), Catch::Contains("keyframe 0 is cut short"));
+  CHECK_THAT(forged("kf-short", "pceslam-keyframes 1 1\n" + one.substr(0, 40), "1"), Catch::Contains("1 keyframes cannot be in 40 bytes"));
   CHECK_THAT(forged("kf-trailing", "pceslam-keyframes 1 1\n" + one + "xy", "1"), Catch::Contains("2 bytes after the last keyframe"));
   std::string many = one;
   const std::uint32_t lots = 4'000'000'000U;

@@ -100,6 +100,7 @@ class MapService final : public pipeline::TileBackend {
   /// chunk the index names (store::TileStore::write_keyframes_file). Empty: none are stored.
   void keep_keyframes_from(std::function<std::vector<pipeline::KeptKeyframe>()> source);
   static constexpr std::size_t kKeyframesPerChunk = 50;
+  static constexpr std::size_t kKeyframesWaiting = 20 * kKeyframesPerChunk;  ///< 5 km of them, some 35 MB
   /// The keyframes stored with the map, in its frame (store::TileStore::keyframes); none when
   /// there are none, the map is in RAM only, or they cannot be read (logged: the map is used
   /// all the same, and a continued run closes no loop against them).
@@ -130,6 +131,7 @@ class MapService final : public pipeline::TileBackend {
     std::uint64_t tiles_damaged = 0; ///< stored tiles that could not be read (skipped)
     std::uint64_t corrections_kept = 0;  ///< the back end's estimates kept with the map (keep_corrections_from)
     std::uint64_t keyframes_stored = 0;  ///< keyframes this run stored with the map (keep_keyframes_from)
+    std::uint64_t keyframes_dropped = 0;  ///< not stored: more than kKeyframesWaiting waited while the saves failed
     std::uint64_t disk_bytes = 0;
   };
   [[nodiscard]] Stats stats() const;

@@ -75,6 +75,7 @@ struct KeyframeCorrections {
   std::optional<Placement> placement;
   std::size_t fixes = 0;
   std::size_t loop_closures = 0;
+  std::size_t map_closures = 0;  ///< against the keyframes stored with a continued map (BackendStats::map_closures)
   /// The graph's solves so far (the final one counted too): a table with the same count as an
   /// earlier one holds its corrections, and for the keyframes added since, the last of them.
   std::size_t solves = 0;
@@ -111,6 +112,7 @@ struct BackendStats {
   /// rejections counted with the others), and how many stored keyframes there are.
   std::size_t map_closures = 0;
   std::size_t loop_stored = 0;
+  std::size_t loop_stored_left_out = 0;  ///< the oldest, beyond their share of BackendConfig::loop_memory_mb
   std::size_t loop_keyframes = 0;   ///< keyframes kept for loops
   std::size_t loop_bytes = 0;       ///< the RAM their points take
   std::size_t loop_forgotten = 0;   ///< keyframes whose points were let go (BackendConfig::loop_memory_mb)
@@ -151,8 +153,11 @@ class Backend {
   /// The latest KeyframeCorrections (null before the first keyframe): safe from any thread
   /// while the graph works; after finish(), the final estimate's.
   [[nodiscard]] std::shared_ptr<const KeyframeCorrections> keyframe_corrections() const;
-  /// The keyframes kept for loops since the last call (with the odometry's poses), for storing
-  /// with the map; safe from any thread.
+  /// From now on the keyframes kept for loops are handed out too (take_kept_keyframes), for
+  /// storing with the map, except where a stored one (the constructor's) is within half of
+  /// BackendConfig::loop_every_m. Until then they are not (nothing would take them).
+  void hand_out_keyframes();
+  /// The keyframes handed out since the last call (with the odometry's poses); safe from any thread.
   [[nodiscard]] std::vector<KeptKeyframe> take_kept_keyframes();
   /// Whether anything (a fix or a closure) moved the graph away from the odometry.
   [[nodiscard]] bool corrects() const;

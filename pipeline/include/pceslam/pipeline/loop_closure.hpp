@@ -101,10 +101,14 @@ class LoopDetector {
 
   /// A keyframe of an earlier run, stored with the map (KeptKeyframe, in the map frame, which
   /// is this run's: a continued map's odometry starts in it), `up_in_map` the vertical there. It
-  /// stays where it is: a closure against it ties the graph to the stored map.
-  void add_stored(const KeptKeyframe& keyframe, const Eigen::Vector3d& up_in_map);
+  /// stays where it is: a closure against it ties the graph to the stored map. The stored ones
+  /// take at most half of BackendConfig::loop_memory_mb (the run's own keyframes the rest): false,
+  /// and not kept, beyond it.
+  bool add_stored(const KeptKeyframe& keyframe, const Eigen::Vector3d& up_in_map);
   [[nodiscard]] std::size_t stored() const noexcept { return stored_.size(); }
   [[nodiscard]] std::int64_t stored_stamp(std::size_t i) const { return stored_[i].keyframe.stamp_ns; }
+  /// Whether a stored keyframe is within `radius_m` of `p` (the map frame).
+  [[nodiscard]] bool near_stored(const Eigen::Vector3d& p, double radius_m) const;
   /// The last keyframe added's points as kept (for KeptKeyframe).
   [[nodiscard]] const std::vector<PackedPoint>& last_points() const { return keyframes_.back().points; }
 
@@ -160,6 +164,7 @@ class LoopDetector {
   std::size_t bytes_ = 0;
   std::size_t forgotten_ = 0;  ///< keyframes_[0, forgotten_) have let their points go
   std::vector<Stored> stored_;
+  std::size_t stored_bytes_ = 0;
   PlaceIndex stored_index_;  ///< the stored keyframes' descriptors, by their number
 };
 

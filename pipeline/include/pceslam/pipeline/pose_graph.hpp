@@ -63,7 +63,8 @@ class PoseGraph {
     bool usable = false;   ///< Ceres' own verdict
   };
 
-  /// The first keyframe is the gauge: it is held where it is put.
+  /// The first keyframe is the gauge: it is held where it is put (in a continued map, where the
+  /// odometry started in the stored map: registered against it, as good as a tie).
   std::size_t add_keyframe(const Pose& initial);
   std::size_t add_keyframe(const Pose& initial, const Edge& from_previous);
   std::size_t add_fix(const Fix& fix);
