@@ -290,13 +290,10 @@ void MapService::keep_keyframes_from(std::function<std::vector<pl::KeptKeyframe>
 std::vector<pl::KeptKeyframe> MapService::stored_keyframes() const {
   const std::lock_guard lock(mutex_);
   if (!store_ || store_->keyframe_count() == 0) return {};
-  try {
-    return store_->keyframes();
-  } catch (const std::runtime_error& e) {
-    log_.warn("map: the {} keyframes stored with it cannot be read, so this run closes no loop against them: {}", store_->keyframe_count(),
-              e.what());
-    return {};
-  }
+  std::vector<std::string> damaged;
+  auto out = store_->keyframes(&damaged);
+  for (const auto& why : damaged) log_.warn("map: keyframes stored with it cannot be read, so this run closes no loop against them: {}", why);
+  return out;
 }
 
 std::optional<store::PendingCorrection> MapService::pending() const {

@@ -846,10 +846,18 @@ TileStore::KeyframesFile TileStore::write_keyframes_file(const std::vector<pipel
   return f;
 }
 
-std::vector<pipeline::KeptKeyframe> TileStore::keyframes() const {
+std::vector<pipeline::KeptKeyframe> TileStore::keyframes(std::vector<std::string>* damaged) const {
   std::vector<pipeline::KeptKeyframe> out;
   for (const Chunk& c : chunks_) {
-    for (auto& k : read_keyframes(dir_ / keyframes_file(c.n), c.sha256, c.count)) {
+    std::vector<pipeline::KeptKeyframe> chunk;
+    try {
+      chunk = read_keyframes(dir_ / keyframes_file(c.n), c.sha256, c.count);
+    } catch (const std::runtime_error& e) {
+      if (damaged == nullptr) throw;
+      damaged->push_back(e.what());
+      continue;
+    }
+    for (auto& k : chunk) {
       k.pose = applied_at(k.sweep) * k.pose;  // where the map's corrections put that sweep
       out.push_back(std::move(k));
     }

@@ -147,7 +147,8 @@ std::vector<pl::Pose> poses(const pl::PoseGraph& g) {
 /// `stored`: keyframes stored with the map; `kept`: this run's kept for loops, to store.
 std::vector<pl::Pose> closed_lap(const pl::PipelineConfig& cfg, const std::vector<Eigen::Vector3f>& world, const std::vector<pl::Pose>& truth,
                                  const std::vector<pl::Pose>& odometry, pl::BackendStats& stats,
-                                 const std::vector<pl::KeptKeyframe>& stored = {}, std::vector<pl::KeptKeyframe>* kept = nullptr) {
+                                 const std::vector<pl::KeptKeyframe>& stored = {}, std::vector<pl::KeptKeyframe>* kept = nullptr,
+                                 std::vector<pl::Pose>* live = nullptr) {
   pl::Backend b(cfg, false, stored);
   if (kept != nullptr) b.hand_out_keyframes();
   for (std::size_t i = 0; i < truth.size(); ++i) {
@@ -161,6 +162,14 @@ std::vector<pl::Pose> closed_lap(const pl::PipelineConfig& cfg, const std::vecto
     r.icp.information = 1e6 * pl::Matrix6d::Identity();
     r.cloud = seen(world, truth[i]);
     b.add_sweep(r);
+  }
+  if (live != nullptr) {
+    // The estimate as the windowed solves left it, before the final one (what a run keeps with
+    // its map while it goes on).
+    const auto table = b.keyframe_corrections();
+    REQUIRE(table);
+    live->clear();
+    for (std::size_t i = 0; i < truth.size(); ++i) live->push_back(table->at(kT0 + static_cast<std::int64_t>(i) * 100'000'000) * odometry[i]);
   }
   b.finish();
   stats = b.stats();
@@ -389,7 +398,8 @@ TEST_CASE("back end: a continued map closes loops against the keyframes stored w
   pl::BackendStats alone_stats, tied_stats;
   const std::vector<pl::Pose> alone = closed_lap(cfg, world, truth, odometry, alone_stats);
   std::vector<pl::KeptKeyframe> second_kept;
-  const std::vector<pl::Pose> tied = closed_lap(cfg, world, truth, odometry, tied_stats, kept, &second_kept);
+  std::vector<pl::Pose> live;
+  const std::vector<pl::Pose> tied = closed_lap(cfg, world, truth, odometry, tied_stats, kept, &second_kept, &live);
   INFO("odometry " << rms(odometry, truth) << " m (last 70 m " << tail_rms(odometry) << "), with the stored keyframes " << rms(tied, truth)
                    << " m (" << tail_rms(tied) << "); candidates " << tied_stats.loop_candidates << ", closures to the map "
                    << tied_stats.map_closures << ", rejected " << tied_stats.loop_rejected[0] << " + " << tied_stats.loop_rejected[1]);
@@ -402,6 +412,8 @@ TEST_CASE("back end: a continued map closes loops against the keyframes stored w
   CHECK(tied_stats.loop_rejected[1] == 0);
   CHECK(tail_rms(odometry) > 1.0);
   CHECK(tail_rms(tied) < tail_rms(odometry) / 5.0);
+  INFO("before the final solve: last 70 m " << tail_rms(live) << " m");
+  CHECK(tail_rms(live) < tail_rms(odometry) / 5.0);
   CHECK(rms(tied, truth) < rms(odometry, truth) / 2.0);
 
   // The second run's keyframes handed out for the map: none where the map stores one already.

@@ -781,9 +781,19 @@ TEST_CASE("keyframes stored with the map: appended in chunks, read back where th
     same(moved[0], a, a.pose);
     same(moved[1], b, pose(1.0, 0.0, 0.0, 5.0) * b.pose);
     // A second run appends its own chunk; a keyframe before any numbered sweep is not moved.
+    // An index that cannot be written (its temporary name taken by a directory) names nothing:
+    // the chunk's file is removed and the store is as before; the next try goes through.
+    fs::create_directories(dir / "index.txt.tmp" / "in-the-way");
+    const auto refused = store.write_keyframes_file({c});
+    CHECK(refused.chunk == 2);
+    CHECK_THROWS_AS(store.commit({}, {}, nullptr, &refused), std::system_error);
+    CHECK(store.keyframe_chunks() == 1);
+    CHECK(!fs::exists(dir / "keyframes_2.bin"));
+    fs::remove_all(dir / "index.txt.tmp");
     const auto f = store.write_keyframes_file({c});
     CHECK(f.chunk == 2);
     store.commit({}, {}, nullptr, &f);
+    CHECK(store.keyframe_chunks() == 2);
   }
   // A file of keyframes that no index names (a crash before the index was written) goes at the
   // next open for writing.
@@ -829,6 +839,14 @@ TEST_CASE("keyframes stored with the map: appended in chunks, read back where th
     f.close();
     CHECK(open_error(d).empty());
     CHECK_THAT(read_error(d), Catch::Contains("keyframes_1.bin: missing, or its checksum differs from the index"));
+    // Asked to, the reader leaves the damaged chunk out and reads the others.
+    const st::TileStore store(d, grid(), false);
+    std::vector<std::string> damaged;
+    const auto rest = store.keyframes(&damaged);
+    REQUIRE(rest.size() == 1);
+    same(rest[0], c, c.pose);
+    REQUIRE(damaged.size() == 1);
+    CHECK_THAT(damaged[0], Catch::Contains("keyframes_1.bin: missing, or its checksum differs"));
   }
   // Files whose checksum the index has, but whose contents are wrong.
   const auto forged = [&](const std::string& name, const std::string& bytes, const std::string& count = "2") {

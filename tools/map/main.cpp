@@ -64,11 +64,11 @@ Loaded load_all(const st::TileStore& store, bool quiet) {
     }
   }
   if (!quiet && tty) std::fputc('\n', stderr);
-  try {
-    (void)store.keyframes();
-  } catch (const std::runtime_error& e) {
+  std::vector<std::string> damaged;
+  (void)store.keyframes(&damaged);
+  for (const auto& why : damaged) {
     out.keyframes_damaged = true;
-    std::fprintf(stderr, "pceslam-map: the keyframes stored with the map cannot be read (a continued map closes no loop against them): %s\n", e.what());
+    std::fprintf(stderr, "pceslam-map: keyframes stored with the map cannot be read (a continued map closes no loop against them): %s\n", why.c_str());
   }
   return out;
 }

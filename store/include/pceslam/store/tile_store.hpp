@@ -164,9 +164,10 @@ class TileStore {
   void commit(const std::vector<TileEntry>& written, const std::vector<pipeline::TileKey>& removed = {}, PendingFile* pending = nullptr,
               const KeyframesFile* keyframes = nullptr);
   /// The keyframes stored with the map (every chunk the index names), each in the map frame as
-  /// the map now stands: its odometry pose with the correction applied to its sweep. Throws
-  /// std::runtime_error naming the file and what is wrong.
-  [[nodiscard]] std::vector<pipeline::KeptKeyframe> keyframes() const;
+  /// the map now stands: its odometry pose with the correction applied to its sweep. A chunk
+  /// that cannot be read throws std::runtime_error naming the file and what is wrong, or, with
+  /// `damaged`, is left out and that said there.
+  [[nodiscard]] std::vector<pipeline::KeptKeyframe> keyframes(std::vector<std::string>* damaged = nullptr) const;
   /// How many keyframes the index names, in how many chunks.
   [[nodiscard]] std::uint64_t keyframe_count() const noexcept;
   [[nodiscard]] std::size_t keyframe_chunks() const noexcept { return chunks_.size(); }
