@@ -40,6 +40,37 @@ std::vector<Eigen::Vector3f> voxel_filter(const std::vector<Eigen::Vector3f>& po
 /// The heading change of a rotation: its angle about z after levelling (deg).
 double yaw_deg(const Eigen::Matrix3d& r) { return std::abs(std::atan2(r(1, 0), r(0, 0))) / kDeg; }
 
+/// A candidate by position: around `guess`, within 3 sigma of the uncertainty (s m, s_yaw deg).
+LoopCandidate near_candidate(const BackendConfig& b, std::size_t keyframe, bool stored, const Pose& guess, double s, double s_yaw) {
+  LoopCandidate c;
+  c.keyframe = keyframe;
+  c.stored = stored;
+  c.guess = guess;
+  c.sigma_m = s;
+  c.sigma_yaw_deg = s_yaw;
+  c.radius_m = std::min(3.0 * s, b.loop_max_search_m);
+  c.yaw_range_deg = std::min(3.0 * s_yaw, 30.0);
+  return c;
+}
+
+/// A candidate by descriptor: the two levelled frames (R_level_sensor of the older keyframe and
+/// of the newer) turned by the match's yaw, at one place.
+LoopCandidate descriptor_candidate(const BackendConfig& b, std::size_t keyframe, bool stored, const PlaceIndex::Candidate& m,
+                                   const Eigen::Matrix3d& level_old, const Eigen::Matrix3d& level_new, std::size_t sectors, double s,
+                                   double s_yaw) {
+  LoopCandidate c;
+  c.keyframe = keyframe;
+  c.stored = stored;
+  c.from_descriptor = true;
+  c.descriptor_distance = m.match.distance;
+  c.guess.linear() = level_old.transpose() * Eigen::AngleAxisd(match_yaw_rad(m.match, sectors), Eigen::Vector3d::UnitZ()) * level_new;
+  c.sigma_m = s;
+  c.sigma_yaw_deg = s_yaw;
+  c.radius_m = std::min(kDescriptorSearch_m, b.loop_max_search_m);
+  c.yaw_range_deg = kDescriptorYawRange_deg;
+  return c;
+}
+
 }  // namespace
 
 const char* to_string(LoopRejection r) {
@@ -198,14 +229,7 @@ std::vector<LoopCandidate> LoopDetector::candidates(const PoseGraph& graph) cons
   if (near) {
     const Keyframe& k = keyframes_[*near];
     const auto [s, s_yaw] = sigma(k, q);
-    LoopCandidate c;
-    c.keyframe = k.id;
-    c.guess = graph.keyframe(k.id).inverse() * T_q;
-    c.sigma_m = s;
-    c.sigma_yaw_deg = s_yaw;
-    c.radius_m = std::min(3.0 * s, config_.loop_max_search_m);
-    c.yaw_range_deg = std::min(3.0 * s_yaw, 30.0);
-    out.push_back(c);
+    out.push_back(near_candidate(config_, k.id, false, graph.keyframe(k.id).inverse() * T_q, s, s_yaw));
   }
   // By descriptor: the best match, unless it is where the position's candidate is.
   if (const auto m = index_.query(last_descriptor_, keyframes_.size() - searchable, 10, config_.loop_descriptor_distance)) {
@@ -213,17 +237,7 @@ std::vector<LoopCandidate> LoopDetector::candidates(const PoseGraph& graph) cons
     const bool same = near && std::abs(keyframes_[*near].travelled_m - k.travelled_m) <= config_.loop_submap_m;
     if (!same) {
       const auto [s, s_yaw] = sigma(k, q);
-      LoopCandidate c;
-      c.keyframe = k.id;
-      c.from_descriptor = true;
-      c.descriptor_distance = m->match.distance;
-      // The two levelled frames turned by the match's yaw, at one place.
-      c.guess.linear() = k.level.transpose() * Eigen::AngleAxisd(match_yaw_rad(m->match, descriptor_.sectors), Eigen::Vector3d::UnitZ()) * q.level;
-      c.sigma_m = s;
-      c.sigma_yaw_deg = s_yaw;
-      c.radius_m = std::min(kDescriptorSearch_m, config_.loop_max_search_m);
-      c.yaw_range_deg = kDescriptorYawRange_deg;
-      out.push_back(c);
+      out.push_back(descriptor_candidate(config_, k.id, false, *m, k.level, q.level, descriptor_.sectors, s, s_yaw));
     }
   }
   return out;
@@ -245,34 +259,12 @@ std::vector<LoopCandidate> LoopDetector::stored_candidates(const PoseGraph& grap
       near_dist = dist;
     }
   }
-  if (near) {
-    LoopCandidate c;
-    c.keyframe = *near;
-    c.stored = true;
-    c.guess = stored_[*near].keyframe.pose.inverse() * T_q;
-    c.sigma_m = s;
-    c.sigma_yaw_deg = s_yaw;
-    c.radius_m = std::min(3.0 * s, config_.loop_max_search_m);
-    c.yaw_range_deg = std::min(3.0 * s_yaw, 30.0);
-    out.push_back(c);
-  }
+  if (near) out.push_back(near_candidate(config_, *near, true, stored_[*near].keyframe.pose.inverse() * T_q, s, s_yaw));
   // By descriptor: the best match, unless it is near the position's candidate.
   if (const auto m = stored_index_.query(last_descriptor_, 0, 10, config_.loop_descriptor_distance)) {
     const Stored& k = stored_[m->id];
     const bool same = near && (k.keyframe.pose.translation() - stored_[*near].keyframe.pose.translation()).norm() <= config_.loop_submap_m;
-    if (!same) {
-      LoopCandidate c;
-      c.keyframe = m->id;
-      c.stored = true;
-      c.from_descriptor = true;
-      c.descriptor_distance = m->match.distance;
-      c.guess.linear() = k.level.transpose() * Eigen::AngleAxisd(match_yaw_rad(m->match, descriptor_.sectors), Eigen::Vector3d::UnitZ()) * q.level;
-      c.sigma_m = s;
-      c.sigma_yaw_deg = s_yaw;
-      c.radius_m = std::min(kDescriptorSearch_m, config_.loop_max_search_m);
-      c.yaw_range_deg = kDescriptorYawRange_deg;
-      out.push_back(c);
-    }
+    if (!same) out.push_back(descriptor_candidate(config_, m->id, true, *m, k.level, q.level, descriptor_.sectors, s, s_yaw));
   }
   return out;
 }

@@ -806,14 +806,9 @@ TEST_CASE("pceslamd moves the map it began to the loop-closed estimate when it s
   CHECK(stored < 120);
   CHECK(open_map(corrected).keyframes().size() == stored);
   // A copy whose stored keyframes cannot be read: the run goes on without them, its sweeps stay.
-  const fs::path damaged = dir / "damaged";
-  fs::copy(corrected, damaged, fs::copy_options::recursive);
+  const fs::path damaged = pceslam::test::copy_directory(corrected, dir / "damaged");
   fs::remove(damaged / st::TileStore::kLockName);
-  {
-    std::fstream f(damaged / "keyframes_1.bin", std::ios::in | std::ios::out | std::ios::binary);
-    f.seekp(100);
-    f.put('x');
-  }
+  pceslam::test::overwrite_byte(damaged / "keyframes_1.bin", 100);
   REQUIRE(run_daemon_on(second, damaged, dir / "damaged.tum", {"pipeline.gps.fusion=false"}, dir / "damaged.log") == 0);
   {
     const std::string log2 = pceslam::test::read_text(dir / "damaged.log");

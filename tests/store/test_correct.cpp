@@ -355,12 +355,7 @@ TEST_CASE("a damaged or foreign sweeps line, correction line or corrections file
     CHECK(store.applied().size() == 2);
     CHECK(store.applied().T_corrected_odometry[0].isApprox(pose(1.0, 0.0, 0.0, 5.0), 1e-12));
   }
-  const auto copy = [&](const std::string& name) {
-    const fs::path d = base / name;
-    fs::remove_all(d);
-    fs::copy(good, d, fs::copy_options::recursive);
-    return d;
-  };
+  const auto copy = [&](const std::string& name) { return pceslam::test::copy_directory(good, base / name); };
   {
     const fs::path d = copy("negative-sweeps");
     edit_index(d, "sweeps 3", "sweeps -1");
@@ -378,10 +373,7 @@ TEST_CASE("a damaged or foreign sweeps line, correction line or corrections file
   }
   {
     const fs::path d = copy("damaged-file");
-    std::fstream f(d / "corrections_v1.bin", std::ios::in | std::ios::out | std::ios::binary);
-    f.seekp(40);
-    f.put('x');
-    f.close();
+    pceslam::test::overwrite_byte(d / "corrections_v1.bin", 40);
     CHECK_THAT(open_error(d), Catch::Contains("corrections_v1.bin: missing, or its checksum differs from the index"));
   }
   // A corrections file whose checksum the index has, but whose contents are wrong.
@@ -548,11 +540,7 @@ TEST_CASE("a run's estimate kept with the map is applied at the next open, its l
     st::TileStore store(good, grid(), true);
     store.keep_pending(kept, where);
   }
-  const auto copy = [&](const std::string& name) {
-    const fs::path d = base / name;
-    fs::copy(good, d, fs::copy_options::recursive);
-    return d;
-  };
+  const auto copy = [&](const std::string& name) { return pceslam::test::copy_directory(good, base / name); };
   REQUIRE(open_error(good).empty());
   {
     const fs::path d = copy("pending-other-file");
@@ -580,10 +568,7 @@ TEST_CASE("a run's estimate kept with the map is applied at the next open, its l
   }
   {
     const fs::path d = copy("pending-damaged");
-    std::fstream f(d / "pending_v1.bin", std::ios::in | std::ios::out | std::ios::binary);
-    f.seekp(30);
-    f.put('x');
-    f.close();
+    pceslam::test::overwrite_byte(d / "pending_v1.bin", 30);
     // Expendable: the map opens as if none were pending, saying why, and the next index leaves it out.
     CHECK(open_error(d).empty());
     {
@@ -621,11 +606,7 @@ TEST_CASE("a correction leaves a tile it cannot read as it is, and moves the res
     const st::TileStore store(damaged, grid(), false);
     file = store.entries().at(broken).file;
   }
-  {
-    std::fstream f(damaged / file, std::ios::in | std::ios::out | std::ios::binary);
-    f.seekp(-3, std::ios::end);
-    f.put('x');
-  }
+  pceslam::test::overwrite_byte(damaged / file, -3);
   {
     std::ifstream in(damaged / file, std::ios::binary);
     std::stringstream b;
@@ -806,12 +787,7 @@ TEST_CASE("keyframes stored with the map: appended in chunks, read back where th
     same(read[1], b, pose(1.0, 0.0, 0.0, 5.0) * b.pose);
     same(read[2], c, c.pose);
   }
-  const auto copy = [&](const std::string& name) {
-    const fs::path d = base / name;
-    fs::remove_all(d);
-    fs::copy(dir, d, fs::copy_options::recursive);
-    return d;
-  };
+  const auto copy = [&](const std::string& name) { return pceslam::test::copy_directory(dir, base / name); };
   const auto read_error = [&](const fs::path& d) -> std::string {
     try {
       const st::TileStore store(d, grid(), false);  // opens: the keyframes are read when asked for
@@ -833,10 +809,7 @@ TEST_CASE("keyframes stored with the map: appended in chunks, read back where th
   }
   {
     const fs::path d = copy("kf-damaged");
-    std::fstream f(d / "keyframes_1.bin", std::ios::in | std::ios::out | std::ios::binary);
-    f.seekp(60);
-    f.put('x');
-    f.close();
+    pceslam::test::overwrite_byte(d / "keyframes_1.bin", 60);
     CHECK(open_error(d).empty());
     CHECK_THAT(read_error(d), Catch::Contains("keyframes_1.bin: missing, or its checksum differs from the index"));
     // Asked to, the reader leaves the damaged chunk out and reads the others.

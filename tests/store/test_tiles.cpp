@@ -87,11 +87,7 @@ TEST_CASE("the tile store writes atomically, reads back exactly and refuses what
   }
   SECTION("a damaged tile is reported and skipped") {
     const auto& e = store->entries().begin()->second;
-    {
-      std::fstream f(dir / e.file, std::ios::in | std::ios::out | std::ios::binary);
-      f.seekp(-3, std::ios::end);
-      f.put('\x7f');
-    }
+    pceslam::test::overwrite_byte(dir / e.file, -3, '\x7f');
     const auto damaged = store->load(e.key);
     CHECK_FALSE(damaged);
     CHECK_THAT(damaged.error().what, Catch::Contains("checksum"));
@@ -116,11 +112,7 @@ TEST_CASE("the tile store writes atomically, reads back exactly and refuses what
     st::MapInfo coarse;
     coarse.tile_m = 100;
     CHECK_THROWS_WITH(st::TileStore(dir, coarse, false), Catch::Contains("tile_m"));
-    {
-      std::fstream f(dir / "index.txt", std::ios::in | std::ios::out | std::ios::binary);
-      f.seekp(40);
-      f.put('9');
-    }
+    pceslam::test::overwrite_byte(dir / "index.txt", 40, '9');
     CHECK_THROWS_WITH(st::TileStore(dir, {}, false), Catch::Contains("index.txt:") && Catch::Contains("damaged"));
     std::ofstream(dir / "index.txt") << "# some other program's index\n";
     CHECK_THROWS_WITH(st::TileStore(dir, {}, false), Catch::Contains("not a complete pceslam map index"));

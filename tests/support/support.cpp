@@ -159,6 +159,24 @@ std::string read_text(const std::filesystem::path& file) {
   return text.str();
 }
 
+void overwrite_byte(const std::filesystem::path& file, std::streamoff at, char c) {
+  std::fstream f(file, std::ios::in | std::ios::out | std::ios::binary);
+  REQUIRE(f);
+  if (at < 0) {
+    f.seekp(at, std::ios::end);
+  } else {
+    f.seekp(at);
+  }
+  f.put(c);
+  REQUIRE(f);
+}
+
+std::filesystem::path copy_directory(const std::filesystem::path& from, const std::filesystem::path& to) {
+  std::filesystem::remove_all(to);
+  std::filesystem::copy(from, to, std::filesystem::copy_options::recursive);
+  return to;
+}
+
 double rms(const std::vector<double>& v) {
   double s = 0;
   for (double x : v) s += x * x;

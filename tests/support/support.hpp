@@ -58,6 +58,10 @@ std::filesystem::path scratch_dir(const std::string& name);
 
 /// The whole of a file's bytes (empty when it cannot be read).
 std::string read_text(const std::filesystem::path& file);
+/// Damages a file: the byte at `at` (from its end when negative) becomes `c`.
+void overwrite_byte(const std::filesystem::path& file, std::streamoff at, char c = 'x');
+/// `to` made a copy of the directory `from` (whatever was at `to` removed first).
+std::filesystem::path copy_directory(const std::filesystem::path& from, const std::filesystem::path& to);
 
 /// Root mean square of `v` (0 for none).
 double rms(const std::vector<double>& v);
