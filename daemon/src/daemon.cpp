@@ -121,7 +121,7 @@ void Daemon::Impl::open() {
       stored_keyframes = stored.size();
       if (!stored.empty()) l.info("map: {} keyframes stored with it: this run closes loops against them too", stored.size());
     }
-    backend = std::make_unique<pipeline::Backend>(cfg.pipeline, true, stored);
+    backend = std::make_unique<pipeline::Backend>(cfg.pipeline, true, std::move(stored));
   }
   keep_corrections();
   keep_keyframes();

@@ -192,7 +192,7 @@ Pose enu_to_enu(const Geodetic& from, const Geodetic& to) {
 }
 
 struct Backend::Impl {
-  Impl(const PipelineConfig& c, bool threaded, const std::vector<KeptKeyframe>& stored) : cfg(c), loops(c.backend, c.mapping) {
+  Impl(const PipelineConfig& c, bool threaded, std::vector<KeptKeyframe> stored) : cfg(c), loops(c.backend, c.mapping) {
     graph.set_tilt_rate_prior(cfg.backend.tilt_rate_deg_per_100m * kDeg / 100.0, cfg.backend.tilt_rate_gate_chi2);
     const Pose T_vehicle_sensor = mount_pose(c.mount);
     lever_sensor = T_vehicle_sensor.inverse() * Eigen::Vector3d(c.gps.antenna_x_m, c.gps.antenna_y_m, c.gps.antenna_z_m);
@@ -202,7 +202,7 @@ struct Backend::Impl {
     if (cfg.backend.loop_closure) {
       // The newest first: beyond the stored keyframes' share of loop_memory_mb the oldest are left out.
       for (auto k = stored.rbegin(); k != stored.rend(); ++k) {
-        if (!loops.add_stored(*k, up_in_map)) ++stats.loop_stored_left_out;
+        if (!loops.add_stored(std::move(*k), up_in_map)) ++stats.loop_stored_left_out;
       }
     }
     if (threaded) worker = std::thread([this] { run(); });
@@ -774,8 +774,8 @@ struct Backend::Impl {
   bool finished = false;
 };
 
-Backend::Backend(const PipelineConfig& config, bool threaded, const std::vector<KeptKeyframe>& stored)
-    : impl_(std::make_unique<Impl>(config, threaded, stored)) {}
+Backend::Backend(const PipelineConfig& config, bool threaded, std::vector<KeptKeyframe> stored)
+    : impl_(std::make_unique<Impl>(config, threaded, std::move(stored))) {}
 Backend::~Backend() = default;
 
 void Backend::add_sweep(const SweepResult& r) {

@@ -92,12 +92,7 @@ void LoopDetector::add(std::size_t id, std::int64_t stamp_ns, double travelled_m
   k.travelled_m = travelled_m;
   k.sigma_m = sigma_m;
   k.points = pack(voxel_filter(points, mapping_.voxel_m));
-  k.level = Eigen::Quaterniond::FromTwoVectors(up.normalized(), Eigen::Vector3d::UnitZ()).toRotationMatrix();
-  const std::vector<Eigen::Vector3f> kept = unpack(k.points);
-  std::vector<Eigen::Vector3f> level(kept.size());
-  const Eigen::Matrix3f r = k.level.cast<float>();
-  for (std::size_t i = 0; i < kept.size(); ++i) level[i] = r * kept[i];
-  last_descriptor_ = ScanContext(level, descriptor_);
+  last_descriptor_ = levelled_descriptor(k.points, up, k.level);
   index_.add(id, last_descriptor_);
   bytes_ += k.points.size() * sizeof(Packed) + last_descriptor_.bytes();
   keyframes_.push_back(std::move(k));
@@ -117,21 +112,22 @@ void LoopDetector::add(std::size_t id, std::int64_t stamp_ns, double travelled_m
   index_.forget_oldest(forgotten_ - first);
 }
 
-bool LoopDetector::add_stored(const KeptKeyframe& keyframe, const Eigen::Vector3d& up_in_map) {
-  // At most half of BackendConfig::loop_memory_mb: its points and its descriptor (as ScanContext::bytes()).
-  const std::size_t size = keyframe.points.size() * sizeof(Packed) +
-                           (descriptor_.rings * descriptor_.sectors + descriptor_.rings + descriptor_.sectors) * sizeof(float);
-  if (static_cast<double>(stored_bytes_ + size) > 0.5e6 * config_.loop_memory_mb) return false;
+ScanContext LoopDetector::levelled_descriptor(const std::vector<Packed>& points, const Eigen::Vector3d& up, Eigen::Matrix3d& level) const {
+  level = Eigen::Quaterniond::FromTwoVectors(up.normalized(), Eigen::Vector3d::UnitZ()).toRotationMatrix();
+  std::vector<Eigen::Vector3f> levelled = unpack(points);
+  const Eigen::Matrix3f r = level.cast<float>();
+  for (auto& p : levelled) p = r * p;
+  return ScanContext(levelled, descriptor_);
+}
+
+bool LoopDetector::add_stored(KeptKeyframe keyframe, const Eigen::Vector3d& up_in_map) {
   Stored k;
-  k.keyframe = keyframe;
-  const Eigen::Vector3d up = keyframe.pose.linear().transpose() * up_in_map;
-  k.level = Eigen::Quaterniond::FromTwoVectors(up.normalized(), Eigen::Vector3d::UnitZ()).toRotationMatrix();
-  const std::vector<Eigen::Vector3f> kept = unpack(k.keyframe.points);
-  std::vector<Eigen::Vector3f> level(kept.size());
-  const Eigen::Matrix3f r = k.level.cast<float>();
-  for (std::size_t i = 0; i < kept.size(); ++i) level[i] = r * kept[i];
-  ScanContext descriptor(level, descriptor_);
-  stored_bytes_ += k.keyframe.points.size() * sizeof(Packed) + descriptor.bytes();
+  ScanContext descriptor = levelled_descriptor(keyframe.points, keyframe.pose.linear().transpose() * up_in_map, k.level);
+  // At most half of BackendConfig::loop_memory_mb: its points and its descriptor.
+  const std::size_t size = keyframe.points.size() * sizeof(Packed) + descriptor.bytes();
+  if (static_cast<double>(stored_bytes_ + size) > 0.5e6 * config_.loop_memory_mb) return false;
+  stored_bytes_ += size;
+  k.keyframe = std::move(keyframe);
   stored_index_.add(stored_.size(), std::move(descriptor));
   stored_.push_back(std::move(k));
   return true;

@@ -125,7 +125,7 @@ class Backend {
   /// results are the same too, but the real-time correction arrives later).
   /// `stored`: the keyframes stored with a continued map (store::TileStore::keyframes, in the
   /// map frame, this run's odometry's): with loop closure on, this run closes loops against them too.
-  Backend(const PipelineConfig& config, bool threaded, const std::vector<KeptKeyframe>& stored = {});
+  Backend(const PipelineConfig& config, bool threaded, std::vector<KeptKeyframe> stored = {});
   ~Backend();
   Backend(const Backend&) = delete;
   Backend& operator=(const Backend&) = delete;

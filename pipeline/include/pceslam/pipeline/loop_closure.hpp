@@ -104,7 +104,7 @@ class LoopDetector {
   /// stays where it is: a closure against it ties the graph to the stored map. The stored ones
   /// take at most half of BackendConfig::loop_memory_mb (the run's own keyframes the rest): false,
   /// and not kept, beyond it.
-  bool add_stored(const KeptKeyframe& keyframe, const Eigen::Vector3d& up_in_map);
+  bool add_stored(KeptKeyframe keyframe, const Eigen::Vector3d& up_in_map);
   [[nodiscard]] std::size_t stored() const noexcept { return stored_.size(); }
   [[nodiscard]] std::int64_t stored_stamp(std::size_t i) const { return stored_[i].keyframe.stamp_ns; }
   /// Whether a stored keyframe is within `radius_m` of `p` (the map frame).
@@ -142,6 +142,9 @@ class LoopDetector {
   [[nodiscard]] std::pair<double, double> sigma(const Keyframe& a, const Keyframe& b, bool through_closures = true) const;
   /// How many of the last added are too recent to be candidates of the last one.
   [[nodiscard]] std::size_t recent() const;
+  /// The Scan Context of `points` (a keyframe's, in its sensor frame) levelled by `up` (the
+  /// vertical in that frame); `level` is set to that levelling, R_level_sensor.
+  [[nodiscard]] ScanContext levelled_descriptor(const std::vector<Packed>& points, const Eigen::Vector3d& up, Eigen::Matrix3d& level) const;
   /// The drift's reach over `travelled_m` of odometry: position (m) and heading (deg), one sigma.
   [[nodiscard]] std::pair<double, double> drift_sigma(double travelled_m) const;
   /// The candidate's check: the last keyframe's points against `map` (in the candidate's
